@@ -1,0 +1,20 @@
+// Everything of the autograd library in one include: tensors, the tape, Vars and every op.
+#pragma once
+
+#include "autograd/allocator.h"
+#include "autograd/error.h"
+#include "autograd/gradcheck.h"
+#include "autograd/ops/conv.h"
+#include "autograd/ops/elementwise.h"
+#include "autograd/ops/index_ops.h"
+#include "autograd/ops/linalg.h"
+#include "autograd/ops/loss.h"
+#include "autograd/ops/pool.h"
+#include "autograd/ops/reduce.h"
+#include "autograd/ops/sample.h"
+#include "autograd/ops/shape_ops.h"
+#include "autograd/rng.h"
+#include "autograd/runtime.h"
+#include "autograd/tape.h"
+#include "autograd/tensor.h"
+#include "autograd/var.h"

@@ -1,0 +1,204 @@
+// The packed SGEMM driver and its AVX-512 micro-kernel; see gemm_kernel.h and Note [GEMM kernel].
+//
+// Blocking (per thread): the B block (KC x NC) stays in L2/L3, the A block (MC x KC) in L2, one
+// B micro-panel (KC x NR, 32 KiB) in L1 while every A micro-panel of the block streams past it.
+#include "autograd/gemm_kernel.h"
+
+#include <immintrin.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace pnp {
+
+namespace {
+
+constexpr int64_t MR = kGemmMR, NR = kGemmNR;
+constexpr int64_t KC = 256, MC = 128, NC = 3072;
+
+// One thread's packing buffers, kept for the life of the thread (fresh pages are slow).
+struct PackBuffers {
+  std::vector<float, std::allocator<float>> a, b;
+  float* a_data(size_t n) {
+    if (a.size() < n + 16) a.resize(n + 16);
+    return align(a.data());
+  }
+  float* b_data(size_t n) {
+    if (b.size() < n + 16) b.resize(n + 16);
+    return align(b.data());
+  }
+  static float* align(float* p) {
+    return reinterpret_cast<float*>((reinterpret_cast<uintptr_t>(p) + 63) & ~uintptr_t(63));
+  }
+};
+thread_local PackBuffers pack_buffers;
+
+// C tile [MR x NR] (+)= alpha * Ap Bp over kc; only the first m_valid rows and n_valid
+// columns are written. beta == 0 never reads C.
+__attribute__((target("avx512f"))) void micro_kernel(int64_t kc, const float* __restrict ap,
+                                                     const float* __restrict bp, float* c, int64_t ldc, float alpha,
+                                                     float beta, int64_t m_valid, int64_t n_valid) {
+  __m512 acc[MR][2];
+#pragma GCC unroll 8
+  for (int r = 0; r < MR; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
+  for (int64_t p = 0; p < kc; ++p) {
+    const __m512 b0 = _mm512_load_ps(bp);
+    const __m512 b1 = _mm512_load_ps(bp + 16);
+#pragma GCC unroll 8
+    for (int r = 0; r < MR; ++r) {
+      const __m512 a = _mm512_set1_ps(ap[r]);
+      acc[r][0] = _mm512_fmadd_ps(a, b0, acc[r][0]);
+      acc[r][1] = _mm512_fmadd_ps(a, b1, acc[r][1]);
+    }
+    ap += MR;
+    bp += NR;
+  }
+  const __m512 va = _mm512_set1_ps(alpha), vb = _mm512_set1_ps(beta);
+  const __mmask16 m0 = n_valid >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n_valid) - 1);
+  const __mmask16 m1 = n_valid >= 32 ? __mmask16(0xFFFF) : n_valid <= 16 ? __mmask16(0) : __mmask16((1u << (n_valid - 16)) - 1);
+  for (int64_t r = 0; r < m_valid; ++r) {
+    float* row = c + r * ldc;
+    __m512 x0 = _mm512_mul_ps(acc[r][0], va), x1 = _mm512_mul_ps(acc[r][1], va);
+    if (beta != 0.0f) {
+      x0 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m0, row), x0);
+      x1 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m1, row + 16), x1);
+    }
+    _mm512_mask_storeu_ps(row, m0, x0);
+    _mm512_mask_storeu_ps(row + 16, m1, x1);
+  }
+}
+
+bool cpu_has_avx512() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512f");
+}
+
+// The whole blocked algorithm over rows [m_begin, m_end) and columns [n_begin, n_end).
+void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha,
+                  const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c, int64_t ldc) {
+  PackBuffers& buffers = pack_buffers;
+  for (int64_t jc = n_begin; jc < n_end; jc += NC) {
+    const int64_t nc = std::min(NC, n_end - jc);
+    const int64_t nc_padded = (nc + NR - 1) / NR * NR;
+    for (int64_t pc = 0; pc < k; pc += KC) {
+      const int64_t kc = std::min(KC, k - pc);
+      float* bp = buffers.b_data(size_t(kc * nc_padded));
+      pack_b(pc, kc, jc, nc, bp);
+      const float block_beta = pc == 0 ? beta : 1.0f;
+      for (int64_t ic = m_begin; ic < m_end; ic += MC) {
+        const int64_t mc = std::min(MC, m_end - ic);
+        const int64_t mc_padded = (mc + MR - 1) / MR * MR;
+        float* ap = buffers.a_data(size_t(kc * mc_padded));
+        pack_a(ic, mc, pc, kc, ap);
+        for (int64_t jr = 0; jr < nc; jr += NR) {
+          const float* b_panel = bp + (jr / NR) * kc * NR;
+          for (int64_t ir = 0; ir < mc; ir += MR) {
+            micro_kernel(kc, ap + (ir / MR) * kc * MR, b_panel, c + (ic + ir) * ldc + jc + jr, ldc, alpha, block_beta,
+                         std::min(MR, mc - ir), std::min(NR, nc - jr));
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+bool sgemm_kernel_available() {
+  static const bool available = [] {
+    const char* env = std::getenv("PNP_GEMM");
+    if (env && std::string(env) == "eigen") return false;
+    return cpu_has_avx512();
+  }();
+  return available;
+}
+
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b,
+                  float beta, float* c, int64_t ldc) {
+  if (m <= 0 || n <= 0) return;
+  const double flops = 2.0 * double(m) * double(n) * double(k);
+  const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
+  if (threads <= 1) {
+    driver_range(0, m, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
+    return;
+  }
+  // Split the larger side into one contiguous range per thread, in whole micro-tiles.
+  const bool split_n = n >= m;
+#pragma omp parallel num_threads(threads)
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int64_t extent = split_n ? n : m, unit = split_n ? NR : MR;
+    const int64_t tiles = (extent + unit - 1) / unit;
+    const int64_t begin = std::min(extent, tiles * t / nt * unit), end = std::min(extent, tiles * (t + 1) / nt * unit);
+    if (begin < end) {
+      if (split_n)
+        driver_range(0, m, begin, end, k, alpha, pack_a, pack_b, beta, c, ldc);
+      else
+        driver_range(begin, end, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
+    }
+  }
+}
+
+void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc,
+                          float* dst) {
+  for (int64_t i = 0; i < mc; i += MR) {
+    const int64_t rows = std::min(MR, mc - i);
+    if (trans) {  // A^T[m, k] = A[k, m]: each k gives MR contiguous values
+      for (int64_t p = 0; p < kc; ++p) {
+        const float* src = a + (k0 + p) * lda + m0 + i;
+        int64_t r = 0;
+        for (; r < rows; ++r) dst[r] = src[r];
+        for (; r < MR; ++r) dst[r] = 0.0f;
+        dst += MR;
+      }
+    } else {
+      for (int64_t p = 0; p < kc; ++p) {
+        int64_t r = 0;
+        for (; r < rows; ++r) dst[r] = a[(m0 + i + r) * lda + k0 + p];
+        for (; r < MR; ++r) dst[r] = 0.0f;
+        dst += MR;
+      }
+    }
+  }
+}
+
+void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
+                          float* dst) {
+  for (int64_t j = 0; j < nc; j += NR) {
+    const int64_t cols = std::min(NR, nc - j);
+    if (!trans) {  // B[k, n]: each k gives NR contiguous values
+      for (int64_t p = 0; p < kc; ++p) {
+        const float* src = b + (k0 + p) * ldb + n0 + j;
+        std::memcpy(dst, src, size_t(cols) * sizeof(float));
+        for (int64_t q = cols; q < NR; ++q) dst[q] = 0.0f;
+        dst += NR;
+      }
+    } else {  // B^T[k, n] = B[n, k]
+      for (int64_t p = 0; p < kc; ++p) {
+        int64_t q = 0;
+        for (; q < cols; ++q) dst[q] = b[(n0 + j + q) * ldb + k0 + p];
+        for (; q < NR; ++q) dst[q] = 0.0f;
+        dst += NR;
+      }
+    }
+  }
+}
+
+void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a,
+                  int64_t lda, const float* b, int64_t ldb, float beta, float* c, int64_t ldc) {
+  sgemm_driver(
+      m, n, k, alpha,
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
+        gemm_pack_a_rowmajor(a, lda, trans_a, m0, mc, k0, kc, dst);
+      },
+      [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+        gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst);
+      },
+      beta, c, ldc);
+}
+
+}  // namespace pnp

@@ -1,0 +1,41 @@
+// Our single-precision GEMM: a packed, blocked driver (BLIS loop order) around an AVX-512
+// 8 x 32 micro-kernel, with pluggable packing so that conv2d can pack im2col panels straight
+// from the image without ever materialising the column matrix. See Note [GEMM kernel].
+//
+// Packed layouts (zero-padded at the edges):
+//   A panel: for each micro-panel of kGemmMR rows, for each k: kGemmMR values  -> [mc/MR][kc][MR]
+//   B panel: for each micro-panel of kGemmNR cols, for each k: kGemmNR values  -> [nc/NR][kc][NR]
+#pragma once
+
+#include <cstdint>
+#include <functional>
+
+namespace pnp {
+
+constexpr int64_t kGemmMR = 8;
+constexpr int64_t kGemmNR = 32;
+
+// True when the CPU has AVX-512F and PNP_GEMM is not set to "eigen".
+bool sgemm_kernel_available();
+
+// Packs rows [m0, m0 + mc) and reduction indices [k0, k0 + kc) of the left operand.
+using GemmPackA = std::function<void(int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst)>;
+// Packs reduction indices [k0, k0 + kc) and columns [n0, n0 + nc) of the right operand.
+using GemmPackB = std::function<void(int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst)>;
+
+// C[m, n] (row-major, ldc) = alpha * sum_k A[m, k] B[k, n] + beta * C. Runs on the OpenMP
+// pool, splitting the larger of M and N; the packers must be safe to call concurrently.
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b,
+                  float beta, float* c, int64_t ldc);
+
+// The usual row-major GEMM through the driver: C = alpha op(A) op(B) + beta C.
+void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a,
+                  int64_t lda, const float* b, int64_t ldb, float beta, float* c, int64_t ldc);
+
+// Standard packers for a row-major matrix X (leading dimension ld), optionally transposed.
+void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc,
+                          float* dst);
+void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
+                          float* dst);
+
+}  // namespace pnp

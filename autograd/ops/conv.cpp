@@ -1,0 +1,179 @@
+// conv2d forward and backward; see conv.h.
+#include "autograd/ops/conv.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "autograd/error.h"
+#include "autograd/ops/linalg.h"
+
+namespace pnp {
+
+namespace {
+
+struct ConvGeometry {
+  int64_t n, c, h, w;       // input
+  int64_t f, kh, kw;        // filters
+  int64_t ho, wo;           // output
+  int64_t sh, sw, ph, pw, dh, dw, groups;
+  int64_t cg, fg;           // channels and filters per group
+  int64_t k() const { return cg * kh * kw; }  // GEMM reduction size
+  int64_t p() const { return ho * wo; }       // output pixels per image
+};
+
+ConvGeometry geometry(const Shape& x, const Shape& w, const Conv2dOptions& o) {
+  PNP_CHECK(x.size() == 4, "conv2d: input must be [N, C, H, W], got ", shape_str(x));
+  PNP_CHECK(w.size() == 4, "conv2d: weight must be [F, C/groups, KH, KW], got ", shape_str(w));
+  ConvGeometry g{};
+  g.n = x[0], g.c = x[1], g.h = x[2], g.w = x[3];
+  g.f = w[0], g.kh = w[2], g.kw = w[3];
+  g.sh = o.stride[0], g.sw = o.stride[1], g.ph = o.padding[0], g.pw = o.padding[1];
+  g.dh = o.dilation[0], g.dw = o.dilation[1], g.groups = o.groups;
+  PNP_CHECK(g.sh > 0 && g.sw > 0 && g.dh > 0 && g.dw > 0 && g.ph >= 0 && g.pw >= 0 && g.groups > 0,
+            "conv2d: stride and dilation must be positive and padding non-negative");
+  PNP_CHECK(g.c % g.groups == 0 && g.f % g.groups == 0, "conv2d: ", g.c, " input channels and ", g.f,
+            " filters must both divide into ", g.groups, " groups");
+  g.cg = g.c / g.groups, g.fg = g.f / g.groups;
+  PNP_CHECK(w[1] == g.cg, "conv2d: weight ", shape_str(w), " expects ", w[1] * g.groups, " input channels but input ",
+            shape_str(x), " has ", g.c, " (groups = ", g.groups, ")");
+  g.ho = (g.h + 2 * g.ph - g.dh * (g.kh - 1) - 1) / g.sh + 1;
+  g.wo = (g.w + 2 * g.pw - g.dw * (g.kw - 1) - 1) / g.sw + 1;
+  PNP_CHECK(g.ho > 0 && g.wo > 0, "conv2d: kernel ", g.kh, "x", g.kw, " (dilation ", g.dh, "x", g.dw,
+            ") does not fit input ", shape_str(x), " with padding ", g.ph, "x", g.pw);
+  return g;
+}
+
+// col[r, q - p0] for r in [0, K), output pixels q in [p0, p1) of one image's group.
+// x points at channel 0 of the group; ld is the column matrix's row length (p1 - p0).
+template <class T>
+void im2col(const ConvGeometry& g, const T* x, int64_t p0, int64_t p1, T* col) {
+  const int64_t ld = p1 - p0, rows = g.k();
+#pragma omp parallel for if (rows * ld > (1 << 15))
+  for (int64_t r = 0; r < rows; ++r) {
+    const int64_t c = r / (g.kh * g.kw), a = (r / g.kw) % g.kh, b = r % g.kw;
+    const T* plane = x + c * g.h * g.w;
+    T* dst = col + r * ld;
+    for (int64_t q = p0; q < p1; ++q) {
+      const int64_t i = q / g.wo, j = q % g.wo;
+      const int64_t ih = i * g.sh - g.ph + a * g.dh, iw = j * g.sw - g.pw + b * g.dw;
+      dst[q - p0] = (ih >= 0 && ih < g.h && iw >= 0 && iw < g.w) ? plane[ih * g.w + iw] : T(0);
+    }
+  }
+}
+
+// dx += col2im(dcol) for output pixels [p0, p1). Parallel over channels (no write conflicts).
+template <class T>
+void col2im_add(const ConvGeometry& g, const T* dcol, int64_t p0, int64_t p1, T* dx) {
+  const int64_t ld = p1 - p0;
+#pragma omp parallel for if (g.k() * ld > (1 << 15))
+  for (int64_t c = 0; c < g.cg; ++c) {
+    T* plane = dx + c * g.h * g.w;
+    for (int64_t a = 0; a < g.kh; ++a)
+      for (int64_t b = 0; b < g.kw; ++b) {
+        const T* src = dcol + ((c * g.kh + a) * g.kw + b) * ld;
+        for (int64_t q = p0; q < p1; ++q) {
+          const int64_t i = q / g.wo, j = q % g.wo;
+          const int64_t ih = i * g.sh - g.ph + a * g.dh, iw = j * g.sw - g.pw + b * g.dw;
+          if (ih >= 0 && ih < g.h && iw >= 0 && iw < g.w) plane[ih * g.w + iw] += src[q - p0];
+        }
+      }
+  }
+}
+
+// Output pixels per im2col chunk: about 4 MiB of column matrix.
+int64_t chunk_pixels(const ConvGeometry& g, size_t elem) {
+  const int64_t budget = int64_t((4u << 20) / elem);
+  return std::clamp<int64_t>(budget / std::max<int64_t>(g.k(), 1) / 32 * 32, 32, g.p());
+}
+
+template <class T>
+void conv_forward(const ConvGeometry& g, const T* x, const T* w, const T* bias, T* y) {
+  const int64_t K = g.k(), P = g.p(), chunk = chunk_pixels(g, sizeof(T));
+  const bool one_to_one = g.kh == 1 && g.kw == 1 && g.sh == 1 && g.sw == 1 && g.ph == 0 && g.pw == 0;
+  Tensor<T> col = one_to_one ? Tensor<T>() : Tensor<T>::empty({K * chunk});
+  for (int64_t n = 0; n < g.n; ++n)
+    for (int64_t gr = 0; gr < g.groups; ++gr) {
+      const T* xg = x + (n * g.c + gr * g.cg) * g.h * g.w;
+      const T* wg = w + gr * g.fg * K;
+      T* yg = y + (n * g.f + gr * g.fg) * P;
+      if (one_to_one) {  // a 1x1 stride-1 convolution is a plain product with the image
+        gemm<T>(false, false, g.fg, P, K, T(1), wg, K, xg, P, T(0), yg, P);
+      } else {
+        for (int64_t p0 = 0; p0 < P; p0 += chunk) {
+          const int64_t p1 = std::min(P, p0 + chunk);
+          im2col(g, xg, p0, p1, col.data());
+          gemm<T>(false, false, g.fg, p1 - p0, K, T(1), wg, K, col.data(), p1 - p0, T(0), yg + p0, P);
+        }
+      }
+      if (bias)
+        for (int64_t f = 0; f < g.fg; ++f) {
+          const T b = bias[gr * g.fg + f];
+          T* row = yg + f * P;
+          for (int64_t q = 0; q < P; ++q) row[q] += b;
+        }
+    }
+}
+
+template <class T>
+void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T* dx, T* dw, T* dbias) {
+  const int64_t K = g.k(), P = g.p(), chunk = chunk_pixels(g, sizeof(T));
+  Tensor<T> col = dw ? Tensor<T>::empty({K * chunk}) : Tensor<T>();
+  Tensor<T> dcol = dx ? Tensor<T>::empty({K * chunk}) : Tensor<T>();
+  if (dx) std::memset(static_cast<void*>(dx), 0, size_t(g.n * g.c * g.h * g.w) * sizeof(T));
+  if (dw) std::memset(static_cast<void*>(dw), 0, size_t(g.f * K) * sizeof(T));
+  for (int64_t n = 0; n < g.n; ++n)
+    for (int64_t gr = 0; gr < g.groups; ++gr) {
+      const T* xg = x + (n * g.c + gr * g.cg) * g.h * g.w;
+      const T* wg = w + gr * g.fg * K;
+      const T* dyg = dy + (n * g.f + gr * g.fg) * P;
+      for (int64_t p0 = 0; p0 < P; p0 += chunk) {
+        const int64_t p1 = std::min(P, p0 + chunk), pc = p1 - p0;
+        if (dw) {  // dW[fg, K] += dY[fg, pc] col^T[pc, K]
+          im2col(g, xg, p0, p1, col.data());
+          gemm<T>(false, true, g.fg, K, pc, T(1), dyg + p0, P, col.data(), pc, T(1), dw + gr * g.fg * K, K);
+        }
+        if (dx) {  // dcol[K, pc] = W^T[K, fg] dY[fg, pc]
+          gemm<T>(true, false, K, pc, g.fg, T(1), wg, K, dyg + p0, P, T(0), dcol.data(), pc);
+          col2im_add(g, dcol.data(), p0, p1, dx + (n * g.c + gr * g.cg) * g.h * g.w);
+        }
+      }
+    }
+  if (dbias) {
+    for (int64_t f = 0; f < g.f; ++f) dbias[f] = T(0);
+    for (int64_t n = 0; n < g.n; ++n)
+      for (int64_t f = 0; f < g.f; ++f) {
+        const T* row = dy + (n * g.f + f) * P;
+        T acc = 0;
+        for (int64_t q = 0; q < P; ++q) acc += row[q];
+        dbias[f] += acc;
+      }
+  }
+}
+
+}  // namespace
+
+template <class T>
+Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
+  const ConvGeometry g = geometry(x.shape(), weight.shape(), options);
+  if (bias.defined())
+    PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
+  Tensor<T> y = Tensor<T>::empty({g.n, g.f, g.ho, g.wo});
+  conv_forward<T>(g, x.value().data(), weight.value().data(), bias.defined() ? bias.value().data() : nullptr, y.data());
+  Tensor<T> xv = x.value(), wv = weight.value();
+  return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
+                      [g, xv, wv](const Tensor<T>& gy, GradSink<T>& sink) {
+                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(xv.shape()) : Tensor<T>();
+                        Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(wv.shape()) : Tensor<T>();
+                        Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
+                        conv_backward<T>(g, xv.data(), wv.data(), gy.data(), dx.defined() ? dx.data() : nullptr,
+                                         dw.defined() ? dw.data() : nullptr, db.defined() ? db.data() : nullptr);
+                        if (dx.defined()) sink.add(0, std::move(dx));
+                        if (dw.defined()) sink.add(1, std::move(dw));
+                        if (db.defined()) sink.add(2, std::move(db));
+                      });
+}
+
+template Var<float> conv2d(const Var<float>&, const Var<float>&, const Var<float>&, const Conv2dOptions&);
+template Var<double> conv2d(const Var<double>&, const Var<double>&, const Var<double>&, const Conv2dOptions&);
+
+}  // namespace pnp

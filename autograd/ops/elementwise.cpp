@@ -1,0 +1,218 @@
+// Elementwise ops; formulas in elementwise.h.
+#include "autograd/ops/elementwise.h"
+
+#include <cmath>
+
+#include "autograd/error.h"
+
+namespace pnp {
+
+template <class T>
+Var<T> add(const Var<T>& a, const Var<T>& b) {
+  const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "add");
+  Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x + z; });
+  return record_op<T>("add", std::move(y), {&a, &b}, [](const Tensor<T>& g, GradSink<T>& sink) {
+    sink.add(0, g);
+    sink.add(1, g);
+  });
+}
+
+template <class T>
+Var<T> sub(const Var<T>& a, const Var<T>& b) {
+  const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "sub");
+  Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x - z; });
+  return record_op<T>("sub", std::move(y), {&a, &b}, [](const Tensor<T>& g, GradSink<T>& sink) {
+    sink.add(0, g);
+    if (sink.needs(1)) sink.add(1, map_tensor(g, [](T v) { return -v; }));
+  });
+}
+
+template <class T>
+Var<T> mul(const Var<T>& a, const Var<T>& b) {
+  const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "mul");
+  Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x * z; });
+  const bool need_a = a.requires_grad(), need_b = b.requires_grad();
+  Tensor<T> av = need_b ? a.value() : Tensor<T>(), bv = need_a ? b.value() : Tensor<T>();
+  return record_op<T>("mul", std::move(y), {&a, &b}, [av, bv](const Tensor<T>& g, GradSink<T>& sink) {
+    auto times = [](T x, T z) { return x * z; };
+    if (sink.needs(0)) sink.add(0, broadcast_zip(g, bv, g.shape(), times));
+    if (sink.needs(1)) sink.add(1, broadcast_zip(g, av, g.shape(), times));
+  });
+}
+
+template <class T>
+Var<T> div(const Var<T>& a, const Var<T>& b) {
+  const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "div");
+  Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x / z; });
+  Tensor<T> bv = b.value(), yv = b.requires_grad() ? y : Tensor<T>();
+  return record_op<T>("div", std::move(y), {&a, &b}, [bv, yv](const Tensor<T>& g, GradSink<T>& sink) {
+    if (sink.needs(0)) sink.add(0, broadcast_zip(g, bv, g.shape(), [](T x, T z) { return x / z; }));
+    if (sink.needs(1)) {
+      Tensor<T> gy = zip_tensor(g, yv, [](T x, T z) { return -x * z; });
+      sink.add(1, broadcast_zip(gy, bv, g.shape(), [](T x, T z) { return x / z; }));
+    }
+  });
+}
+
+// A unary op whose derivative is a function of (x, y): dx = g * deriv(x, y).
+template <class T, class F, class D>
+static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv) {
+  Tensor<T> y = map_tensor(x.value(), f);
+  if (!any_requires_grad<T>({&x})) return Var<T>(std::move(y));
+  Tensor<T> xv = x.value(), yv = y;
+  return record_op<T>(op, std::move(y), {&x}, [xv, yv, deriv](const Tensor<T>& g, GradSink<T>& sink) {
+    Tensor<T> dx = Tensor<T>::empty(g.shape());
+    const T* pg = g.data();
+    const T* px = xv.data();
+    const T* py = yv.data();
+    T* pd = dx.data();
+    const int64_t n = g.numel();
+#pragma omp parallel for simd if (n > (1 << 16))
+    for (int64_t i = 0; i < n; ++i) pd[i] = pg[i] * deriv(px[i], py[i]);
+    sink.add(0, std::move(dx));
+  });
+}
+
+template <class T>
+Var<T> neg(const Var<T>& x) {
+  return unary_op(
+      "neg", x, [](T v) { return -v; }, [](T, T) { return T(-1); });
+}
+
+template <class T>
+Var<T> add_scalar(const Var<T>& x, double s) {
+  const T c = T(s);
+  return record_op<T>("add_scalar", map_tensor(x.value(), [c](T v) { return v + c; }), {&x},
+                      [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, g); });
+}
+
+template <class T>
+Var<T> mul_scalar(const Var<T>& x, double s) {
+  const T c = T(s);
+  return record_op<T>("mul_scalar", map_tensor(x.value(), [c](T v) { return v * c; }), {&x},
+                      [c](const Tensor<T>& g, GradSink<T>& sink) {
+                        sink.add(0, map_tensor(g, [c](T v) { return v * c; }));
+                      });
+}
+
+template <class T>
+Var<T> rsub_scalar(const Var<T>& x, double s) {
+  const T c = T(s);
+  return unary_op(
+      "rsub_scalar", x, [c](T v) { return c - v; }, [](T, T) { return T(-1); });
+}
+
+template <class T>
+Var<T> rdiv_scalar(const Var<T>& x, double s) {
+  const T c = T(s);
+  return unary_op(
+      "rdiv_scalar", x, [c](T v) { return c / v; }, [](T v, T y) { return -y / v; });
+}
+
+template <class T>
+Var<T> exp(const Var<T>& x) {
+  return unary_op(
+      "exp", x, [](T v) { return std::exp(v); }, [](T, T y) { return y; });
+}
+
+template <class T>
+Var<T> log(const Var<T>& x) {
+  return unary_op(
+      "log", x, [](T v) { return std::log(v); }, [](T v, T) { return T(1) / v; });
+}
+
+template <class T>
+Var<T> sqrt(const Var<T>& x) {
+  return unary_op(
+      "sqrt", x, [](T v) { return std::sqrt(v); }, [](T, T y) { return T(0.5) / y; });
+}
+
+template <class T>
+Var<T> pow(const Var<T>& x, double exponent) {
+  const T p = T(exponent);
+  return unary_op(
+      "pow", x, [p](T v) { return std::pow(v, p); },
+      [p](T v, T) { return p == T(0) ? T(0) : p * std::pow(v, p - T(1)); });
+}
+
+template <class T>
+Var<T> abs(const Var<T>& x) {
+  return unary_op(
+      "abs", x, [](T v) { return std::abs(v); }, [](T v, T) { return T((v > 0) - (v < 0)); });
+}
+
+template <class T>
+Var<T> clamp(const Var<T>& x, double lo, double hi) {
+  PNP_CHECK(lo <= hi, "clamp: lo ", lo, " > hi ", hi);
+  const T l = T(lo), h = T(hi);
+  return unary_op(
+      "clamp", x, [l, h](T v) { return std::min(std::max(v, l), h); },
+      [l, h](T v, T) { return T(v >= l && v <= h); });
+}
+
+template <class T>
+Var<T> relu(const Var<T>& x) {
+  return unary_op(
+      "relu", x, [](T v) { return v > T(0) ? v : T(0); }, [](T v, T) { return T(v > T(0)); });
+}
+
+template <class T>
+Var<T> leaky_relu(const Var<T>& x, double negative_slope) {
+  const T s = T(negative_slope);
+  return unary_op(
+      "leaky_relu", x, [s](T v) { return v > T(0) ? v : s * v; }, [s](T v, T) { return v > T(0) ? T(1) : s; });
+}
+
+template <class T>
+static T stable_sigmoid(T v) {
+  if (v >= T(0)) return T(1) / (T(1) + std::exp(-v));
+  const T e = std::exp(v);
+  return e / (T(1) + e);
+}
+
+template <class T>
+Var<T> sigmoid(const Var<T>& x) {
+  return unary_op(
+      "sigmoid", x, [](T v) { return stable_sigmoid(v); }, [](T, T y) { return y * (T(1) - y); });
+}
+
+template <class T>
+Var<T> tanh(const Var<T>& x) {
+  return unary_op(
+      "tanh", x, [](T v) { return std::tanh(v); }, [](T, T y) { return T(1) - y * y; });
+}
+
+template <class T>
+Var<T> softplus(const Var<T>& x, double beta, double threshold) {
+  const T b = T(beta), th = T(threshold);
+  return unary_op(
+      "softplus", x,
+      [b, th](T v) { return b * v > th ? v : std::log1p(std::exp(b * v)) / b; },
+      [b, th](T v, T) { return b * v > th ? T(1) : stable_sigmoid(b * v); });
+}
+
+#define PNP_INSTANTIATE_ELEMENTWISE(T)                              \
+  template Var<T> add(const Var<T>&, const Var<T>&);                \
+  template Var<T> sub(const Var<T>&, const Var<T>&);                \
+  template Var<T> mul(const Var<T>&, const Var<T>&);                \
+  template Var<T> div(const Var<T>&, const Var<T>&);                \
+  template Var<T> neg(const Var<T>&);                               \
+  template Var<T> add_scalar(const Var<T>&, double);                \
+  template Var<T> mul_scalar(const Var<T>&, double);                \
+  template Var<T> rsub_scalar(const Var<T>&, double);               \
+  template Var<T> rdiv_scalar(const Var<T>&, double);               \
+  template Var<T> exp(const Var<T>&);                               \
+  template Var<T> log(const Var<T>&);                               \
+  template Var<T> sqrt(const Var<T>&);                              \
+  template Var<T> pow(const Var<T>&, double);                       \
+  template Var<T> abs(const Var<T>&);                               \
+  template Var<T> clamp(const Var<T>&, double, double);             \
+  template Var<T> relu(const Var<T>&);                              \
+  template Var<T> leaky_relu(const Var<T>&, double);                \
+  template Var<T> sigmoid(const Var<T>&);                           \
+  template Var<T> tanh(const Var<T>&);                              \
+  template Var<T> softplus(const Var<T>&, double, double);
+PNP_INSTANTIATE_ELEMENTWISE(float)
+PNP_INSTANTIATE_ELEMENTWISE(double)
+
+}  // namespace pnp

@@ -1,0 +1,75 @@
+// Bilinear sampling; see sample.h.
+#include "autograd/ops/sample.h"
+
+#include <cmath>
+
+#include "autograd/error.h"
+
+namespace pnp {
+
+template <class T>
+Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points) {
+  PNP_CHECK(map.dim() == 3, "bilinear_sample: map must be [C, H, W], got ", shape_str(map.shape()));
+  PNP_CHECK(points.dim() == 2 && points.size(1) == 2, "bilinear_sample: points must be [K, 2] (u, v), got ",
+            shape_str(points.shape()));
+  const int64_t c = map.size(0), h = map.size(1), w = map.size(2), k = points.size(0);
+  Tensor<T> out = Tensor<T>::zeros({k, c});
+  const T* m = map.value().data();
+  const T* pts = points.value().data();
+  auto inside = [h, w](int64_t y, int64_t x) { return y >= 0 && y < h && x >= 0 && x < w; };
+  for (int64_t i = 0; i < k; ++i) {
+    const T u = pts[2 * i], v = pts[2 * i + 1];
+    if (!std::isfinite(u) || !std::isfinite(v)) throw Error(detail::concat("bilinear_sample: point ", i, " is not finite"));
+    const int64_t x0 = int64_t(std::floor(u)), y0 = int64_t(std::floor(v));
+    const T tx = u - T(x0), ty = v - T(y0);
+    const T wts[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+    const int64_t ys[4] = {y0, y0, y0 + 1, y0 + 1}, xs[4] = {x0, x0 + 1, x0, x0 + 1};
+    T* row = out.data() + i * c;
+    for (int corner = 0; corner < 4; ++corner) {
+      if (!inside(ys[corner], xs[corner])) continue;
+      const T* src = m + ys[corner] * w + xs[corner];
+      for (int64_t ch = 0; ch < c; ++ch) row[ch] += wts[corner] * src[ch * h * w];
+    }
+  }
+  Tensor<T> mv = points.requires_grad() ? map.value() : Tensor<T>();
+  Tensor<T> pv = points.value();
+  Shape map_shape = map.shape();
+  return record_op<T>("bilinear_sample", std::move(out), {&map, &points},
+                      [mv, pv, map_shape, inside](const Tensor<T>& g, GradSink<T>& sink) {
+                        const int64_t c_ = map_shape[0], h_ = map_shape[1], w_ = map_shape[2], k_ = pv.size(0);
+                        Tensor<T> dmap = sink.needs(0) ? Tensor<T>::zeros(map_shape) : Tensor<T>();
+                        Tensor<T> dpts = sink.needs(1) ? Tensor<T>::zeros(pv.shape()) : Tensor<T>();
+                        for (int64_t i = 0; i < k_; ++i) {
+                          const T u = pv[2 * i], v = pv[2 * i + 1];
+                          const int64_t x0 = int64_t(std::floor(u)), y0 = int64_t(std::floor(v));
+                          const T tx = u - T(x0), ty = v - T(y0);
+                          const T wts[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+                          // d weight / du and d weight / dv for the four corners.
+                          const T du[4] = {-(1 - ty), (1 - ty), -ty, ty};
+                          const T dv[4] = {-(1 - tx), -tx, (1 - tx), tx};
+                          const int64_t ys[4] = {y0, y0, y0 + 1, y0 + 1}, xs[4] = {x0, x0 + 1, x0, x0 + 1};
+                          const T* grow = g.data() + i * c_;
+                          T gu = 0, gv = 0;
+                          for (int corner = 0; corner < 4; ++corner) {
+                            if (!inside(ys[corner], xs[corner])) continue;
+                            const int64_t offset = ys[corner] * w_ + xs[corner];
+                            if (dmap.defined())
+                              for (int64_t ch = 0; ch < c_; ++ch) dmap[ch * h_ * w_ + offset] += wts[corner] * grow[ch];
+                            if (dpts.defined()) {
+                              T dot = 0;
+                              for (int64_t ch = 0; ch < c_; ++ch) dot += grow[ch] * mv[ch * h_ * w_ + offset];
+                              gu += du[corner] * dot;
+                              gv += dv[corner] * dot;
+                            }
+                          }
+                          if (dpts.defined()) dpts[2 * i] = gu, dpts[2 * i + 1] = gv;
+                        }
+                        if (dmap.defined()) sink.add(0, std::move(dmap));
+                        if (dpts.defined()) sink.add(1, std::move(dpts));
+                      });
+}
+
+template Var<float> bilinear_sample(const Var<float>&, const Var<float>&);
+template Var<double> bilinear_sample(const Var<double>&, const Var<double>&);
+
+}  // namespace pnp

@@ -1,0 +1,134 @@
+#!/usr/bin/python3
+"""Our kernels and PyTorch's on the same shapes, interleaved in one run.
+
+    /usr/bin/python3 scripts/bench_vs_torch.py [--json] [--rounds 5] [--bench build/bin/pnp_bench]
+
+Each round times every case once in PyTorch (in this process, torch.set_num_threads(2)) and
+once in ours (build/bin/pnp_bench, a Google Benchmark binary, one case per call); the figures
+are medians over the rounds, so both sides see the same machine state. ratio = torch_ms /
+ours_ms: above 1 means we are faster. GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
+three GEMM-sized products (forward, dX, dW).
+
+OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are removed from the environment of this command (they
+force OpenBLAS onto its AVX2 kernel on these machines); the machine state goes to stderr.
+With --json, one JSON object per case on stdout; otherwise a table.
+
+Needs Debian's python3-torch (scripts/setup.sh --with-torch) and a Release build of pnp_bench.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+for var in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):
+    os.environ.pop(var, None)  # before torch loads its BLAS
+
+import torch  # noqa: E402
+import torch.nn.functional as F  # noqa: E402
+
+THREADS = 2
+
+
+def gemm_case(m, k, n):
+    a = torch.randn(m, k)
+    b = torch.randn(k, n)
+    return (lambda: torch.mm(a, b)), 2.0 * m * n * k
+
+
+def conv_case(cin, cout, hw, stride):
+    x = torch.randn(1, cin, hw, hw, requires_grad=True)
+    w = (0.05 * torch.randn(cout, cin, 3, 3)).requires_grad_()
+    b = torch.zeros(cout, requires_grad=True)
+    ho = (hw + 2 - 3) // stride + 1
+    gy = torch.randn(1, cout, ho, ho)
+
+    def run():
+        x.grad = w.grad = b.grad = None
+        y = F.conv2d(x, w, b, stride=stride, padding=1)
+        y.backward(gy)
+
+    return run, 3.0 * 2.0 * cout * cin * 9 * ho * ho
+
+
+# (case name, Google Benchmark name of ours, PyTorch builder)
+CASES = [
+    ("gemm 1024x1024x1024", "BM_GemmOurs/1024/1024/1024/real_time", lambda: gemm_case(1024, 1024, 1024)),
+    ("gemm M=128 K=1152 N=25600", "BM_GemmOurs/128/1152/25600/real_time", lambda: gemm_case(128, 1152, 25600)),
+    ("conv3x3 64->128 160^2 s2 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/2/real_time", lambda: conv_case(64, 128, 160, 2)),
+    ("conv3x3 128->128 80^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/80/1/real_time", lambda: conv_case(128, 128, 80, 1)),
+    ("conv3x3 64->128 160^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/1/real_time", lambda: conv_case(64, 128, 160, 1)),
+    ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1)),
+]
+
+
+def time_torch(fn, min_seconds=0.4):
+    fn()  # warm-up (allocations, oneDNN primitive creation)
+    times = []
+    start = time.perf_counter()
+    while time.perf_counter() - start < min_seconds or len(times) < 3:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+def time_ours(bench, name, min_seconds=0.4):
+    out = subprocess.run(
+        [bench, f"--benchmark_filter=^{name}$", "--benchmark_format=json", f"--benchmark_min_time={min_seconds}",
+         "--benchmark_repetitions=3", "--benchmark_report_aggregates_only=true"],
+        check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": str(THREADS)}).stdout
+    rows = [r for r in json.loads(out)["benchmarks"] if r.get("aggregate_name") == "median"]
+    if not rows:
+        sys.exit(f"bench_vs_torch: {bench} has no benchmark named {name}; rebuild it (cmake --build build)")
+    row = rows[0]
+    scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}[row["time_unit"]]
+    return row["real_time"] * scale
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="one JSON object per case")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--bench", default=os.path.join(os.path.dirname(__file__), "..", "build", "bin", "pnp_bench"))
+    parser.add_argument("--filter", default="", help="only cases whose name contains this")
+    args = parser.parse_args()
+    if not os.path.exists(args.bench):
+        sys.exit(f"bench_vs_torch: {args.bench} not found; build first: cmake -S . -B build && cmake --build build")
+
+    torch.set_num_threads(THREADS)
+    torch.manual_seed(0)
+    cases = [c for c in CASES if args.filter in c[0]]
+    built = {name: builder() for name, _, builder in cases}
+    print(json.dumps({"machine": {"cpus": os.cpu_count(), "threads": THREADS, "torch": torch.__version__,
+                                  "torch_threads": torch.get_num_threads(),
+                                  "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+                                  "removed_env": ["OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"],
+                                  "rounds": args.rounds}}), file=sys.stderr)
+    ours = {name: [] for name, _, _ in cases}
+    theirs = {name: [] for name, _, _ in cases}
+    for _ in range(args.rounds):
+        for name, bench_name, _ in cases:
+            theirs[name].append(time_torch(built[name][0]))
+            time.sleep(0.05)  # let PyTorch's OpenMP threads stop spinning
+            ours[name].append(time_ours(args.bench, bench_name))
+    rows = []
+    for name, _, _ in cases:
+        flops = built[name][1]
+        o, t = statistics.median(ours[name]), statistics.median(theirs[name])
+        rows.append({"case": name, "ours_ms": round(o, 3), "torch_ms": round(t, 3), "ratio": round(t / o, 3),
+                     "ours_gflops": round(flops / o * 1e-6, 1), "torch_gflops": round(flops / t * 1e-6, 1)})
+    if args.json:
+        for r in rows:
+            print(json.dumps(r))
+    else:
+        print(f"{'case':36s} {'ours ms':>9s} {'torch ms':>9s} {'ratio':>6s} {'ours GF/s':>10s} {'torch GF/s':>10s}")
+        for r in rows:
+            print(f"{r['case']:36s} {r['ours_ms']:9.2f} {r['torch_ms']:9.2f} {r['ratio']:6.2f} "
+                  f"{r['ours_gflops']:10.1f} {r['torch_gflops']:10.1f}")
+
+
+if __name__ == "__main__":
+    main()

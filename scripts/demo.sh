@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The main job: set-up, build, and run what exists. Today that is the autograd framework; the
+# synthetic dataset, training and evaluation arrive with the data, detection and tracking issues.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+bash scripts/setup.sh
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j "$(nproc)"
+
+echo
+echo "== autograd: a small conv net fitted with SGD (build/bin/pnp_autograd_demo)"
+build/bin/pnp_autograd_demo
+
+cat <<'MSG'
+
+== What is not built yet
+   - data/    nuScenes-format reader, BEV voxels, the synthetic world (pnp_synth)   -> issue 4
+   - layers/  modules, LSTM, optimizers, HDF5 checkpoints                          -> issue 3
+   - pnpnet/  backbone, detection header, tracker, forecaster                      -> issues 5+
+   - train/   pnp_train and pnp_eval                                               -> issue 5
+   So this command cannot yet make a dataset, train or evaluate; it will once those land.
+MSG

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Installs the Debian packages PnPNet-C++ needs, when they are missing.
+#   scripts/setup.sh               build and test dependencies
+#   scripts/setup.sh --with-torch  also python3-torch (for scripts/make_reference.py and
+#                                  scripts/bench_vs_torch.py; the tests never need it)
+set -euo pipefail
+
+packages=(cmake g++ make libeigen3-dev libhdf5-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev
+          libcli11-dev libstb-dev)
+if [[ "${1:-}" == "--with-torch" ]]; then
+  packages+=(python3-torch python3-numpy)
+fi
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [[ ${#missing[@]} -eq 0 ]]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+echo "setup: installing ${missing[*]}"
+sudo_cmd=()
+if [[ $(id -u) -ne 0 ]]; then
+  command -v sudo >/dev/null || { echo "setup: need root or sudo to install ${missing[*]}" >&2; exit 1; }
+  sudo_cmd=(sudo)
+fi
+export DEBIAN_FRONTEND=noninteractive
+"${sudo_cmd[@]}" apt-get update -qq
+"${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
