@@ -11,6 +11,7 @@ add_library(pnp_autograd
   tensor.cpp
   var.cpp
   ops/conv.cpp
+  ops/conv_f32.cpp
   ops/elementwise.cpp
   ops/index_ops.cpp
   ops/linalg.cpp

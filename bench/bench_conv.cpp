@@ -24,9 +24,34 @@ static void BM_Conv3x3ForwardBackward(benchmark::State& state) {
     b.zero_grad();
   }
   const double flops = 3.0 * 2.0 * double(cout) * double(cin * 9) * double(ho * ho);
-  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_Conv3x3ForwardBackward)
+    ->Args({64, 128, 160, 2})
+    ->Args({128, 128, 80, 1})
+    ->Args({64, 128, 160, 1})
+    ->Args({128, 128, 40, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Forward only (inference), same shapes.
+static void BM_Conv3x3Forward(benchmark::State& state) {
+  const int64_t cin = state.range(0), cout = state.range(1), hw = state.range(2), stride = state.range(3);
+  Rng rng(1);
+  Var<float> x(Tensor<float>::normal({1, cin, hw, hw}, rng));
+  Var<float> w(Tensor<float>::normal({cout, cin, 3, 3}, rng, 0.0, 0.05));
+  Var<float> b(Tensor<float>::zeros({cout}));
+  Conv2dOptions opt;
+  opt.set_stride(stride).set_padding(1);
+  const int64_t ho = (hw + 2 - 3) / stride + 1;
+  for (auto _ : state) {
+    Var<float> y = conv2d(x, w, b, opt);
+    benchmark::DoNotOptimize(y.value().data());
+  }
+  const double flops = 2.0 * double(cout) * double(cin * 9) * double(ho * ho);
+  state.counters["GFLOP"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_Conv3x3Forward)
     ->Args({64, 128, 160, 2})
     ->Args({128, 128, 80, 1})
     ->Args({64, 128, 160, 1})

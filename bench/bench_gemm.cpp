@@ -25,7 +25,7 @@ static void run_gemm(benchmark::State& state, bool ours) {
     benchmark::DoNotOptimize(c.data());
   }
   const double flops = 2.0 * double(m) * double(n) * double(k);
-  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 
 static void BM_GemmOurs(benchmark::State& state) { run_gemm(state, true); }

@@ -3,23 +3,15 @@
 
 #include <algorithm>
 #include <cstring>
+#include <type_traits>
 
 #include "autograd/error.h"
+#include "autograd/ops/conv_kernels.h"
 #include "autograd/ops/linalg.h"
 
 namespace pnp {
 
 namespace {
-
-struct ConvGeometry {
-  int64_t n, c, h, w;       // input
-  int64_t f, kh, kw;        // filters
-  int64_t ho, wo;           // output
-  int64_t sh, sw, ph, pw, dh, dw, groups;
-  int64_t cg, fg;           // channels and filters per group
-  int64_t k() const { return cg * kh * kw; }  // GEMM reduction size
-  int64_t p() const { return ho * wo; }       // output pixels per image
-};
 
 ConvGeometry geometry(const Shape& x, const Shape& w, const Conv2dOptions& o) {
   PNP_CHECK(x.size() == 4, "conv2d: input must be [N, C, H, W], got ", shape_str(x));
@@ -158,15 +150,32 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
   if (bias.defined())
     PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
   Tensor<T> y = Tensor<T>::empty({g.n, g.f, g.ho, g.wo});
-  conv_forward<T>(g, x.value().data(), weight.value().data(), bias.defined() ? bias.value().data() : nullptr, y.data());
+  const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
+  if constexpr (std::is_same_v<T, float>) {
+    if (conv2d_f32_fast_available())
+      conv2d_forward_f32(g, x.value().data(), weight.value().data(), bias_data, y.data());
+    else
+      conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
+  } else {
+    conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
+  }
   Tensor<T> xv = x.value(), wv = weight.value();
   return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
                       [g, xv, wv](const Tensor<T>& gy, GradSink<T>& sink) {
                         Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(xv.shape()) : Tensor<T>();
                         Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(wv.shape()) : Tensor<T>();
                         Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
-                        conv_backward<T>(g, xv.data(), wv.data(), gy.data(), dx.defined() ? dx.data() : nullptr,
-                                         dw.defined() ? dw.data() : nullptr, db.defined() ? db.data() : nullptr);
+                        T* pdx = dx.defined() ? dx.data() : nullptr;
+                        T* pdw = dw.defined() ? dw.data() : nullptr;
+                        T* pdb = db.defined() ? db.data() : nullptr;
+                        bool fast = false;
+                        if constexpr (std::is_same_v<T, float>) fast = conv2d_f32_fast_available();
+                        if (fast) {
+                          if constexpr (std::is_same_v<T, float>)
+                            conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
+                        } else {
+                          conv_backward<T>(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
+                        }
                         if (dx.defined()) sink.add(0, std::move(dx));
                         if (dw.defined()) sink.add(1, std::move(dw));
                         if (db.defined()) sink.add(2, std::move(db));
