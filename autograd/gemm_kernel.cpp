@@ -126,20 +126,23 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
     driver_range(0, m, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
     return;
   }
-  // Split the larger side into one contiguous range per thread, in whole micro-tiles.
+  // Split the larger side into chunks of whole micro-tiles, handed out dynamically so a thread
+  // slowed down by the host does not hold the other one at the barrier. A chunk re-packs the
+  // other operand, so chunks stay wide enough (>= 512 columns or rows) for that to be cheap.
   const bool split_n = n >= m;
-#pragma omp parallel num_threads(threads)
-  {
-    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-    const int64_t extent = split_n ? n : m, unit = split_n ? NR : MR;
-    const int64_t tiles = (extent + unit - 1) / unit;
-    const int64_t begin = std::min(extent, tiles * t / nt * unit), end = std::min(extent, tiles * (t + 1) / nt * unit);
-    if (begin < end) {
-      if (split_n)
-        driver_range(0, m, begin, end, k, alpha, pack_a, pack_b, beta, c, ldc);
-      else
-        driver_range(begin, end, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
-    }
+  const int64_t extent = split_n ? n : m, unit = split_n ? NR : MR;
+  const int64_t tiles = (extent + unit - 1) / unit;
+  const int64_t min_tiles = std::max<int64_t>(1, 512 / unit);
+  const int64_t chunks = std::clamp<int64_t>(tiles / min_tiles, std::min<int64_t>(threads, tiles), 8 * threads);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int64_t chunk = 0; chunk < chunks; ++chunk) {
+    const int64_t begin = std::min(extent, tiles * chunk / chunks * unit);
+    const int64_t end = std::min(extent, tiles * (chunk + 1) / chunks * unit);
+    if (begin >= end) continue;
+    if (split_n)
+      driver_range(0, m, begin, end, k, alpha, pack_a, pack_b, beta, c, ldc);
+    else
+      driver_range(begin, end, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
   }
 }
 

@@ -1,6 +1,8 @@
 // The float fast path of conv2d: implicit GEMMs through the packed SGEMM driver; see
 // conv_kernels.h. The double path (conv.cpp) is the plain im2col + GEMM one, and the tests
 // compare the two.
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cstring>
 #include <vector>
@@ -52,20 +54,6 @@ struct KernelOffset {
 };
 KernelOffset decode(const ConvGeometry& g, int64_t r) { return {r / (g.kh * g.kw), (r / g.kw) % g.kh, r % g.kw}; }
 
-// B panel of the forward GEMM: rows r in [k0, k0 + kc), pixel columns [n0, n0 + nc).
-void pack_col(const ConvGeometry& g, const float* x, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    const int64_t cols = std::min(NR, nc - jj);
-    float* panel = dst + (jj / NR) * kc * NR;
-    for (int64_t p = 0; p < kc; ++p) {
-      const KernelOffset o = decode(g, k0 + p);
-      float* d = panel + p * NR;
-      im2col_run(g, x + o.c * g.h * g.w, o.a, o.b, n0 + jj, cols, d, 1);
-      for (int64_t t = cols; t < NR; ++t) d[t] = 0.0f;
-    }
-  }
-}
-
 // B panel of the weight-gradient GEMM, col^T: pixel rows [k0, k0 + kc), kernel-row columns [n0, n0 + nc).
 void pack_col_transposed(const ConvGeometry& g, const float* x, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
                          float* dst) {
@@ -81,41 +69,240 @@ void pack_col_transposed(const ConvGeometry& g, const float* x, int64_t k0, int6
   }
 }
 
-// y[fg, P] = beta y + W[fg, K] col(x), for one image and one group.
-void implicit_conv(const ConvGeometry& g, const float* x, const float* w, float beta, float* y) {
-  const int64_t K = g.k(), P = g.p();
-  sgemm_driver(
-      g.fg, P, K, 1.0f,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-        gemm_pack_a_rowmajor(w, K, false, m0, mc, k0, kc, dst);
-      },
-      [&g, x](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { pack_col(g, x, k0, kc, n0, nc, dst); },
-      beta, y, P);
-}
+// A "shifted-plane" GEMM operand B[r, q]: row r reads plane rows[r].plane at
+// (u * sh + rows[r].dy, v * sw + rows[r].dx) for the grid position q = u * grid_w + v, and is 0
+// outside the src_h x src_w plane. The forward convolution (rows = (c, a, b), planes of x,
+// offsets a dil - pad) and each stride phase of the input gradient (rows = (f, a, b), planes of
+// dY, offsets from the phase) are both of this form.
+struct ShiftedRow {
+  int64_t plane, dy, dx;
+};
+struct ShiftedOperand {
+  const float* base;         // plane i starts at base + i * src_h * src_w
+  std::vector<ShiftedRow> rows;
+  int64_t planes;            // number of planes
+  int64_t src_h, src_w;      // the planes' extent
+  int64_t grid_h, grid_w;    // the grid (the GEMM's N = grid_h * grid_w)
+  int64_t sh, sw;            // source step per grid step
+  int64_t grid_n() const { return grid_h * grid_w; }
+  const float* plane(int64_t i) const { return base + i * src_h * src_w; }
+};
 
-// dx = col2im(W^T dY) a chunk of pixels at a time, for one image and group (strided convolutions).
-void dx_by_col2im(const ConvGeometry& g, const float* w, const float* dy, float* dx) {
-  const int64_t K = g.k(), P = g.p();
-  const int64_t chunk = std::clamp<int64_t>((1 << 20) / std::max<int64_t>(K, 1) / NR * NR, NR, P);
-  Tensor<float> dcol = Tensor<float>::empty({K * chunk});
-  std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
-  for (int64_t p0 = 0; p0 < P; p0 += chunk) {
-    const int64_t pc = std::min(chunk, P - p0);
-    sgemm_packed(true, false, K, pc, g.fg, 1.0f, w, K, dy + p0, P, 0.0f, dcol.data(), pc);
-#pragma omp parallel for
-    for (int64_t c = 0; c < g.cg; ++c) {
-      float* plane = dx + c * g.h * g.w;
-      for (int64_t a = 0; a < g.kh; ++a)
-        for (int64_t b = 0; b < g.kw; ++b) {
-          const float* src = dcol.data() + ((c * g.kh + a) * g.kw + b) * pc;
-          for (int64_t q = p0; q < p0 + pc; ++q) {
-            const int64_t i = q / g.wo, j = q % g.wo;
-            const int64_t ih = i * g.sh - g.ph + a * g.dh, iw = j * g.sw - g.pw + b * g.dw;
-            if (ih >= 0 && ih < g.h && iw >= 0 && iw < g.w) plane[ih * g.w + iw] += src[q - p0];
+// Packs rows [k0, k0 + kc) x grid positions [n0, n0 + nc) into NR-wide panels with AVX-512
+// masked loads (a gather when sw > 1): each panel row is assembled from the grid-row segments
+// it spans. Masked-off lanes are never read, so addresses outside the plane are not touched.
+__attribute__((target("avx512f"))) void pack_shifted(const ShiftedOperand& op, int64_t k0, int64_t kc, int64_t n0,
+                                                     int64_t nc, float* dst) {
+  const __m512i lane = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
+  const __m512i stride_idx = _mm512_mullo_epi32(lane, _mm512_set1_epi32(int32_t(op.sw)));
+  for (int64_t jj = 0; jj < nc; jj += NR) {
+    const int64_t cols = std::min(NR, nc - jj), q0 = n0 + jj;
+    float* panel = dst + (jj / NR) * kc * NR;
+    const int64_t u0 = q0 / op.grid_w, v0 = q0 % op.grid_w;
+    for (int64_t p = 0; p < kc; ++p) {
+      const ShiftedRow& row = op.rows[size_t(k0 + p)];
+      __m512 lo = _mm512_setzero_ps(), hi = _mm512_setzero_ps();
+      int64_t t = 0, u = u0, v = v0;
+      while (t < cols) {
+        const int64_t len = std::min(cols - t, op.grid_w - v);
+        const int64_t iy = u * op.sh + row.dy;
+        if (iy >= 0 && iy < op.src_h) {
+          const int64_t ix0 = v * op.sw + row.dx;  // source column of lane t
+          // lanes t + e for e in [e_lo, e_hi) read inside the plane
+          const int64_t e_lo = std::min(len, ix0 >= 0 ? int64_t(0) : (-ix0 + op.sw - 1) / op.sw);
+          const int64_t e_hi = std::clamp<int64_t>(ix0 >= op.src_w ? 0 : (op.src_w - 1 - ix0) / op.sw + 1, e_lo, len);
+          if (e_hi > e_lo) {
+            const uint32_t bits = uint32_t(((uint64_t(1) << (e_hi - e_lo)) - 1) << (t + e_lo));
+            const __mmask16 m_lo = __mmask16(bits & 0xFFFF), m_hi = __mmask16(bits >> 16);
+            // lane L reads row_ptr[ix0 + (L - t) sw]
+            const float* src = op.plane(row.plane) + iy * op.src_w;
+            const intptr_t base = reinterpret_cast<intptr_t>(src) + intptr_t(ix0 - t * op.sw) * intptr_t(sizeof(float));
+            if (op.sw == 1) {
+              lo = _mm512_mask_loadu_ps(lo, m_lo, reinterpret_cast<const float*>(base));
+              hi = _mm512_mask_loadu_ps(hi, m_hi, reinterpret_cast<const float*>(base + 16 * sizeof(float)));
+            } else {
+              lo = _mm512_mask_i32gather_ps(lo, m_lo, stride_idx, reinterpret_cast<const float*>(base), 4);
+              hi = _mm512_mask_i32gather_ps(hi, m_hi, stride_idx,
+                                            reinterpret_cast<const float*>(base + 16 * op.sw * intptr_t(sizeof(float))), 4);
+            }
           }
         }
+        t += len;
+        v = 0;
+        ++u;
+      }
+      _mm512_store_ps(panel + p * NR, lo);
+      _mm512_store_ps(panel + p * NR + 16, hi);
     }
   }
+}
+
+// Copies the planes of `op` into a zero-padded buffer in which every row of a stride-1 operand
+// reads one contiguous window: grid position (u, v) of row r sits at offset(r) + u * wp + v, so
+// packing B is a plain copy with no bounds logic (pack_windows). Columns v >= grid_w of the
+// padded grid are computed too and discarded.
+struct PaddedOperand {
+  Tensor<float> buffer;
+  std::vector<int64_t> offsets;
+  int64_t wp = 0;  // padded width = the padded grid's width
+};
+
+PaddedOperand pad_operand(const ShiftedOperand& op) {
+  int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
+  for (const ShiftedRow& r : op.rows) {
+    dy_min = std::min(dy_min, r.dy), dy_max = std::max(dy_max, r.dy);
+    dx_min = std::min(dx_min, r.dx), dx_max = std::max(dx_max, r.dx);
+  }
+  const int64_t top = -dy_min, left = -dx_min;
+  const int64_t hp = std::max(op.src_h, op.grid_h + dy_max) + top;
+  const int64_t wp = std::max(std::max(op.src_w, op.grid_w + dx_max) + left, op.grid_w);
+  PaddedOperand out;
+  out.wp = wp;
+  // Slack past the last plane: windows of the last rows run over the padded grid's right edge.
+  out.buffer = Tensor<float>::empty({op.planes * hp * wp + wp + 2 * NR});
+  float* dst = out.buffer.data();
+  std::memset(dst + op.planes * hp * wp, 0, size_t(wp + 2 * NR) * sizeof(float));
+#pragma omp parallel for if (op.planes * hp * wp > (1 << 15))
+  for (int64_t i = 0; i < op.planes; ++i) {
+    float* plane = dst + i * hp * wp;
+    const float* src = op.plane(i);
+    for (int64_t y = 0; y < hp; ++y) {
+      float* row = plane + y * wp;
+      const int64_t sy = y - top;
+      if (sy < 0 || sy >= op.src_h) {
+        std::memset(row, 0, size_t(wp) * sizeof(float));
+        continue;
+      }
+      std::memset(row, 0, size_t(left) * sizeof(float));
+      std::memcpy(row + left, src + sy * op.src_w, size_t(op.src_w) * sizeof(float));
+      std::memset(row + left + op.src_w, 0, size_t(wp - left - op.src_w) * sizeof(float));
+    }
+  }
+  out.offsets.reserve(op.rows.size());
+  for (const ShiftedRow& r : op.rows) out.offsets.push_back(r.plane * hp * wp + (r.dy + top) * wp + (r.dx + left));
+  return out;
+}
+
+// B panels from contiguous windows: row r, columns [n0, n0 + nc) are base[offsets[r] + n0 ...].
+// Whole NR-wide windows are copied (the buffer has slack; surplus columns are never stored).
+__attribute__((target("avx512f"))) void pack_windows(const float* base, const int64_t* offsets, int64_t k0, int64_t kc,
+                                                     int64_t n0, int64_t nc, float* dst) {
+  for (int64_t jj = 0; jj < nc; jj += NR) {
+    float* panel = dst + (jj / NR) * kc * NR;
+    const float* col = base + n0 + jj;
+    for (int64_t p = 0; p < kc; ++p) {
+      const float* src = col + offsets[k0 + p];
+      _mm512_store_ps(panel + p * NR, _mm512_loadu_ps(src));
+      _mm512_store_ps(panel + p * NR + 16, _mm512_loadu_ps(src + 16));
+    }
+  }
+}
+
+// C[m, grid_n] = A[m, K] B (A row-major with lda = K = B's rows), plus bias[i] on row i when given.
+void shifted_gemm(int64_t m, const float* a, const ShiftedOperand& b, float* c, const float* bias = nullptr) {
+  const int64_t k = int64_t(b.rows.size());
+  const GemmPackA pack_a = [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
+    gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst);
+  };
+  const int64_t n = b.grid_n();
+  if (b.sh == 1 && b.sw == 1) {
+    const PaddedOperand padded = pad_operand(b);
+    const int64_t np = b.grid_h * padded.wp;
+    Tensor<float> wide = Tensor<float>::empty({m * np});  // [m, grid_h, wp]
+    sgemm_driver(
+        m, np, k, 1.0f, pack_a,
+        [&padded](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+          pack_windows(padded.buffer.data(), padded.offsets.data(), k0, kc, n0, nc, dst);
+        },
+        0.0f, wide.data(), np);
+#pragma omp parallel for if (m * n > (1 << 15))
+    for (int64_t i = 0; i < m; ++i) {
+      const float add = bias ? bias[i] : 0.0f;
+      for (int64_t u = 0; u < b.grid_h; ++u) {
+        const float* src = wide.data() + i * np + u * padded.wp;
+        float* dst = c + i * n + u * b.grid_w;
+        for (int64_t v = 0; v < b.grid_w; ++v) dst[v] = src[v] + add;
+      }
+    }
+    return;
+  }
+  sgemm_driver(
+      m, n, k, 1.0f, pack_a,
+      [&b](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { pack_shifted(b, k0, kc, n0, nc, dst); }, 0.0f,
+      c, n);
+  if (bias) {
+#pragma omp parallel for if (m * n > (1 << 15))
+    for (int64_t i = 0; i < m; ++i)
+      for (int64_t q = 0; q < n; ++q) c[i * n + q] += bias[i];
+  }
+}
+
+// The forward operand of one image's group: rows (c, a, b) over x's planes.
+ShiftedOperand forward_operand(const ConvGeometry& g, const float* x) {
+  ShiftedOperand op{x, {}, g.cg, g.h, g.w, g.ho, g.wo, g.sh, g.sw};
+  op.rows.reserve(size_t(g.k()));
+  for (int64_t c = 0; c < g.cg; ++c)
+    for (int64_t a = 0; a < g.kh; ++a)
+      for (int64_t b = 0; b < g.kw; ++b) op.rows.push_back({c, a * g.dh - g.ph, b * g.dw - g.pw});
+  return op;
+}
+
+// Kernel taps a that reach input coordinates ≡ phase (mod stride), with the output offset
+// delta such that output index = input index / stride + delta within the phase grid.
+struct Tap {
+  int64_t index, delta;
+};
+std::vector<Tap> phase_taps(int64_t phase, int64_t stride, int64_t pad, int64_t dil, int64_t k) {
+  std::vector<Tap> taps;
+  for (int64_t a = 0; a < k; ++a) {
+    const int64_t num = phase + pad - a * dil;  // = stride * (out - in_grid_index)
+    if (((num % stride) + stride) % stride == 0) taps.push_back({a, num >= 0 ? num / stride : -((-num) / stride)});
+  }
+  return taps;
+}
+
+// dx (one image's group, [cg, h, w]) = the transposed convolution of dy, one stride phase at a
+// time: input pixels (ph + sh u, pw + sw v) receive only the taps aligned with them, which makes
+// each phase a stride-1 shifted GEMM over dY with M = cg, K = fg x taps.
+void input_gradient(const ConvGeometry& g, const float* w, const float* dy, float* dx) {
+  const bool single_phase = g.sh == 1 && g.sw == 1;
+  if (!single_phase) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
+  std::vector<float> a_matrix, phase_out;
+  for (int64_t rh = 0; rh < std::min(g.sh, g.h); ++rh)
+    for (int64_t rw = 0; rw < std::min(g.sw, g.w); ++rw) {
+      const std::vector<Tap> ta = phase_taps(rh, g.sh, g.ph, g.dh, g.kh), tb = phase_taps(rw, g.sw, g.pw, g.dw, g.kw);
+      const int64_t gu = (g.h - rh + g.sh - 1) / g.sh, gv = (g.w - rw + g.sw - 1) / g.sw;
+      if (ta.empty() || tb.empty()) {
+        if (single_phase) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
+        continue;  // no tap reaches this phase: its gradient stays 0
+      }
+      ShiftedOperand op{dy, {}, g.fg, g.ho, g.wo, gu, gv, 1, 1};
+      const int64_t k = g.fg * int64_t(ta.size() * tb.size());
+      op.rows.reserve(size_t(k));
+      a_matrix.resize(size_t(g.cg * k));
+      int64_t r = 0;
+      for (int64_t f = 0; f < g.fg; ++f)
+        for (const Tap& ya : ta)
+          for (const Tap& xb : tb) {
+            op.rows.push_back({f, ya.delta, xb.delta});
+            for (int64_t c = 0; c < g.cg; ++c)
+              a_matrix[size_t(c * k + r)] = w[((f * g.cg + c) * g.kh + ya.index) * g.kw + xb.index];
+            ++r;
+          }
+      if (single_phase) {
+        shifted_gemm(g.cg, a_matrix.data(), op, dx);
+        continue;
+      }
+      phase_out.resize(size_t(g.cg * gu * gv));
+      shifted_gemm(g.cg, a_matrix.data(), op, phase_out.data());
+#pragma omp parallel for if (g.cg * gu * gv > (1 << 15))
+      for (int64_t c = 0; c < g.cg; ++c)
+        for (int64_t u = 0; u < gu; ++u) {
+          const float* src = phase_out.data() + (c * gu + u) * gv;
+          float* row = dx + (c * g.h + rh + u * g.sh) * g.w + rw;
+          for (int64_t v = 0; v < gv; ++v) row[v * g.sw] = src[v];
+        }
+    }
 }
 
 }  // namespace
@@ -128,17 +315,8 @@ void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, c
   one.c = g.cg, one.f = g.fg, one.groups = 1;
   for (int64_t n = 0; n < g.n; ++n)
     for (int64_t gr = 0; gr < g.groups; ++gr)
-      implicit_conv(one, x + (n * g.c + gr * g.cg) * g.h * g.w, w + gr * g.fg * K, 0.0f,
-                    y + (n * g.f + gr * g.fg) * P);
-  if (bias) {
-#pragma omp parallel for collapse(2) if (g.n * g.f * P > (1 << 16))
-    for (int64_t n = 0; n < g.n; ++n)
-      for (int64_t f = 0; f < g.f; ++f) {
-        float* row = y + (n * g.f + f) * P;
-        const float bv = bias[f];
-        for (int64_t q = 0; q < P; ++q) row[q] += bv;
-      }
-  }
+      shifted_gemm(g.fg, w + gr * g.fg * K, forward_operand(one, x + (n * g.c + gr * g.cg) * g.h * g.w),
+                   y + (n * g.f + gr * g.fg) * P, bias ? bias + gr * g.fg : nullptr);
 }
 
 void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw,
@@ -163,37 +341,9 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
       }
   }
   if (dx) {
-    // A stride-1 convolution's input gradient is itself a convolution: of dY, with the kernel
-    // flipped in space and its channel axes swapped, padded by dil * (k - 1) - pad.
-    const int64_t fph = g.dh * (g.kh - 1) - g.ph, fpw = g.dw * (g.kw - 1) - g.pw;
-    const bool as_conv = g.sh == 1 && g.sw == 1 && fph >= 0 && fpw >= 0;
-    std::vector<float> flipped;
-    ConvGeometry back = one;
-    if (as_conv) {
-      back.c = g.fg, back.h = g.ho, back.w = g.wo, back.f = g.cg, back.cg = g.fg, back.fg = g.cg;
-      back.ho = g.h, back.wo = g.w, back.ph = fph, back.pw = fpw;
-      flipped.resize(size_t(g.f * K));
-    }
-    for (int64_t gr = 0; gr < g.groups; ++gr) {
-      const float* wg = w + gr * g.fg * K;
-      if (as_conv) {
-        float* fl = flipped.data() + gr * g.fg * K;  // [cg, fg, kh, kw]
-        for (int64_t f = 0; f < g.fg; ++f)
-          for (int64_t c = 0; c < g.cg; ++c)
-            for (int64_t a = 0; a < g.kh; ++a)
-              for (int64_t b = 0; b < g.kw; ++b)
-                fl[((c * g.fg + f) * g.kh + a) * g.kw + b] =
-                    wg[((f * g.cg + c) * g.kh + (g.kh - 1 - a)) * g.kw + (g.kw - 1 - b)];
-      }
-      for (int64_t n = 0; n < g.n; ++n) {
-        const float* dyg = dy + (n * g.f + gr * g.fg) * P;
-        float* dxg = dx + (n * g.c + gr * g.cg) * g.h * g.w;
-        if (as_conv)
-          implicit_conv(back, dyg, flipped.data() + gr * g.fg * K, 0.0f, dxg);
-        else
-          dx_by_col2im(one, wg, dyg, dxg);
-      }
-    }
+    for (int64_t n = 0; n < g.n; ++n)
+      for (int64_t gr = 0; gr < g.groups; ++gr)
+        input_gradient(one, w + gr * g.fg * K, dy + (n * g.f + gr * g.fg) * P, dx + (n * g.c + gr * g.cg) * g.h * g.w);
   }
   if (dbias) {
 #pragma omp parallel for if (g.f * P > (1 << 16))

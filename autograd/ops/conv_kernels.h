@@ -1,11 +1,12 @@
 // Internal to conv2d: the geometry of one convolution and the float fast path, which runs
 // the convolution as implicit GEMMs through our packed SGEMM driver: the im2col panels are
 // packed straight from the image inside the GEMM, so no column matrix is ever written.
-//   forward:  Y[f, q] = sum_r W[f, r] col[r, q]            B panels packed from x
-//   dW:       dW[f, r] += sum_q dY[f, q] col[r, q]          B panels packed from x, transposed
-//   dX:       stride 1: a forward convolution of dY with the flipped, transposed kernel;
-//             otherwise dcol = W^T dY per chunk of pixels, scattered back (col2im)
-// (r = (c, a, b) runs over channel and kernel offsets, q over output pixels.)
+//   forward:  Y[f, q] = sum_r W[f, r] col[r, q]            r = (c, a, b), q = output pixel
+//   dW:       dW[f, r] += sum_q dY[f, q] col[r, q]          col^T panels packed from x
+//   dX:       one GEMM per stride phase (input pixels congruent mod the stride): each phase is
+//             a stride-1 correlation of dY with the taps that reach it, M = C, K = F x taps
+// Stride-1 operands are first copied into a zero-padded buffer so that each GEMM row is one
+// contiguous window (packing is a plain copy); strided ones are packed with masked gathers.
 #pragma once
 
 #include <cstdint>

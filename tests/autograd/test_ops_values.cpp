@@ -142,6 +142,35 @@ TEST(OpsValues, FloatKernelsMatchDouble) {
   expect_float_matches_double(
       "conv2d groups", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_groups(4).set_padding(1)); },
       {r({1, 16, 9, 9}), r({8, 4, 3, 3}), r({8})});
+  expect_float_matches_double(
+      "conv2d dilation 2", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_dilation(2).set_padding(1)); },
+      {r({1, 8, 17, 15}), r({16, 8, 3, 3}), r({16})});
+  Conv2dOptions asym;
+  asym.stride = {2, 3};
+  asym.padding = {1, 0};
+  expect_float_matches_double("conv2d stride 2x3 pad 1x0", [asym](const auto& v) { return conv2d(v[0], v[1], v[2], asym); },
+                              {r({2, 6, 19, 23}), r({10, 6, 3, 3}), r({10})});
+  expect_float_matches_double(
+      "conv2d stride 1 pad 0", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
+      {r({1, 5, 12, 11}), r({7, 5, 3, 3}), r({7})});
+  expect_float_matches_double(
+      "conv2d pad larger than kernel", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(3)); },
+      {r({1, 3, 6, 7}), r({4, 3, 3, 3}), r({4})});
+  expect_float_matches_double(
+      "conv2d 2x2 stride 2 on odd", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2)); },
+      {r({1, 4, 9, 7}), r({6, 4, 2, 2}), r({6})});
+  expect_float_matches_double(
+      "conv2d stride 4 kernel 3 (phases without taps)",
+      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(4)); },
+      {r({1, 3, 13, 13}), r({5, 3, 3, 3}), r({5})});
+  expect_float_matches_double(
+      "conv2d 5x5 stride 2 pad 2 batch 2",
+      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(2)); },
+      {r({2, 4, 15, 16}), r({8, 4, 5, 5}), r({8})});
+  expect_float_matches_double(
+      "conv2d narrow rows (wo < panel width)",
+      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
+      {r({1, 8, 40, 5}), r({8, 8, 3, 3}), r({8})});
   expect_float_matches_double("matmul batched", [](const auto& v) { return matmul(v[0], v[1]); },
                               {r({3, 70, 50}), r({3, 50, 90})});
   expect_float_matches_double("matmul shared rhs", [](const auto& v) { return matmul(v[0], v[1]); },
