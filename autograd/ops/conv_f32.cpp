@@ -70,10 +70,10 @@ void pack_col_transposed(const ConvGeometry& g, const float* x, int64_t k0, int6
 }
 
 // A "shifted-plane" GEMM operand B[r, q]: row r reads plane rows[r].plane at
-// (u * sh + rows[r].dy, v * sw + rows[r].dx) for the grid position q = u * grid_w + v, and is 0
-// outside the src_h x src_w plane. The forward convolution (rows = (c, a, b), planes of x,
-// offsets a dil - pad) and each stride phase of the input gradient (rows = (f, a, b), planes of
-// dY, offsets from the phase) are both of this form.
+// (u + rows[r].dy, v + rows[r].dx) for the grid position q = u * grid_w + v, and is 0 outside
+// the src_h x src_w plane. The forward convolution (rows = (c, a, b) over the stride-phase planes
+// of x, see phase_split) and each stride phase of the input gradient (rows = (f, a, b), planes of
+// dY) are both of this form.
 struct ShiftedRow {
   int64_t plane, dy, dx;
 };
@@ -83,59 +83,9 @@ struct ShiftedOperand {
   int64_t planes;            // number of planes
   int64_t src_h, src_w;      // the planes' extent
   int64_t grid_h, grid_w;    // the grid (the GEMM's N = grid_h * grid_w)
-  int64_t sh, sw;            // source step per grid step
   int64_t grid_n() const { return grid_h * grid_w; }
   const float* plane(int64_t i) const { return base + i * src_h * src_w; }
 };
-
-// Packs rows [k0, k0 + kc) x grid positions [n0, n0 + nc) into NR-wide panels with AVX-512
-// masked loads (a gather when sw > 1): each panel row is assembled from the grid-row segments
-// it spans. Masked-off lanes are never read, so addresses outside the plane are not touched.
-__attribute__((target("avx512f"))) void pack_shifted(const ShiftedOperand& op, int64_t k0, int64_t kc, int64_t n0,
-                                                     int64_t nc, float* dst) {
-  const __m512i lane = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
-  const __m512i stride_idx = _mm512_mullo_epi32(lane, _mm512_set1_epi32(int32_t(op.sw)));
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    const int64_t cols = std::min(NR, nc - jj), q0 = n0 + jj;
-    float* panel = dst + (jj / NR) * kc * NR;
-    const int64_t u0 = q0 / op.grid_w, v0 = q0 % op.grid_w;
-    for (int64_t p = 0; p < kc; ++p) {
-      const ShiftedRow& row = op.rows[size_t(k0 + p)];
-      __m512 lo = _mm512_setzero_ps(), hi = _mm512_setzero_ps();
-      int64_t t = 0, u = u0, v = v0;
-      while (t < cols) {
-        const int64_t len = std::min(cols - t, op.grid_w - v);
-        const int64_t iy = u * op.sh + row.dy;
-        if (iy >= 0 && iy < op.src_h) {
-          const int64_t ix0 = v * op.sw + row.dx;  // source column of lane t
-          // lanes t + e for e in [e_lo, e_hi) read inside the plane
-          const int64_t e_lo = std::min(len, ix0 >= 0 ? int64_t(0) : (-ix0 + op.sw - 1) / op.sw);
-          const int64_t e_hi = std::clamp<int64_t>(ix0 >= op.src_w ? 0 : (op.src_w - 1 - ix0) / op.sw + 1, e_lo, len);
-          if (e_hi > e_lo) {
-            const uint32_t bits = uint32_t(((uint64_t(1) << (e_hi - e_lo)) - 1) << (t + e_lo));
-            const __mmask16 m_lo = __mmask16(bits & 0xFFFF), m_hi = __mmask16(bits >> 16);
-            // lane L reads row_ptr[ix0 + (L - t) sw]
-            const float* src = op.plane(row.plane) + iy * op.src_w;
-            const intptr_t base = reinterpret_cast<intptr_t>(src) + intptr_t(ix0 - t * op.sw) * intptr_t(sizeof(float));
-            if (op.sw == 1) {
-              lo = _mm512_mask_loadu_ps(lo, m_lo, reinterpret_cast<const float*>(base));
-              hi = _mm512_mask_loadu_ps(hi, m_hi, reinterpret_cast<const float*>(base + 16 * sizeof(float)));
-            } else {
-              lo = _mm512_mask_i32gather_ps(lo, m_lo, stride_idx, reinterpret_cast<const float*>(base), 4);
-              hi = _mm512_mask_i32gather_ps(hi, m_hi, stride_idx,
-                                            reinterpret_cast<const float*>(base + 16 * op.sw * intptr_t(sizeof(float))), 4);
-            }
-          }
-        }
-        t += len;
-        v = 0;
-        ++u;
-      }
-      _mm512_store_ps(panel + p * NR, lo);
-      _mm512_store_ps(panel + p * NR + 16, hi);
-    }
-  }
-}
 
 // Copies the planes of `op` into a zero-padded buffer in which every row of a stride-1 operand
 // reads one contiguous window: grid position (u, v) of row r sits at offset(r) + u * wp + v, so
@@ -198,52 +148,75 @@ __attribute__((target("avx512f"))) void pack_windows(const float* base, const in
   }
 }
 
-// C[m, grid_n] = A[m, K] B (A row-major with lda = K = B's rows), plus bias[i] on row i when given.
-void shifted_gemm(int64_t m, const float* a, const ShiftedOperand& b, float* c, const float* bias = nullptr) {
-  const int64_t k = int64_t(b.rows.size());
-  const GemmPackA pack_a = [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-    gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst);
-  };
-  const int64_t n = b.grid_n();
-  if (b.sh == 1 && b.sw == 1) {
-    const PaddedOperand padded = pad_operand(b);
-    const int64_t np = b.grid_h * padded.wp;
-    Tensor<float> wide = Tensor<float>::empty({m * np});  // [m, grid_h, wp]
-    sgemm_driver(
-        m, np, k, 1.0f, pack_a,
-        [&padded](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-          pack_windows(padded.buffer.data(), padded.offsets.data(), k0, kc, n0, nc, dst);
-        },
-        0.0f, wide.data(), np);
-#pragma omp parallel for if (m * n > (1 << 15))
-    for (int64_t i = 0; i < m; ++i) {
-      const float add = bias ? bias[i] : 0.0f;
-      for (int64_t u = 0; u < b.grid_h; ++u) {
-        const float* src = wide.data() + i * np + u * padded.wp;
-        float* dst = c + i * n + u * b.grid_w;
-        for (int64_t v = 0; v < b.grid_w; ++v) dst[v] = src[v] + add;
-      }
-    }
-    return;
-  }
+// C[m, grid_h * grid_w] = A[m, k] B (+ bias[i] on row i), where B's k rows are the windows at
+// `offsets` of a padded buffer (A row-major with lda = k). The GEMM runs over the padded grid
+// (grid_h x wp) and the valid columns are copied out.
+void window_gemm(int64_t m, const float* a, const PaddedOperand& padded, const int64_t* offsets, int64_t k,
+                 int64_t grid_h, int64_t grid_w, float* c, const float* bias) {
+  const int64_t n = grid_h * grid_w, np = grid_h * padded.wp;
+  Tensor<float> wide = Tensor<float>::empty({m * np});  // [m, grid_h, wp]
   sgemm_driver(
-      m, n, k, 1.0f, pack_a,
-      [&b](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { pack_shifted(b, k0, kc, n0, nc, dst); }, 0.0f,
-      c, n);
-  if (bias) {
+      m, np, k, 1.0f,
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
+        gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst);
+      },
+      [&padded, offsets](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+        pack_windows(padded.buffer.data(), offsets, k0, kc, n0, nc, dst);
+      },
+      0.0f, wide.data(), np);
 #pragma omp parallel for if (m * n > (1 << 15))
-    for (int64_t i = 0; i < m; ++i)
-      for (int64_t q = 0; q < n; ++q) c[i * n + q] += bias[i];
+  for (int64_t i = 0; i < m; ++i) {
+    const float add = bias ? bias[i] : 0.0f;
+    for (int64_t u = 0; u < grid_h; ++u) {
+      const float* src = wide.data() + i * np + u * padded.wp;
+      float* dst = c + i * n + u * grid_w;
+      for (int64_t v = 0; v < grid_w; ++v) dst[v] = src[v] + add;
+    }
   }
 }
 
-// The forward operand of one image's group: rows (c, a, b) over x's planes.
-ShiftedOperand forward_operand(const ConvGeometry& g, const float* x) {
-  ShiftedOperand op{x, {}, g.cg, g.h, g.w, g.ho, g.wo, g.sh, g.sw};
+void shifted_gemm(int64_t m, const float* a, const ShiftedOperand& b, float* c, const float* bias) {
+  const PaddedOperand padded = pad_operand(b);
+  window_gemm(m, a, padded, padded.offsets.data(), int64_t(b.rows.size()), b.grid_h, b.grid_w, c, bias);
+}
+
+// x [cg, h, w] split into its stride phases: plane (c, rh, rw) [hs, ws] holds
+// x[c, i sh + rh, j sw + rw] (0 past the edge). A strided convolution is a stride-1 one over
+// these planes: input row i sh - ph + a dh = sh (i + q) + rh with q = floor((a dh - ph) / sh).
+Tensor<float> phase_split(const ConvGeometry& g, const float* x, int64_t hs, int64_t ws) {
+  Tensor<float> out = Tensor<float>::empty({g.cg * g.sh * g.sw * hs * ws});
+#pragma omp parallel for collapse(2) if (g.cg * hs * ws * g.sh * g.sw > (1 << 15))
+  for (int64_t c = 0; c < g.cg; ++c)
+    for (int64_t rh = 0; rh < g.sh; ++rh)
+      for (int64_t rw = 0; rw < g.sw; ++rw) {
+        float* plane = out.data() + ((c * g.sh + rh) * g.sw + rw) * hs * ws;
+        for (int64_t i = 0; i < hs; ++i)
+          for (int64_t j = 0; j < ws; ++j) {
+            const int64_t y = i * g.sh + rh, xx = j * g.sw + rw;
+            plane[i * ws + j] = y < g.h && xx < g.w ? x[(c * g.h + y) * g.w + xx] : 0.0f;
+          }
+      }
+  return out;
+}
+
+int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+// The forward operand of one image's group: rows (c, a, b). `storage` keeps the phase planes
+// alive for strided convolutions.
+ShiftedOperand forward_operand(const ConvGeometry& g, const float* x, Tensor<float>& storage) {
+  const bool strided = g.sh > 1 || g.sw > 1;
+  const int64_t hs = (g.h + g.sh - 1) / g.sh, ws = (g.w + g.sw - 1) / g.sw;
+  if (strided) storage = phase_split(g, x, hs, ws);
+  ShiftedOperand op{strided ? storage.data() : x, {}, g.cg * g.sh * g.sw, hs, ws, g.ho, g.wo};
   op.rows.reserve(size_t(g.k()));
   for (int64_t c = 0; c < g.cg; ++c)
     for (int64_t a = 0; a < g.kh; ++a)
-      for (int64_t b = 0; b < g.kw; ++b) op.rows.push_back({c, a * g.dh - g.ph, b * g.dw - g.pw});
+      for (int64_t b = 0; b < g.kw; ++b) {
+        const int64_t ty = a * g.dh - g.ph, tx = b * g.dw - g.pw;
+        const int64_t qy = floor_div(ty, g.sh), qx = floor_div(tx, g.sw);
+        const int64_t rh = ty - qy * g.sh, rw = tx - qx * g.sw;
+        op.rows.push_back({(c * g.sh + rh) * g.sw + rw, qy, qx});
+      }
   return op;
 }
 
@@ -265,44 +238,60 @@ std::vector<Tap> phase_taps(int64_t phase, int64_t stride, int64_t pad, int64_t 
 // time: input pixels (ph + sh u, pw + sw v) receive only the taps aligned with them, which makes
 // each phase a stride-1 shifted GEMM over dY with M = cg, K = fg x taps.
 void input_gradient(const ConvGeometry& g, const float* w, const float* dy, float* dx) {
-  const bool single_phase = g.sh == 1 && g.sw == 1;
-  if (!single_phase) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
-  std::vector<float> a_matrix, phase_out;
+  struct Phase {
+    int64_t rh, rw, gu, gv, row_begin, k;
+    size_t a_begin;
+  };
+  // Every phase's rows go into one operand over dY, padded once for all of them.
+  ShiftedOperand all{dy, {}, g.fg, g.ho, g.wo, 0, 0};
+  std::vector<Phase> phases;
+  std::vector<float> a_all;
   for (int64_t rh = 0; rh < std::min(g.sh, g.h); ++rh)
     for (int64_t rw = 0; rw < std::min(g.sw, g.w); ++rw) {
       const std::vector<Tap> ta = phase_taps(rh, g.sh, g.ph, g.dh, g.kh), tb = phase_taps(rw, g.sw, g.pw, g.dw, g.kw);
-      const int64_t gu = (g.h - rh + g.sh - 1) / g.sh, gv = (g.w - rw + g.sw - 1) / g.sw;
-      if (ta.empty() || tb.empty()) {
-        if (single_phase) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
-        continue;  // no tap reaches this phase: its gradient stays 0
-      }
-      ShiftedOperand op{dy, {}, g.fg, g.ho, g.wo, gu, gv, 1, 1};
-      const int64_t k = g.fg * int64_t(ta.size() * tb.size());
-      op.rows.reserve(size_t(k));
-      a_matrix.resize(size_t(g.cg * k));
-      int64_t r = 0;
+      if (ta.empty() || tb.empty()) continue;  // no tap reaches this phase: its gradient stays 0
+      Phase ph{rh, rw, (g.h - rh + g.sh - 1) / g.sh, (g.w - rw + g.sw - 1) / g.sw, int64_t(all.rows.size()),
+               g.fg * int64_t(ta.size() * tb.size()), a_all.size()};
+      std::vector<KernelOffset> taps;  // (f, a, b) of each row
       for (int64_t f = 0; f < g.fg; ++f)
         for (const Tap& ya : ta)
           for (const Tap& xb : tb) {
-            op.rows.push_back({f, ya.delta, xb.delta});
-            for (int64_t c = 0; c < g.cg; ++c)
-              a_matrix[size_t(c * k + r)] = w[((f * g.cg + c) * g.kh + ya.index) * g.kw + xb.index];
-            ++r;
+            all.rows.push_back({f, ya.delta, xb.delta});
+            taps.push_back({f, ya.index, xb.index});
           }
-      if (single_phase) {
-        shifted_gemm(g.cg, a_matrix.data(), op, dx);
-        continue;
-      }
-      phase_out.resize(size_t(g.cg * gu * gv));
-      shifted_gemm(g.cg, a_matrix.data(), op, phase_out.data());
-#pragma omp parallel for if (g.cg * gu * gv > (1 << 15))
+      a_all.resize(a_all.size() + size_t(g.cg * ph.k));
+      float* a = a_all.data() + ph.a_begin;  // [cg, k]: a[c, r] = W[f_r, c, a_r, b_r]
+#pragma omp parallel for if (g.cg * ph.k > (1 << 14))
       for (int64_t c = 0; c < g.cg; ++c)
-        for (int64_t u = 0; u < gu; ++u) {
-          const float* src = phase_out.data() + (c * gu + u) * gv;
-          float* row = dx + (c * g.h + rh + u * g.sh) * g.w + rw;
-          for (int64_t v = 0; v < gv; ++v) row[v * g.sw] = src[v];
+        for (int64_t r = 0; r < ph.k; ++r) {
+          const KernelOffset& t = taps[size_t(r)];
+          a[c * ph.k + r] = w[((t.c * g.cg + c) * g.kh + t.a) * g.kw + t.b];
         }
+      all.grid_h = std::max(all.grid_h, ph.gu), all.grid_w = std::max(all.grid_w, ph.gv);
+      phases.push_back(ph);
     }
+  const bool whole = phases.size() == 1 && phases[0].gu == g.h && phases[0].gv == g.w;
+  if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
+  if (phases.empty()) return;
+  const PaddedOperand padded = pad_operand(all);
+  std::vector<float> phase_out;
+  for (const Phase& ph : phases) {
+    const float* a = a_all.data() + ph.a_begin;
+    const int64_t* offsets = padded.offsets.data() + ph.row_begin;
+    if (whole) {  // stride 1: the phase is the whole image
+      window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, dx, nullptr);
+      continue;
+    }
+    phase_out.resize(size_t(g.cg * ph.gu * ph.gv));
+    window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, phase_out.data(), nullptr);
+#pragma omp parallel for if (g.cg * ph.gu * ph.gv > (1 << 15))
+    for (int64_t c = 0; c < g.cg; ++c)
+      for (int64_t u = 0; u < ph.gu; ++u) {
+        const float* src = phase_out.data() + (c * ph.gu + u) * ph.gv;
+        float* row = dx + (c * g.h + ph.rh + u * g.sh) * g.w + ph.rw;
+        for (int64_t v = 0; v < ph.gv; ++v) row[v * g.sw] = src[v];
+      }
+  }
 }
 
 }  // namespace
@@ -313,9 +302,10 @@ void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, c
   const int64_t K = g.k(), P = g.p();
   ConvGeometry one = g;  // a single group's view: cg input planes, fg filters
   one.c = g.cg, one.f = g.fg, one.groups = 1;
+  Tensor<float> phases;
   for (int64_t n = 0; n < g.n; ++n)
     for (int64_t gr = 0; gr < g.groups; ++gr)
-      shifted_gemm(g.fg, w + gr * g.fg * K, forward_operand(one, x + (n * g.c + gr * g.cg) * g.h * g.w),
+      shifted_gemm(g.fg, w + gr * g.fg * K, forward_operand(one, x + (n * g.c + gr * g.cg) * g.h * g.w, phases),
                    y + (n * g.f + gr * g.fg) * P, bias ? bias + gr * g.fg : nullptr);
 }
 
