@@ -6,6 +6,7 @@
 // is 64-byte aligned. Thread-safe (one mutex; allocation is rare next to the math).
 #pragma once
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <mutex>
@@ -38,7 +39,8 @@ class CachingAllocator {
   void set_caching(bool enabled);
   bool caching() const;
   // Poison on: every block handed out is filled with NaN bytes (0xFF), so a kernel that
-  // forgets to write an element shows up as NaN. gradcheck turns this on.
+  // forgets to write an element shows up as NaN. gradcheck turns this on. Process-wide: while
+  // it is on, allocations of every thread are poisoned (slower, never wrong).
   void set_poison(bool enabled);
   bool poison() const;
   // Cached bytes above this are released (default 8 GiB, env PNP_ALLOCATOR_CACHE_LIMIT_MB).
@@ -55,8 +57,8 @@ class CachingAllocator {
   mutable std::mutex mutex_;
   std::unordered_map<size_t, std::vector<void*>> free_lists_;
   AllocatorStats stats_;
-  bool caching_ = true;
-  bool poison_ = false;
+  std::atomic<bool> caching_{true};
+  std::atomic<bool> poison_{false};
   size_t cache_limit_;
 };
 

@@ -22,7 +22,7 @@ constexpr int64_t KC = 256, MC = 128, NC = 3072;
 
 // One thread's packing buffers, kept for the life of the thread (fresh pages are slow).
 struct PackBuffers {
-  std::vector<float, std::allocator<float>> a, b;
+  std::vector<float> a, b;
   float* a_data(size_t n) {
     if (a.size() < n + 16) a.resize(n + 16);
     return align(a.data());

@@ -24,7 +24,8 @@ Tape::Tape() : state_(std::make_shared<TapeState>()) {
 Tape::~Tape() { state_->tape = nullptr; }
 
 std::shared_ptr<Tape> Tape::current() {
-  if (!current_tape) current_tape = std::make_shared<Tape>();
+  // A released tape is never current again (a TapeScope may restore one that ran backward meanwhile).
+  if (!current_tape || current_tape->released()) current_tape = std::make_shared<Tape>();
   return current_tape;
 }
 

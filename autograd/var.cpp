@@ -12,8 +12,8 @@ Var<T>::Var(Tensor<T> value, bool requires_grad) : value_(std::move(value)) {
 
 template <class T>
 Tensor<T>& Var<T>::mutable_value() {
-  PNP_CHECK(is_leaf(), "Var::mutable_value: the value of op '", op_name(),
-            "' is saved by the tape; only leaves may be changed in place");
+  PNP_CHECK(is_leaf(), "Var::mutable_value: this is the output of op '", op_name(),
+            "'; only leaves may be changed in place (and only once no recorded op still saves them)");
   return value_;
 }
 
@@ -43,7 +43,7 @@ template <class T>
 void Var<T>::set_grad(Tensor<T> grad) {
   PNP_CHECK(slot_, "Var::set_grad: this variable does not require a gradient");
   check_same_shape(grad.shape(), slot_->shape, "Var::set_grad", "gradient and value");
-  slot_->grad = std::move(grad);
+  slot_->grad = grad.clone();  // own copy: backward accumulates into it in place
 }
 
 template <class T>
@@ -124,8 +124,9 @@ Tensor<T> reduce_to_shape(const Tensor<T>& grad, const Shape& shape, const char*
 }
 
 template <class T>
-void GradSink<T>::add(size_t i, Tensor<T>&& g) {
+void GradSink<T>::add(size_t i, Tensor<T>&& moved) {
   if (!needs(i)) return;
+  Tensor<T> g = std::move(moved);  // the caller's handle is empty from here on
   GradSlot<T>& slot = *inputs_[i];
   Tensor<T> reduced = reduce_to_shape(g, slot.shape, op_, int(i));
   if (!slot.grad.defined()) {

@@ -39,6 +39,8 @@ class Var {
   bool defined() const { return value_.defined(); }
   const Tensor<T>& value() const { return value_; }
   // Mutable access to a leaf's value (optimizer updates, under NoGradGuard). Throws for op outputs.
+  // Ops save their inputs' values for backward without copying them (there is no version
+  // counter), so change a leaf in place only when no recorded op still holds it: after backward.
   Tensor<T>& mutable_value();
   const Shape& shape() const { return value_.shape(); }
   int64_t dim() const { return value_.dim(); }
@@ -55,7 +57,7 @@ class Var {
   bool has_grad() const { return slot_ && slot_->grad.defined(); }
   // The accumulated gradient; throws with a hint when there is none.
   const Tensor<T>& grad() const;
-  void set_grad(Tensor<T> grad);  // shape-checked
+  void set_grad(Tensor<T> grad);  // shape-checked; stores a copy
   void zero_grad();               // drops the gradient (the next backward starts from zero)
   void retain_grad();             // keep this non-leaf's gradient through backward
 

@@ -10,6 +10,10 @@
 using namespace pnp;
 
 static void run_gemm(benchmark::State& state, bool ours) {
+  if (ours && !sgemm_kernel_available()) {
+    state.SkipWithError("no AVX-512 on this CPU (or PNP_GEMM=eigen): our kernel is not used");
+    return;
+  }
   const int64_t m = state.range(0), k = state.range(1), n = state.range(2);
   Rng rng(1);
   auto a = Tensor<float>::normal({m, k}, rng), b = Tensor<float>::normal({k, n}, rng);

@@ -104,7 +104,7 @@ def main():
     built = {name: builder() for name, _, builder in cases}
     print(json.dumps({"machine": {"cpus": os.cpu_count(), "threads": THREADS, "torch": torch.__version__,
                                   "torch_threads": torch.get_num_threads(),
-                                  "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+                                  "ours_threads": THREADS,
                                   "removed_env": ["OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"],
                                   "rounds": args.rounds}}), file=sys.stderr)
     ours = {name: [] for name, _, _ in cases}

@@ -1,7 +1,7 @@
 // pnp_autograd_demo: a small end-to-end use of the autograd, run by scripts/demo.sh until the
 // detector exists. A two-layer convolutional network learns to reproduce a fixed random
 // "teacher" convolutional network on random images, with plain SGD; it prints the loss as it
-// falls. Everything here is the real library: conv2d, relu, bilinear sampling, the tape.
+// falls. Everything here is the real library: conv2d, relu, smooth-l1, the tape.
 #include <chrono>
 #include <cstdio>
 

@@ -75,7 +75,7 @@ void col2im_add(const ConvGeometry& g, const T* dcol, int64_t p0, int64_t p1, T*
 // Output pixels per im2col chunk: about 4 MiB of column matrix.
 int64_t chunk_pixels(const ConvGeometry& g, size_t elem) {
   const int64_t budget = int64_t((4u << 20) / elem);
-  return std::clamp<int64_t>(budget / std::max<int64_t>(g.k(), 1) / 32 * 32, 32, g.p());
+  return std::min(g.p(), std::max<int64_t>(32, budget / std::max<int64_t>(g.k(), 1) / 32 * 32));
 }
 
 template <class T>
@@ -115,8 +115,8 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
   if (dw) std::memset(static_cast<void*>(dw), 0, size_t(g.f * K) * sizeof(T));
   for (int64_t n = 0; n < g.n; ++n)
     for (int64_t gr = 0; gr < g.groups; ++gr) {
-      const T* xg = x + (n * g.c + gr * g.cg) * g.h * g.w;
-      const T* wg = w + gr * g.fg * K;
+      const T* xg = dw ? x + (n * g.c + gr * g.cg) * g.h * g.w : nullptr;  // x is saved only for dW
+      const T* wg = dx ? w + gr * g.fg * K : nullptr;                        // w only for dX
       const T* dyg = dy + (n * g.f + gr * g.fg) * P;
       for (int64_t p0 = 0; p0 < P; p0 += chunk) {
         const int64_t p1 = std::min(P, p0 + chunk), pc = p1 - p0;
@@ -159,11 +159,14 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
   } else {
     conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
   }
-  Tensor<T> xv = x.value(), wv = weight.value();
+  // dW reads x, dX reads w: save each only when the other needs a gradient.
+  Tensor<T> xv = weight.requires_grad() ? x.value() : Tensor<T>();
+  Tensor<T> wv = x.requires_grad() ? weight.value() : Tensor<T>();
+  const Shape x_shape = x.shape(), w_shape = weight.shape();
   return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
-                      [g, xv, wv](const Tensor<T>& gy, GradSink<T>& sink) {
-                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(xv.shape()) : Tensor<T>();
-                        Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(wv.shape()) : Tensor<T>();
+                      [g, xv, wv, x_shape, w_shape](const Tensor<T>& gy, GradSink<T>& sink) {
+                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(x_shape) : Tensor<T>();
+                        Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(w_shape) : Tensor<T>();
                         Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
                         T* pdx = dx.defined() ? dx.data() : nullptr;
                         T* pdw = dw.defined() ? dw.data() : nullptr;

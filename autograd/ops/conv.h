@@ -3,8 +3,9 @@
 //   y [N, F, HO, WO], HO = (H + 2 pad_h - dil_h (KH - 1) - 1) / stride_h + 1 (likewise WO)
 //   y[n, f, i, j] = bias[f] + sum_{c, a, b} weight[f, c, a, b] x[n, g C/groups + c, i s_h - p_h + a d_h, j s_w - p_w + b d_w]
 // Backward: dweight = dY col^T, dx = col2im(W^T dY), dbias = sum of dY over n, i, j.
-// Computed as GEMMs over im2col panels, a chunk of output pixels at a time, so the column
-// matrix never exceeds a few MiB (Note [Memory reuse]); float uses our packed kernel.
+// double: GEMMs over explicit im2col chunks of about 4 MiB. float (with our AVX-512 kernel):
+// implicit GEMMs that pack the im2col panels from the image (ops/conv_kernels.h); they hold a
+// zero-padded copy of the input and the output over the padded width, both from the tensor cache.
 #pragma once
 
 #include <array>

@@ -54,21 +54,24 @@ Var<T> div(const Var<T>& a, const Var<T>& b) {
   });
 }
 
-// A unary op whose derivative is a function of (x, y): dx = g * deriv(x, y).
+// A unary op whose derivative is a function of (x, y): dx = g * deriv(x, y). Only the values
+// the derivative reads are saved (Saves::X, Saves::Y, both, or none).
+enum Saves { kNone = 0, kX = 1, kY = 2, kXY = 3 };
+
 template <class T, class F, class D>
-static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv) {
+static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv, Saves saves) {
   Tensor<T> y = map_tensor(x.value(), f);
   if (!any_requires_grad<T>({&x})) return Var<T>(std::move(y));
-  Tensor<T> xv = x.value(), yv = y;
+  Tensor<T> xv = saves & kX ? x.value() : Tensor<T>(), yv = saves & kY ? y : Tensor<T>();
   return record_op<T>(op, std::move(y), {&x}, [xv, yv, deriv](const Tensor<T>& g, GradSink<T>& sink) {
     Tensor<T> dx = Tensor<T>::empty(g.shape());
     const T* pg = g.data();
-    const T* px = xv.data();
-    const T* py = yv.data();
+    const T* px = xv.defined() ? xv.data() : nullptr;
+    const T* py = yv.defined() ? yv.data() : nullptr;
     T* pd = dx.data();
     const int64_t n = g.numel();
 #pragma omp parallel for simd if (n > (1 << 16))
-    for (int64_t i = 0; i < n; ++i) pd[i] = pg[i] * deriv(px[i], py[i]);
+    for (int64_t i = 0; i < n; ++i) pd[i] = pg[i] * deriv(px ? px[i] : T(0), py ? py[i] : T(0));
     sink.add(0, std::move(dx));
   });
 }
@@ -76,7 +79,7 @@ static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv) {
 template <class T>
 Var<T> neg(const Var<T>& x) {
   return unary_op(
-      "neg", x, [](T v) { return -v; }, [](T, T) { return T(-1); });
+      "neg", x, [](T v) { return -v; }, [](T, T) { return T(-1); }, kNone);
 }
 
 template <class T>
@@ -99,32 +102,32 @@ template <class T>
 Var<T> rsub_scalar(const Var<T>& x, double s) {
   const T c = T(s);
   return unary_op(
-      "rsub_scalar", x, [c](T v) { return c - v; }, [](T, T) { return T(-1); });
+      "rsub_scalar", x, [c](T v) { return c - v; }, [](T, T) { return T(-1); }, kNone);
 }
 
 template <class T>
 Var<T> rdiv_scalar(const Var<T>& x, double s) {
   const T c = T(s);
   return unary_op(
-      "rdiv_scalar", x, [c](T v) { return c / v; }, [](T v, T y) { return -y / v; });
+      "rdiv_scalar", x, [c](T v) { return c / v; }, [](T v, T y) { return -y / v; }, kXY);
 }
 
 template <class T>
 Var<T> exp(const Var<T>& x) {
   return unary_op(
-      "exp", x, [](T v) { return std::exp(v); }, [](T, T y) { return y; });
+      "exp", x, [](T v) { return std::exp(v); }, [](T, T y) { return y; }, kY);
 }
 
 template <class T>
 Var<T> log(const Var<T>& x) {
   return unary_op(
-      "log", x, [](T v) { return std::log(v); }, [](T v, T) { return T(1) / v; });
+      "log", x, [](T v) { return std::log(v); }, [](T v, T) { return T(1) / v; }, kX);
 }
 
 template <class T>
 Var<T> sqrt(const Var<T>& x) {
   return unary_op(
-      "sqrt", x, [](T v) { return std::sqrt(v); }, [](T, T y) { return T(0.5) / y; });
+      "sqrt", x, [](T v) { return std::sqrt(v); }, [](T, T y) { return T(0.5) / y; }, kY);
 }
 
 template <class T>
@@ -132,13 +135,13 @@ Var<T> pow(const Var<T>& x, double exponent) {
   const T p = T(exponent);
   return unary_op(
       "pow", x, [p](T v) { return std::pow(v, p); },
-      [p](T v, T) { return p == T(0) ? T(0) : p * std::pow(v, p - T(1)); });
+      [p](T v, T) { return p == T(0) ? T(0) : p * std::pow(v, p - T(1)); }, kX);
 }
 
 template <class T>
 Var<T> abs(const Var<T>& x) {
   return unary_op(
-      "abs", x, [](T v) { return std::abs(v); }, [](T v, T) { return T((v > 0) - (v < 0)); });
+      "abs", x, [](T v) { return std::abs(v); }, [](T v, T) { return T((v > 0) - (v < 0)); }, kX);
 }
 
 template <class T>
@@ -147,20 +150,20 @@ Var<T> clamp(const Var<T>& x, double lo, double hi) {
   const T l = T(lo), h = T(hi);
   return unary_op(
       "clamp", x, [l, h](T v) { return std::min(std::max(v, l), h); },
-      [l, h](T v, T) { return T(v >= l && v <= h); });
+      [l, h](T v, T) { return T(v >= l && v <= h); }, kX);
 }
 
 template <class T>
 Var<T> relu(const Var<T>& x) {
   return unary_op(
-      "relu", x, [](T v) { return v > T(0) ? v : T(0); }, [](T v, T) { return T(v > T(0)); });
+      "relu", x, [](T v) { return v > T(0) ? v : T(0); }, [](T v, T) { return T(v > T(0)); }, kX);
 }
 
 template <class T>
 Var<T> leaky_relu(const Var<T>& x, double negative_slope) {
   const T s = T(negative_slope);
   return unary_op(
-      "leaky_relu", x, [s](T v) { return v > T(0) ? v : s * v; }, [s](T v, T) { return v > T(0) ? T(1) : s; });
+      "leaky_relu", x, [s](T v) { return v > T(0) ? v : s * v; }, [s](T v, T) { return v > T(0) ? T(1) : s; }, kX);
 }
 
 template <class T>
@@ -173,13 +176,13 @@ static T stable_sigmoid(T v) {
 template <class T>
 Var<T> sigmoid(const Var<T>& x) {
   return unary_op(
-      "sigmoid", x, [](T v) { return stable_sigmoid(v); }, [](T, T y) { return y * (T(1) - y); });
+      "sigmoid", x, [](T v) { return stable_sigmoid(v); }, [](T, T y) { return y * (T(1) - y); }, kY);
 }
 
 template <class T>
 Var<T> tanh(const Var<T>& x) {
   return unary_op(
-      "tanh", x, [](T v) { return std::tanh(v); }, [](T, T y) { return T(1) - y * y; });
+      "tanh", x, [](T v) { return std::tanh(v); }, [](T, T y) { return T(1) - y * y; }, kY);
 }
 
 template <class T>
@@ -188,7 +191,7 @@ Var<T> softplus(const Var<T>& x, double beta, double threshold) {
   return unary_op(
       "softplus", x,
       [b, th](T v) { return b * v > th ? v : std::log1p(std::exp(b * v)) / b; },
-      [b, th](T v, T) { return b * v > th ? T(1) : stable_sigmoid(b * v); });
+      [b, th](T v, T) { return b * v > th ? T(1) : stable_sigmoid(b * v); }, kX);
 }
 
 #define PNP_INSTANTIATE_ELEMENTWISE(T)                              \

@@ -50,6 +50,7 @@ Var<T> sum_all(const char* op, const Var<T>& x, T scale) {
 template <class T>
 Var<T> sum_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim, bool average) {
   const AxisView v = axis_view(x.shape(), axis, keepdim, op);
+  PNP_CHECK(!average || v.n > 0, op, ": averaging over an empty axis of ", shape_str(x.shape()));
   const T scale = average ? T(1) / T(v.n) : T(1);
   Tensor<T> y = Tensor<T>::zeros(v.out_shape);
   const T* px = x.value().data();

@@ -7,6 +7,12 @@
 
 namespace pnp {
 
+// Beyond one cell outside the map every corner is outside (and floor() could overflow int64).
+template <class T>
+static bool far_outside(T coordinate, int64_t extent) {
+  return !(coordinate >= T(-1) && coordinate < T(extent));
+}
+
 template <class T>
 Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points) {
   PNP_CHECK(map.dim() == 3, "bilinear_sample: map must be [C, H, W], got ", shape_str(map.shape()));
@@ -20,6 +26,7 @@ Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points) {
   for (int64_t i = 0; i < k; ++i) {
     const T u = pts[2 * i], v = pts[2 * i + 1];
     if (!std::isfinite(u) || !std::isfinite(v)) throw Error(detail::concat("bilinear_sample: point ", i, " is not finite"));
+    if (far_outside(u, w) || far_outside(v, h)) continue;  // every corner is outside: 0
     const int64_t x0 = int64_t(std::floor(u)), y0 = int64_t(std::floor(v));
     const T tx = u - T(x0), ty = v - T(y0);
     const T wts[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
@@ -41,6 +48,7 @@ Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points) {
                         Tensor<T> dpts = sink.needs(1) ? Tensor<T>::zeros(pv.shape()) : Tensor<T>();
                         for (int64_t i = 0; i < k_; ++i) {
                           const T u = pv[2 * i], v = pv[2 * i + 1];
+                          if (far_outside(u, w_) || far_outside(v, h_)) continue;
                           const int64_t x0 = int64_t(std::floor(u)), y0 = int64_t(std::floor(v));
                           const T tx = u - T(x0), ty = v - T(y0);
                           const T wts[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};

@@ -45,7 +45,11 @@ void check_case(bool ta, bool tb, int64_t m, int64_t n, int64_t k, float alpha, 
 
 }  // namespace
 
-TEST(Gemm, KernelAvailabilityIsReported) {
+TEST(Gemm, KernelAvailabilityFollowsTheCpu) {
+  const char* env = std::getenv("PNP_GEMM");
+  const bool forced_off = env && std::string(env) == "eigen";
+  __builtin_cpu_init();
+  EXPECT_EQ(sgemm_kernel_available(), !forced_off && __builtin_cpu_supports("avx512f"));
   std::printf("packed AVX-512 SGEMM kernel: %s\n", sgemm_kernel_available() ? "in use" : "not available (Eigen)");
 }
 

@@ -274,7 +274,7 @@ TEST(GradcheckPool, Upsample) {
   for (bool ac : {false, true})
     for (int64_t f : {2, 4})
       expect_gradcheck("upsample_bilinear x" + std::to_string(f) + (ac ? " align_corners" : ""),
-                       [f, ac](const Vs& v) { return upsample_bilinear(v[0], f, ac); }, {randn({1, 2, 3, 3}, 142)});
+                       [f, ac](const Vs& v) { return upsample_bilinear(v[0], f, ac); }, {randn({2, 2, 3, 3}, 142)});
 }
 
 // ---------------------------------------------------------------- bilinear sampling
@@ -291,7 +291,9 @@ TEST(GradcheckSample, PointGradientAwayFromCellBorders) {
   const T map = randn({3, 4, 5}, 152);
   // Fractional coordinates (kinks at integers stepped around), inside, near the edge and
   // partially outside (-0.5 < u < 0, W - 1 < u < W).
-  const T points = T::from_data({7, 2}, {1.3, 2.6, 0.2, 0.7, 3.8, 2.4, 2.5, 1.5, -0.4, 1.5, 4.6, 2.25, 1.7, -0.3});
+  // Also fully outside (-3.4, 7.3, 1.2 with v = 9.5): value and gradients are 0 there.
+  const T points = T::from_data({10, 2}, {1.3, 2.6, 0.2, 0.7, 3.8, 2.4, 2.5, 1.5, -0.4, 1.5, 4.6, 2.25, 1.7, -0.3,
+                                          -3.4, 1.2, 7.3, 2.5, 1.2, 9.5});
   expect_gradcheck("bilinear_sample wrt map and points", [](const Vs& v) { return bilinear_sample(v[0], v[1]); },
                    {map, points}, GradcheckOptions{.input_names = {"map", "points"}});
 }

@@ -20,8 +20,10 @@ void expect_error_contains(const std::function<void()>& f, std::initializer_list
   }
 }
 
+// Runs under PoisonGuard: an output or gradient entry the float kernels never write is NaN and fails.
 template <class F>
 void expect_float_matches_double(const std::string& name, F op, const std::vector<T>& inputs, double tol = 2e-5) {
+  PoisonGuard poison;
   std::vector<Var<double>> vd;
   std::vector<Var<float>> vf;
   for (const T& t : inputs) {

@@ -38,10 +38,8 @@ bool has(const json& c, const std::string& name) { return c.at("tensors").contai
 
 void expect_close(const T& ours, const T& ref, const std::string& what) {
   ASSERT_EQ(ours.shape(), ref.shape()) << what;
-  double scale = 0;
-  for (int64_t i = 0; i < ref.numel(); ++i) scale = std::max(scale, std::abs(ref[i]));
   for (int64_t i = 0; i < ref.numel(); ++i) {
-    const double tol = 1e-10 * std::max(std::abs(ref[i]), 1e-2 * scale) + 1e-300;
+    const double tol = 1e-10 * std::abs(ref[i]) + 1e-15;  // relative, with a floor for exact zeros
     ASSERT_LE(std::abs(ours[i] - ref[i]), tol) << what << " element " << i << ": ours " << ours[i] << " torch " << ref[i];
   }
 }
@@ -138,6 +136,10 @@ TEST(ReferenceTorch, Losses) {
       check_case(c, {"logits"}, [&](const std::vector<V>& v) {
         return bce_with_logits(v[0], targets, weights, mask, reduction(c));
       });
+      if (c.at("name") == "bce_mean_all_ones")  // all-ones weights and mask: also the no-weights, no-mask path
+        check_case(c, {"logits"}, [&](const std::vector<V>& v) {
+          return bce_with_logits(v[0], targets, T(), MaskTensor(), reduction(c));
+        });
     } else if (op == "softmax_cross_entropy") {
       const IndexTensor labels = tensor<int64_t>(c, "labels");
       check_case(c, {"logits"}, [&](const std::vector<V>& v) {

@@ -172,6 +172,30 @@ TEST(Tape, BackwardWithoutGradIsAClearError) {
   expect_error_contains([&] { sum(x).backward(); }, "does not require a gradient");
 }
 
+TEST(Tape, ScopeNeverRestoresAConsumedTape) {
+  V x = V::parameter(vec({1, 2}));
+  V y = sum(x * 2.0);  // on the thread's tape
+  {
+    TapeScope scope;
+    y.backward();  // consumes the outer tape while the scope's tape is current
+  }
+  V z = x * 3.0;  // records onto a fresh current tape, not the consumed one
+  EXPECT_TRUE(z.requires_grad());
+  sum(z).backward();
+  EXPECT_DOUBLE_EQ(x.grad()[0], 5);
+}
+
+TEST(Tape, SetGradStoresACopy) {
+  V a = V::parameter(vec({1, 2})), b = V::parameter(vec({1, 2}));
+  const Tensor<double> shared = vec({10, 10});
+  a.set_grad(shared);
+  b.set_grad(shared);
+  sum(a * 2.0).backward();
+  EXPECT_DOUBLE_EQ(a.grad()[0], 12);
+  EXPECT_DOUBLE_EQ(b.grad()[0], 10);
+  EXPECT_DOUBLE_EQ(shared[0], 10);
+}
+
 TEST(Tape, TwoTapesCannotMix) {
   V x = V::parameter(vec({1}));
   V y = x * 2.0;  // on the thread's current tape
