@@ -121,7 +121,10 @@ struct Checker {
       const Tensor<double> g = analytic(v)[i];
       const double a = g.defined() ? (g.array() * u.array()).sum() : 0.0;
       if (g.defined() && g.array().isNaN().any()) {
-        fail(input_name(i) + ": analytic gradient has NaN entries (an entry the backward never wrote?)");
+        int64_t e = 0;
+        while (!std::isnan(g[e])) ++e;
+        fail(input_name(i) + " element " + index_str(x.shape(), e) +
+             ": analytic gradient is NaN (an entry the backward never wrote?)");
         return;
       }
       compare(input_name(i) + ", random projection " + std::to_string(r) + " v^T J u", a, numerical);

@@ -116,6 +116,7 @@ using BackwardFn = std::function<void(const Tensor<T>& grad_output, GradSink<T>&
 
 // Records an op: returns a Var holding `value` and, when grad mode is on and some input needs
 // a gradient, a tape node running `backward`. The closure must capture only what it reads.
+// `op` must be a string literal (it is kept by pointer for error messages).
 template <class T>
 Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Var<T>*> inputs,
                  BackwardFn<T> backward);
