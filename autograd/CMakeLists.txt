@@ -16,6 +16,7 @@ add_library(pnp_autograd
   ops/index_ops.cpp
   ops/linalg.cpp
   ops/loss.cpp
+  ops/nn_ops.cpp
   ops/pool.cpp
   ops/reduce.cpp
   ops/sample.cpp

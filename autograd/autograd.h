@@ -9,6 +9,7 @@
 #include "autograd/ops/index_ops.h"
 #include "autograd/ops/linalg.h"
 #include "autograd/ops/loss.h"
+#include "autograd/ops/nn_ops.h"
 #include "autograd/ops/pool.h"
 #include "autograd/ops/reduce.h"
 #include "autograd/ops/sample.h"

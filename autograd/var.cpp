@@ -208,6 +208,52 @@ Var<T> record_op(const char* op, Tensor<T> value, const std::vector<Var<T>>& inp
 }
 
 template <class T>
+std::vector<Var<T>> record_multi_op(const char* op, std::vector<Tensor<T>> values, const std::vector<Var<T>>& inputs,
+                                    MultiBackwardFn<T> backward) {
+  std::vector<std::shared_ptr<GradSlot<T>>> slots;
+  bool any = false;
+  for (const Var<T>& v : inputs) {
+    slots.push_back(v.slot());
+    any = any || v.slot() != nullptr;
+  }
+  std::vector<Var<T>> outputs;
+  if (!any || !GradMode::enabled()) {
+    for (Tensor<T>& value : values) outputs.emplace_back(std::move(value), false);
+    return outputs;
+  }
+  std::shared_ptr<Tape> tape = Tape::current();
+  for (size_t i = 0; i < slots.size(); ++i)
+    if (slots[i]) check_input_tape(*slots[i], op, i, tape.get());
+  std::vector<std::shared_ptr<GradSlot<T>>> out_slots;
+  for (const Tensor<T>& value : values) {
+    auto out = std::make_shared<GradSlot<T>>();
+    out->shape = value.shape();
+    out->tape = tape->state();
+    out->op = op;
+    out_slots.push_back(out);
+  }
+  // As in record_impl, the node owns its outputs' slots.
+  const int64_t node = tape->push(op, [out_slots, sink = GradSink<T>(op, std::move(slots)),
+                                       fn = std::move(backward)]() mutable {
+    bool any_grad = false;
+    std::vector<Tensor<T>> grads;
+    for (const auto& s : out_slots) {
+      grads.push_back(s->grad);
+      any_grad = any_grad || s->grad.defined();
+    }
+    if (!any_grad) return;
+    fn(grads, sink);
+    for (const auto& s : out_slots)
+      if (!s->retain_grad) s->grad = Tensor<T>();
+  });
+  for (size_t i = 0; i < values.size(); ++i) {
+    out_slots[i]->node = node;
+    outputs.push_back(make_var(std::move(values[i]), out_slots[i]));
+  }
+  return outputs;
+}
+
+template <class T>
 bool any_requires_grad(std::initializer_list<const Var<T>*> inputs) {
   if (!GradMode::enabled()) return false;
   for (const Var<T>* v : inputs)
@@ -221,7 +267,9 @@ bool any_requires_grad(std::initializer_list<const Var<T>*> inputs) {
   template Tensor<T> reduce_to_shape(const Tensor<T>&, const Shape&, const char*, int);                       \
   template Var<T> record_op(const char*, Tensor<T>, std::initializer_list<const Var<T>*>, BackwardFn<T>);     \
   template Var<T> record_op(const char*, Tensor<T>, const std::vector<Var<T>>&, BackwardFn<T>);               \
-  template bool any_requires_grad(std::initializer_list<const Var<T>*>);
+  template bool any_requires_grad(std::initializer_list<const Var<T>*>);                                      \
+  template std::vector<Var<T>> record_multi_op(const char*, std::vector<Tensor<T>>, const std::vector<Var<T>>&, \
+                                               MultiBackwardFn<T>);
 PNP_INSTANTIATE_VAR(float)
 PNP_INSTANTIATE_VAR(double)
 

@@ -123,6 +123,16 @@ Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Va
 template <class T>
 Var<T> record_op(const char* op, Tensor<T> value, const std::vector<Var<T>>& inputs, BackwardFn<T> backward);
 
+// The backward of an op with several outputs: grad_outputs[i] is output i's gradient, an
+// undefined tensor when nothing downstream used that output (read it as zero).
+template <class T>
+using MultiBackwardFn = std::function<void(const std::vector<Tensor<T>>& grad_outputs, GradSink<T>& sink)>;
+
+// Records an op with several outputs (one tape node). Used by fused kernels such as the LSTM cell.
+template <class T>
+std::vector<Var<T>> record_multi_op(const char* op, std::vector<Tensor<T>> values, const std::vector<Var<T>>& inputs,
+                                    MultiBackwardFn<T> backward);
+
 // True when an op with these inputs would be recorded (grad mode on, some input needs grad).
 template <class T>
 bool any_requires_grad(std::initializer_list<const Var<T>*> inputs);

@@ -362,3 +362,60 @@ TEST(GradcheckComposite, SmallNetworkThroughManyOps) {
       },
       {x, w, b}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
 }
+
+// ---------------------------------------------------------------- fused neural-network ops
+
+TEST(GradcheckNN, Linear) {
+  expect_gradcheck("linear", [](const Vs& v) { return linear(v[0], v[1], v[2]); },
+                   {randn({4, 5}, 201), randn({3, 5}, 202), randn({3}, 203)}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+  expect_gradcheck("linear no bias, 3-D input", [](const Vs& v) { return linear(v[0], v[1], V()); },
+                   {randn({2, 3, 5}, 204), randn({4, 5}, 205)});
+}
+
+TEST(GradcheckNN, LstmCellWithRaggedMask) {
+  const MaskTensor valid = MaskTensor::from_data({3}, {1, 0, 1});
+  for (bool masked : {false, true}) {
+    expect_gradcheck(
+        std::string("lstm_cell") + (masked ? " masked" : ""),
+        [&valid, masked](const Vs& v) {
+          std::vector<V> hc = lstm_cell(v[0], v[1], v[2], masked ? valid : MaskTensor());
+          return concat(std::vector<V>{hc[0], hc[1] * 0.7}, 1);  // both outputs reach the loss
+        },
+        {randn({3, 8}, 211, 1.5), randn({3, 2}, 212), randn({3, 2}, 213)},
+        GradcheckOptions{.input_names = {"gates", "h_prev", "c_prev"}});
+  }
+  // Only h used downstream: c's gradient arrives undefined and counts as zero.
+  expect_gradcheck("lstm_cell h only", [](const Vs& v) { return lstm_cell(v[0], v[1], v[2], MaskTensor())[0]; },
+                   {randn({2, 12}, 214), randn({2, 3}, 215), randn({2, 3}, 216)});
+}
+
+TEST(GradcheckNN, BatchNormTrainAndEval) {
+  for (bool training : {true, false}) {
+    const std::string mode = training ? " train" : " eval";
+    expect_gradcheck(
+        "batch_norm2d" + mode,
+        [training](const Vs& v) {
+          T rm = T::zeros({3}), rv = T::ones({3});
+          rm[1] = 0.3, rv[2] = 2.0;
+          return batch_norm2d(v[0], v[1], v[2], rm, rv, training, 0.1, 1e-5);
+        },
+        {randn({2, 3, 3, 2}, 221), randn({3}, 222), randn({3}, 223)}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+    expect_gradcheck(
+        "batch_norm2d no affine" + mode,
+        [training](const Vs& v) {
+          T rm = T::zeros({2}), rv = T::ones({2});
+          return batch_norm2d(v[0], V(), V(), rm, rv, training, 0.1, 1e-5);
+        },
+        {randn({3, 2, 2, 2}, 224)});
+  }
+}
+
+TEST(GradcheckNN, GroupNorm) {
+  for (int64_t groups : {1, 2, 4})
+    expect_gradcheck("group_norm groups " + std::to_string(groups),
+                     [groups](const Vs& v) { return group_norm(v[0], groups, v[1], v[2], 1e-5); },
+                     {randn({2, 4, 3, 2}, 231), randn({4}, 232), randn({4}, 233)},
+                     GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+  expect_gradcheck("group_norm 3-D input, no affine", [](const Vs& v) { return group_norm(v[0], 3, V(), V(), 1e-5); },
+                   {randn({2, 6, 5}, 234)});
+}

@@ -1,0 +1,290 @@
+// Fused neural-network ops; formulas in nn_ops.h.
+#include "autograd/ops/nn_ops.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "autograd/error.h"
+#include "autograd/ops/linalg.h"
+
+namespace pnp {
+
+template <class T>
+Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias) {
+  PNP_CHECK(weight.dim() == 2, "linear: weight must be [out, in], got ", shape_str(weight.shape()));
+  const int64_t out = weight.size(0), in = weight.size(1);
+  PNP_CHECK(x.dim() >= 1 && x.size(-1) == in, "linear: input ", shape_str(x.shape()), " does not end in ", in,
+            " features (weight ", shape_str(weight.shape()), ")");
+  if (bias.defined())
+    PNP_CHECK(bias.shape() == Shape{out}, "linear: bias must be [", out, "], got ", shape_str(bias.shape()));
+  const int64_t rows = x.numel() / in;
+  Shape out_shape = x.shape();
+  out_shape.back() = out;
+  Tensor<T> y = Tensor<T>::empty(out_shape);
+  gemm<T>(false, true, rows, out, in, T(1), x.value().data(), in, weight.value().data(), in, T(0), y.data(), out);
+  if (bias.defined()) {
+    const T* b = bias.value().data();
+    T* py = y.data();
+    for (int64_t r = 0; r < rows; ++r)
+      for (int64_t j = 0; j < out; ++j) py[r * out + j] += b[j];
+  }
+  Tensor<T> xv = weight.requires_grad() ? x.value() : Tensor<T>();
+  Tensor<T> wv = x.requires_grad() ? weight.value() : Tensor<T>();
+  Shape x_shape = x.shape(), w_shape = weight.shape();
+  return record_op<T>("linear", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
+                      [xv, wv, x_shape, w_shape, rows, in, out](const Tensor<T>& g, GradSink<T>& sink) {
+                        if (sink.needs(0)) {
+                          Tensor<T> dx = Tensor<T>::empty(x_shape);
+                          gemm<T>(false, false, rows, in, out, T(1), g.data(), out, wv.data(), in, T(0), dx.data(), in);
+                          sink.add(0, std::move(dx));
+                        }
+                        if (sink.needs(1)) {
+                          Tensor<T> dw = Tensor<T>::empty(w_shape);
+                          gemm<T>(true, false, out, in, rows, T(1), g.data(), out, xv.data(), in, T(0), dw.data(), in);
+                          sink.add(1, std::move(dw));
+                        }
+                        if (sink.needs(2)) {
+                          Tensor<T> db = Tensor<T>::zeros({out});
+                          for (int64_t r = 0; r < rows; ++r)
+                            for (int64_t j = 0; j < out; ++j) db[j] += g[r * out + j];
+                          sink.add(2, std::move(db));
+                        }
+                      });
+}
+
+template <class T>
+static T sigmoid_of(T v) {
+  return v >= T(0) ? T(1) / (T(1) + std::exp(-v)) : std::exp(v) / (T(1) + std::exp(v));
+}
+
+template <class T>
+std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const Var<T>& c_prev, const MaskTensor& valid) {
+  PNP_CHECK(gates.dim() == 2 && gates.size(1) % 4 == 0, "lstm_cell: gates must be [B, 4H], got ", shape_str(gates.shape()));
+  const int64_t b = gates.size(0), hd = gates.size(1) / 4;
+  check_same_shape(h_prev.shape(), Shape{b, hd}, "lstm_cell", "h_prev and [B, H]");
+  check_same_shape(c_prev.shape(), Shape{b, hd}, "lstm_cell", "c_prev and [B, H]");
+  if (valid.defined()) check_same_shape(valid.shape(), Shape{b}, "lstm_cell", "valid mask and [B]");
+  Tensor<T> act = Tensor<T>::empty({b, 4 * hd});  // activated gates i, f, g, o
+  Tensor<T> h = Tensor<T>::empty({b, hd}), c = Tensor<T>::empty({b, hd});
+  const T* pg = gates.value().data();
+  const T* ph = h_prev.value().data();
+  const T* pc = c_prev.value().data();
+#pragma omp parallel for if (b * hd > (1 << 14))
+  for (int64_t r = 0; r < b; ++r) {
+    const T* gr = pg + r * 4 * hd;
+    T* ar = act.data() + r * 4 * hd;
+    const bool keep = !valid.defined() || valid[r];
+    for (int64_t j = 0; j < hd; ++j) {
+      const T i = sigmoid_of(gr[j]), f = sigmoid_of(gr[hd + j]), gg = std::tanh(gr[2 * hd + j]),
+              o = sigmoid_of(gr[3 * hd + j]);
+      ar[j] = i, ar[hd + j] = f, ar[2 * hd + j] = gg, ar[3 * hd + j] = o;
+      const T cn = f * pc[r * hd + j] + i * gg;
+      c[r * hd + j] = keep ? cn : pc[r * hd + j];
+      h[r * hd + j] = keep ? o * std::tanh(cn) : ph[r * hd + j];
+    }
+  }
+  Tensor<T> cv = c_prev.value(), cn = c;
+  return record_multi_op<T>(
+      "lstm_cell", {h, c}, {gates, h_prev, c_prev}, [act, cv, cn, valid, b, hd](const std::vector<Tensor<T>>& g, GradSink<T>& sink) {
+        const Tensor<T>& dh = g[0];
+        const Tensor<T>& dc = g[1];
+        Tensor<T> dgates = Tensor<T>::empty({b, 4 * hd});
+        Tensor<T> dh_prev = Tensor<T>::empty({b, hd}), dc_prev = Tensor<T>::empty({b, hd});
+#pragma omp parallel for if (b * hd > (1 << 14))
+        for (int64_t r = 0; r < b; ++r) {
+          const T* ar = act.data() + r * 4 * hd;
+          T* dr = dgates.data() + r * 4 * hd;
+          const bool keep = !valid.defined() || valid[r];
+          for (int64_t j = 0; j < hd; ++j) {
+            const int64_t k = r * hd + j;
+            const T gh = dh.defined() ? dh[k] : T(0), gc = dc.defined() ? dc[k] : T(0);
+            if (!keep) {
+              dr[j] = dr[hd + j] = dr[2 * hd + j] = dr[3 * hd + j] = T(0);
+              dh_prev[k] = gh;
+              dc_prev[k] = gc;
+              continue;
+            }
+            const T i = ar[j], f = ar[hd + j], gg = ar[2 * hd + j], o = ar[3 * hd + j];
+            const T tc = std::tanh(cn[k]);
+            const T dct = gc + gh * o * (T(1) - tc * tc);
+            dr[j] = dct * gg * i * (T(1) - i);
+            dr[hd + j] = dct * cv[k] * f * (T(1) - f);
+            dr[2 * hd + j] = dct * i * (T(1) - gg * gg);
+            dr[3 * hd + j] = gh * tc * o * (T(1) - o);
+            dh_prev[k] = T(0);
+            dc_prev[k] = dct * f;
+          }
+        }
+        sink.add(0, std::move(dgates));
+        sink.add(1, std::move(dh_prev));
+        sink.add(2, std::move(dc_prev));
+      });
+}
+
+template <class T>
+Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean,
+                    Tensor<T>& running_var, bool training, double momentum, double eps) {
+  PNP_CHECK(x.dim() == 4, "batch_norm2d: input must be [N, C, H, W], got ", shape_str(x.shape()));
+  const int64_t n = x.size(0), c = x.size(1), hw = x.size(2) * x.size(3), count = n * hw;
+  PNP_CHECK(running_mean.shape() == Shape{c} && running_var.shape() == Shape{c}, "batch_norm2d: running statistics must be [",
+            c, "]");
+  if (weight.defined()) check_same_shape(weight.shape(), Shape{c}, "batch_norm2d", "weight and [C]");
+  if (bias.defined()) check_same_shape(bias.shape(), Shape{c}, "batch_norm2d", "bias and [C]");
+  PNP_CHECK(!training || count > 1, "batch_norm2d: training needs more than one value per channel, got ",
+            shape_str(x.shape()));
+  const T* px = x.value().data();
+  Tensor<T> mean = Tensor<T>::empty({c}), invstd = Tensor<T>::empty({c});
+  for (int64_t ch = 0; ch < c; ++ch) {
+    if (!training) {
+      mean[ch] = running_mean[ch];
+      invstd[ch] = T(1) / std::sqrt(running_var[ch] + T(eps));
+      continue;
+    }
+    double s = 0, sq = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      const T* p = px + (i * c + ch) * hw;
+      for (int64_t q = 0; q < hw; ++q) s += double(p[q]);
+    }
+    const double mu = s / double(count);
+    for (int64_t i = 0; i < n; ++i) {
+      const T* p = px + (i * c + ch) * hw;
+      for (int64_t q = 0; q < hw; ++q) sq += (double(p[q]) - mu) * (double(p[q]) - mu);
+    }
+    const double var = sq / double(count);
+    mean[ch] = T(mu);
+    invstd[ch] = T(1.0 / std::sqrt(var + eps));
+    running_mean[ch] = T((1 - momentum) * double(running_mean[ch]) + momentum * mu);
+    running_var[ch] = T((1 - momentum) * double(running_var[ch]) + momentum * var * double(count) / double(count - 1));
+  }
+  Tensor<T> xhat = Tensor<T>::empty(x.shape()), y = Tensor<T>::empty(x.shape());
+  const T* w = weight.defined() ? weight.value().data() : nullptr;
+  const T* bb = bias.defined() ? bias.value().data() : nullptr;
+#pragma omp parallel for collapse(2) if (n * c * hw > (1 << 15))
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t ch = 0; ch < c; ++ch) {
+      const int64_t base = (i * c + ch) * hw;
+      const T mu = mean[ch], is = invstd[ch], scale = w ? w[ch] : T(1), shift = bb ? bb[ch] : T(0);
+      for (int64_t q = 0; q < hw; ++q) {
+        const T xh = (px[base + q] - mu) * is;
+        xhat[base + q] = xh;
+        y[base + q] = xh * scale + shift;
+      }
+    }
+  Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
+  return record_op<T>(
+      "batch_norm2d", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
+      [xhat, invstd, wv, training, n, c, hw, count](const Tensor<T>& g, GradSink<T>& sink) {
+        Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
+        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(xhat.shape()) : Tensor<T>();
+#pragma omp parallel for if (n * c * hw > (1 << 15))
+        for (int64_t ch = 0; ch < c; ++ch) {
+          double sg = 0, sgx = 0;
+          for (int64_t i = 0; i < n; ++i) {
+            const int64_t base = (i * c + ch) * hw;
+            for (int64_t q = 0; q < hw; ++q) {
+              sg += double(g[base + q]);
+              sgx += double(g[base + q]) * double(xhat[base + q]);
+            }
+          }
+          dw[ch] = T(sgx), db[ch] = T(sg);
+          if (!dx.defined()) continue;
+          const T scale = wv.defined() ? wv[ch] : T(1);
+          const T k = scale * invstd[ch];
+          // training: dx = k (g - mean(g) - xhat mean(g xhat)); eval: dx = k g
+          const T mg = training ? T(sg / double(count)) : T(0), mgx = training ? T(sgx / double(count)) : T(0);
+          for (int64_t i = 0; i < n; ++i) {
+            const int64_t base = (i * c + ch) * hw;
+            for (int64_t q = 0; q < hw; ++q) dx[base + q] = k * (g[base + q] - mg - xhat[base + q] * mgx);
+          }
+        }
+        if (dx.defined()) sink.add(0, std::move(dx));
+        sink.add(1, std::move(dw));
+        sink.add(2, std::move(db));
+      });
+}
+
+template <class T>
+Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps) {
+  PNP_CHECK(x.dim() >= 2, "group_norm: input must be [N, C, ...], got ", shape_str(x.shape()));
+  const int64_t n = x.size(0), c = x.size(1), spatial = x.numel() / std::max<int64_t>(n * c, 1);
+  PNP_CHECK(groups > 0 && c % groups == 0, "group_norm: ", c, " channels do not divide into ", groups, " groups");
+  if (weight.defined()) check_same_shape(weight.shape(), Shape{c}, "group_norm", "weight and [C]");
+  if (bias.defined()) check_same_shape(bias.shape(), Shape{c}, "group_norm", "bias and [C]");
+  const int64_t cpg = c / groups, count = cpg * spatial;
+  const T* px = x.value().data();
+  Tensor<T> xhat = Tensor<T>::empty(x.shape()), y = Tensor<T>::empty(x.shape()), invstd = Tensor<T>::empty({n * groups});
+  const T* w = weight.defined() ? weight.value().data() : nullptr;
+  const T* bb = bias.defined() ? bias.value().data() : nullptr;
+#pragma omp parallel for if (x.numel() > (1 << 15))
+  for (int64_t ng = 0; ng < n * groups; ++ng) {
+    const int64_t base = ng * count;  // a group's channels are contiguous
+    double s = 0, sq = 0;
+    for (int64_t q = 0; q < count; ++q) s += double(px[base + q]);
+    const double mu = s / double(count);
+    for (int64_t q = 0; q < count; ++q) sq += (double(px[base + q]) - mu) * (double(px[base + q]) - mu);
+    const T is = T(1.0 / std::sqrt(sq / double(count) + eps));
+    invstd[ng] = is;
+    const int64_t g0 = (ng % groups) * cpg;
+    for (int64_t k = 0; k < cpg; ++k) {
+      const T scale = w ? w[g0 + k] : T(1), shift = bb ? bb[g0 + k] : T(0);
+      for (int64_t q = 0; q < spatial; ++q) {
+        const int64_t idx = base + k * spatial + q;
+        const T xh = (px[idx] - T(mu)) * is;
+        xhat[idx] = xh;
+        y[idx] = xh * scale + shift;
+      }
+    }
+  }
+  Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
+  return record_op<T>(
+      "group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
+      [xhat, invstd, wv, n, c, groups, cpg, spatial, count](const Tensor<T>& g, GradSink<T>& sink) {
+        Tensor<T> dw = Tensor<T>::zeros({c}), db = Tensor<T>::zeros({c});
+        for (int64_t i = 0; i < n; ++i)
+          for (int64_t ch = 0; ch < c; ++ch) {
+            const int64_t base = (i * c + ch) * spatial;
+            T sg = 0, sgx = 0;
+            for (int64_t q = 0; q < spatial; ++q) sg += g[base + q], sgx += g[base + q] * xhat[base + q];
+            dw[ch] += sgx, db[ch] += sg;
+          }
+        if (sink.needs(0)) {
+          Tensor<T> dx = Tensor<T>::empty(xhat.shape());
+#pragma omp parallel for if (xhat.numel() > (1 << 15))
+          for (int64_t ng = 0; ng < n * groups; ++ng) {
+            const int64_t base = ng * count, g0 = (ng % groups) * cpg;
+            // dxhat = g w; dx = invstd (dxhat - mean(dxhat) - xhat mean(dxhat xhat))
+            double s1 = 0, s2 = 0;
+            for (int64_t k = 0; k < cpg; ++k) {
+              const T scale = wv.defined() ? wv[g0 + k] : T(1);
+              for (int64_t q = 0; q < spatial; ++q) {
+                const int64_t idx = base + k * spatial + q;
+                const double d = double(g[idx] * scale);
+                s1 += d, s2 += d * double(xhat[idx]);
+              }
+            }
+            const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng];
+            for (int64_t k = 0; k < cpg; ++k) {
+              const T scale = wv.defined() ? wv[g0 + k] : T(1);
+              for (int64_t q = 0; q < spatial; ++q) {
+                const int64_t idx = base + k * spatial + q;
+                dx[idx] = is * (g[idx] * scale - m1 - xhat[idx] * m2);
+              }
+            }
+          }
+          sink.add(0, std::move(dx));
+        }
+        sink.add(1, std::move(dw));
+        sink.add(2, std::move(db));
+      });
+}
+
+#define PNP_INSTANTIATE_NN_OPS(T)                                                                              \
+  template Var<T> linear(const Var<T>&, const Var<T>&, const Var<T>&);                                         \
+  template std::vector<Var<T>> lstm_cell(const Var<T>&, const Var<T>&, const Var<T>&, const MaskTensor&);      \
+  template Var<T> batch_norm2d(const Var<T>&, const Var<T>&, const Var<T>&, Tensor<T>&, Tensor<T>&, bool, double, \
+                               double);                                                                        \
+  template Var<T> group_norm(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double);
+PNP_INSTANTIATE_NN_OPS(float)
+PNP_INSTANTIATE_NN_OPS(double)
+
+}  // namespace pnp
