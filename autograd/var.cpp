@@ -40,6 +40,12 @@ const Tensor<T>& Var<T>::grad() const {
 }
 
 template <class T>
+Tensor<T>& Var<T>::mutable_grad() {
+  grad();  // the same checks and messages
+  return slot_->grad;
+}
+
+template <class T>
 void Var<T>::set_grad(Tensor<T> grad) {
   PNP_CHECK(slot_, "Var::set_grad: this variable does not require a gradient");
   check_same_shape(grad.shape(), slot_->shape, "Var::set_grad", "gradient and value");

@@ -58,6 +58,7 @@ class Var {
   // The accumulated gradient; throws with a hint when there is none.
   const Tensor<T>& grad() const;
   void set_grad(Tensor<T> grad);  // shape-checked; stores a copy
+  Tensor<T>& mutable_grad();      // the accumulated gradient, for in-place edits (clipping)
   void zero_grad();               // drops the gradient (the next backward starts from zero)
   void retain_grad();             // keep this non-leaf's gradient through backward
 

@@ -12,6 +12,7 @@ function(pnp_add_test)
   endforeach()
   add_executable(${T_NAME} ${T_SOURCES})
   target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${T_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${T_NAME} PRIVATE
     PNP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
   pnp_apply_options(${T_NAME})

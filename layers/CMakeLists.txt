@@ -1,5 +1,13 @@
-# layers: modules with named parameters (Linear, MLP, Conv2d, norms, LSTM), optimizers and
-# checkpoints. May include autograd/ only. Its code arrives with the layers issue; until then
-# the target only fixes the dependency edge.
-add_library(pnp_layers INTERFACE)
-target_link_libraries(pnp_layers INTERFACE pnp_autograd)
+# layers: modules with named parameters (Linear, MLP, Conv2d, norms, Sequential, LSTM),
+# initialisation, optimizers and schedules, HDF5 checkpoints. May include autograd/ only.
+add_library(pnp_layers
+  conv2d.cpp
+  init.cpp
+  linear.cpp
+  lstm.cpp
+  module.cpp
+  norm.cpp
+  optim.cpp)
+target_include_directories(pnp_layers PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(pnp_layers PUBLIC pnp_autograd)
+pnp_apply_options(pnp_layers)

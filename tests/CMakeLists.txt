@@ -8,3 +8,8 @@ pnp_add_test(NAME test_gemm SOURCES ${A}/test_gemm.cpp LIBS pnp_autograd LABELS 
 pnp_add_test(NAME test_gradcheck_ops SOURCES ${A}/test_gradcheck_ops.cpp LIBS pnp_autograd LABELS gradcheck)
 pnp_add_test(NAME test_gradcheck_self SOURCES ${A}/test_gradcheck_self.cpp LIBS pnp_autograd LABELS unit gradcheck)
 pnp_add_test(NAME test_reference_torch SOURCES ${A}/test_reference_torch.cpp LIBS pnp_autograd nlohmann_json::nlohmann_json LABELS reference)
+
+set(L ${CMAKE_CURRENT_SOURCE_DIR}/layers)
+pnp_add_test(NAME test_modules SOURCES ${L}/test_modules.cpp LIBS pnp_layers LABELS unit)
+pnp_add_test(NAME test_layers_gradcheck SOURCES ${L}/test_layers_gradcheck.cpp LIBS pnp_layers LABELS gradcheck)
+pnp_add_test(NAME test_layers_reference SOURCES ${L}/test_layers_reference.cpp LIBS pnp_layers nlohmann_json::nlohmann_json LABELS reference)
