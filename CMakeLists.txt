@@ -1,7 +1,7 @@
 # PnPNet-C++: root build. One library per code folder; dependencies point one way:
 # autograd <- layers <- pnpnet <- train, with data beside (see docs/architecture.md).
 cmake_minimum_required(VERSION 3.22)
-project(pnpnet_cpp VERSION 0.1.0 LANGUAGES CXX)
+project(pnpnet_cpp VERSION 0.1.0 LANGUAGES CXX C)  # C: for FindHDF5's checks
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

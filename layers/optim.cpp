@@ -33,6 +33,22 @@ std::vector<std::pair<std::string, Tensor<T>*>> Optimizer<T>::named_state() {
 }
 
 template <class T>
+void Optimizer<T>::load_state(const std::string& key, Tensor<T> value) {
+  const size_t slash = key.find('/');
+  PNP_CHECK(slash != std::string::npos, "optimizer state '", key, "' is not of the form kind/parameter");
+  const std::string name = key.substr(slash + 1);
+  bool found = false;
+  for (const auto& [pname, p] : params_)
+    if (pname == name) {
+      found = true;
+      PNP_CHECK(value.dim() == 0 || value.shape() == p->shape(), "optimizer state '", key, "' has shape ",
+                shape_str(value.shape()), " but parameter ", name, " is ", shape_str(p->shape()));
+    }
+  PNP_CHECK(found, "optimizer state '", key, "' names no parameter of this optimizer");
+  state_[key] = std::move(value);
+}
+
+template <class T>
 SGD<T>::SGD(typename Optimizer<T>::NamedParams params, const SGDOptions& o)
     : Optimizer<T>(std::move(params), o.lr_), options_(o) {
   PNP_CHECK(!o.nesterov_ || (o.momentum_ > 0 && o.dampening_ == 0), "SGD: nesterov needs momentum > 0 and dampening 0");

@@ -32,6 +32,8 @@ class Optimizer {
   const NamedParams& params() const { return params_; }
   // The state tensors as (kind/parameter name, tensor), e.g. "exp_avg/fc0.weight".
   std::vector<std::pair<std::string, Tensor<T>*>> named_state();
+  // Restores one state tensor (from a checkpoint); the parameter must exist.
+  void load_state(const std::string& key, Tensor<T> value);
 
  protected:
   // The state tensor `kind` of parameter i, created as zeros of `shape` (default: the

@@ -1,0 +1,245 @@
+// HDF5 checkpoints (round trip, strict and partial loading, crash safety, bad files) and
+// determinism of training (one seed, one result; save -> load -> continue = uninterrupted).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "autograd/autograd.h"
+#include "layers/checkpoint.h"
+#include "layers/conv2d.h"
+#include "layers/init.h"
+#include "layers/linear.h"
+#include "layers/lstm.h"
+#include "layers/norm.h"
+#include "layers/optim.h"
+
+using namespace pnp;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A small conv + LSTM model: conv features of each frame of a sequence, pooled, fed to an LSTM.
+struct TinyModel : Module<float> {
+  explicit TinyModel(int64_t hidden = 8, uint64_t seed = 1) {
+    Rng rng(seed);
+    conv = register_module("conv", std::make_shared<Conv2d<float>>(Conv2dLayerOptions(2, 4, 3).padding(1), &rng));
+    norm = register_module("norm", std::make_shared<BatchNorm2d<float>>(BatchNormOptions(4)));
+    lstm = register_module("lstm", std::make_shared<LSTM<float>>(LSTMOptions(4, hidden), &rng));
+    head = register_module("head", std::make_shared<Linear<float>>(LinearOptions(hidden, 1), &rng));
+  }
+  // frames [B * T, 2, 6, 6] -> [B, 1]
+  Var<float> forward(const Var<float>& frames, int64_t b, int64_t t) {
+    Var<float> f = relu(norm->forward(conv->forward(frames)));  // [B*T, 4, 6, 6]
+    Var<float> pooled = mean(reshape(f, {b, t, 4, 36}), -1);       // [B, T, 4]
+    return head->forward(lstm->forward(pooled).last_h);            // [B, 1]
+  }
+  std::shared_ptr<Conv2d<float>> conv;
+  std::shared_ptr<BatchNorm2d<float>> norm;
+  std::shared_ptr<LSTM<float>> lstm;
+  std::shared_ptr<Linear<float>> head;
+};
+
+struct Batch {
+  Tensor<float> frames, target;
+};
+
+Batch make_batch(Rng& rng) {
+  return {Tensor<float>::normal({3 * 4, 2, 6, 6}, rng), Tensor<float>::normal({3, 1}, rng)};
+}
+
+// `steps` Adam steps from `start`, drawing batches from `rng`.
+void train(TinyModel& model, Adam<float>& opt, Rng& rng, int64_t start, int64_t steps) {
+  for (int64_t s = start; s < start + steps; ++s) {
+    Batch batch = make_batch(rng);
+    opt.zero_grad();
+    Var<float> loss = smooth_l1(model.forward(Var<float>(batch.frames), 3, 4), batch.target, 1.0);
+    loss.backward();
+    clip_grad_norm(model.parameters(), 5.0);
+    opt.step();
+  }
+}
+
+std::vector<float> flat_params(TinyModel& m) {
+  std::vector<float> out;
+  for (auto& [name, p] : m.named_parameters())
+    for (int64_t i = 0; i < p->numel(); ++i) out.push_back(p->value()[i]);
+  for (auto& [name, b] : m.named_buffers())
+    for (int64_t i = 0; i < b->numel(); ++i) out.push_back((*b)[i]);
+  return out;
+}
+
+std::string temp_path(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("pnp_ckpt_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  return (dir / name).string();
+}
+
+}  // namespace
+
+TEST(Checkpoint, RoundTripRestoresModelOptimizerAndMeta) {
+  TinyModel model;
+  Adam<float> opt(model.named_parameters(), AdamOptions(1e-2));
+  Rng rng(5);
+  train(model, opt, rng, 0, 3);
+  CheckpointMeta meta{3, rng.state(), R"({"model": {"hidden": 8}})"};
+  const std::string path = temp_path("round_trip.h5");
+  save_checkpoint(path, model, &opt, meta);
+
+  TinyModel other(8, 99);
+  Adam<float> other_opt(other.named_parameters(), AdamOptions(1.0));
+  CheckpointMeta read;
+  const CheckpointLoadReport report = load_checkpoint(path, other, &other_opt, &read);
+  EXPECT_TRUE(report.optimizer_loaded);
+  EXPECT_TRUE(report.missing.empty() && report.unexpected.empty() && report.shape_mismatches.empty());
+  EXPECT_EQ(flat_params(other), flat_params(model));
+  EXPECT_EQ(read.step, 3);
+  EXPECT_EQ(read.rng_state, rng.state());
+  EXPECT_EQ(read.config_json, meta.config_json);
+  EXPECT_EQ(other_opt.step_count(), 3);
+  EXPECT_DOUBLE_EQ(other_opt.lr(), 1e-2);
+  auto a = opt.named_state(), b = other_opt.named_state();
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].first, b[i].first);
+    EXPECT_EQ(a[i].second->to_vector(), b[i].second->to_vector()) << a[i].first;
+  }
+  EXPECT_FALSE(fs::exists(path + ".tmp." + std::to_string(::getpid())));
+}
+
+TEST(Checkpoint, StrictLoadNamesEveryMismatch) {
+  TinyModel model(8);
+  const std::string path = temp_path("strict.h5");
+  save_checkpoint<float>(path, model, nullptr, {});
+  TinyModel wider(16);  // lstm and head shapes differ
+  try {
+    load_checkpoint<float>(path, wider, nullptr, nullptr, true);
+    FAIL() << "strict load should fail";
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find("lstm.weight_ih_l0: file [32, 4] vs model [64, 4]"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("head.weight"), std::string::npos) << msg;
+  }
+  // Not strict: what matches is loaded, the rest is reported.
+  const CheckpointLoadReport report = load_checkpoint<float>(path, wider, nullptr, nullptr, false);
+  EXPECT_FALSE(report.shape_mismatches.empty());
+  EXPECT_NE(std::find(report.loaded.begin(), report.loaded.end(), "conv.weight"), report.loaded.end());
+  EXPECT_EQ(wider.conv->named_parameters()[0].second->value().to_vector(),
+            model.conv->named_parameters()[0].second->value().to_vector());
+  EXPECT_NE(report.summary().find("shape mismatch"), std::string::npos);
+}
+
+TEST(Checkpoint, PartialLoadReportsMissingAndUnexpected) {
+  struct Small : Module<float> {
+    Small() { conv = register_module("conv", std::make_shared<Conv2d<float>>(Conv2dLayerOptions(2, 4, 3).padding(1))); }
+    std::shared_ptr<Conv2d<float>> conv;
+  };
+  Small detector;
+  const std::string path = temp_path("partial.h5");
+  save_checkpoint<float>(path, detector, nullptr, {});
+  TinyModel full;  // has conv plus more
+  const CheckpointLoadReport report = load_checkpoint<float>(path, full, nullptr, nullptr, false);
+  EXPECT_EQ(report.loaded, (std::vector<std::string>{"conv.weight", "conv.bias"}));
+  EXPECT_FALSE(report.missing.empty());
+  EXPECT_THROW(load_checkpoint<float>(path, full, nullptr, nullptr, true), Error);
+  // And the other way round: entries of the file the model does not have.
+  save_checkpoint<float>(path, full, nullptr, {});
+  const CheckpointLoadReport back = load_checkpoint<float>(path, detector, nullptr, nullptr, false);
+  EXPECT_FALSE(back.unexpected.empty());
+}
+
+TEST(Checkpoint, BadFilesAreClearErrors) {
+  TinyModel model;
+  const std::string missing = temp_path("does_not_exist.h5");
+  try {
+    load_checkpoint<float>(missing, model, nullptr, nullptr);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not found"), std::string::npos) << e.what();
+  }
+  const std::string good = temp_path("good.h5"), truncated = temp_path("truncated.h5");
+  save_checkpoint<float>(good, model, nullptr, {});
+  {
+    std::ifstream in(good, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    std::ofstream out(truncated, std::ios::binary);
+    out.write(bytes.data(), std::streamsize(bytes.size() / 2));
+  }
+  EXPECT_THROW(load_checkpoint<float>(truncated, model, nullptr, nullptr), Error);
+  EXPECT_THROW(save_checkpoint<float>("/nonexistent_dir/x.h5", model, nullptr, {}), Error);
+}
+
+TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
+  // A child saves a ~4 MB model over the same path again and again; we kill it at varying
+  // moments. Whatever the moment, the file at the path must load and be one complete version.
+  struct Big : Module<float> {
+    Big() { w = &register_parameter("w", Tensor<float>::zeros({1 << 20})); }
+    Var<float>* w;
+  };
+  const std::string path = temp_path("crash.h5");
+  {
+    Big first;
+    save_checkpoint<float>(path, first, nullptr, {0, {}, "{}"});
+  }
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    const pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      Big big;
+      for (int64_t version = 1;; ++version) {
+        big.w->mutable_value().fill(float(version));
+        save_checkpoint<float>(path, big, nullptr, {version, {}, "{}"});
+      }
+    }
+    ::usleep(useconds_t(20000 + 37000 * attempt));
+    ::kill(child, SIGKILL);
+    ::waitpid(child, nullptr, 0);
+    Big loaded;
+    CheckpointMeta meta;
+    ASSERT_NO_THROW(load_checkpoint<float>(path, loaded, nullptr, &meta)) << "attempt " << attempt;
+    const Tensor<float>& w = loaded.w->value();
+    for (int64_t i = 0; i < w.numel(); i += 4099) ASSERT_EQ(w[i], float(meta.step)) << "a torn checkpoint";
+    ASSERT_EQ(w[w.numel() - 1], float(meta.step));
+  }
+}
+
+TEST(Determinism, SameSeedSameParameters) {
+  std::vector<float> runs[2];
+  for (auto& run : runs) {
+    TinyModel model;
+    Adam<float> opt(model.named_parameters(), AdamOptions(5e-3));
+    Rng rng(11);
+    train(model, opt, rng, 0, 100);
+    run = flat_params(model);
+  }
+  EXPECT_EQ(runs[0], runs[1]);  // bit-identical
+}
+
+TEST(Determinism, SaveLoadContinueEqualsUninterrupted) {
+  TinyModel straight;
+  Adam<float> straight_opt(straight.named_parameters(), AdamOptions(5e-3));
+  Rng straight_rng(12);
+  train(straight, straight_opt, straight_rng, 0, 60);
+
+  const std::string path = temp_path("resume.h5");
+  {
+    TinyModel first;
+    Adam<float> opt(first.named_parameters(), AdamOptions(5e-3));
+    Rng rng(12);
+    train(first, opt, rng, 0, 30);
+    save_checkpoint(path, first, &opt, {30, rng.state(), "{}"});
+  }
+  TinyModel resumed(8, 1234);  // a different initialisation, overwritten by the checkpoint
+  Adam<float> opt(resumed.named_parameters(), AdamOptions(5e-3));
+  CheckpointMeta meta;
+  load_checkpoint(path, resumed, &opt, &meta);
+  Rng rng(0);
+  rng.set_state(meta.rng_state);
+  train(resumed, opt, rng, meta.step, 30);
+  EXPECT_EQ(flat_params(resumed), flat_params(straight));
+}
