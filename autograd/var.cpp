@@ -84,7 +84,12 @@ void Var<T>::backward(const Tensor<T>& grad_output) const {
   PNP_CHECK(state.tape, "backward(): the tape that recorded op '", slot_->op, "' no longer exists (its TapeScope "
             "ended); see Note [Tape lifetime]");
   const std::shared_ptr<Tape> tape = state.tape->shared_from_this();  // alive while it runs
-  GradSink<T>("backward", {slot_}).add(0, grad_output);
+  // The seed is only read (by this value's node), never accumulated into: nothing recorded
+  // later runs in this backward. So it is shared, not copied.
+  if (!slot_->grad.defined())
+    slot_->grad = grad_output;
+  else
+    GradSink<T>("backward", {slot_}).add(0, grad_output);
   NoGradGuard no_grad;  // backward computations are not recorded (no double backward)
   tape->run_backward(slot_->node);
 }

@@ -41,7 +41,7 @@ LSTMOutput<T> LSTM<T>::forward(const Var<T>& x, const IndexTensor& lengths) {
                 " is outside [0, ", steps, "]");
   }
   // All steps' input projections at once: [B, T, 4H].
-  const Var<T> projected = linear(x, *w_ih_, *b_ih_);
+  const std::vector<Var<T>> projected = unstack(linear(x, *w_ih_, *b_ih_), 1);  // T x [B, 4H]
   Var<T> h(Tensor<T>::zeros({b, hd})), c(Tensor<T>::zeros({b, hd}));
   std::vector<Var<T>> per_step;
   const Var<T> zero(Tensor<T>::zeros({}));
@@ -51,7 +51,7 @@ LSTMOutput<T> LSTM<T>::forward(const Var<T>& x, const IndexTensor& lengths) {
       valid = MaskTensor::empty({b});
       for (int64_t i = 0; i < b; ++i) valid[i] = t < lengths[i];
     }
-    const Var<T> gates = reshape(slice(projected, 1, t, t + 1), {b, 4 * hd}) + linear(h, *w_hh_, *b_hh_);
+    const Var<T> gates = projected[size_t(t)] + linear(h, *w_hh_, *b_hh_);
     std::vector<Var<T>> hc = lstm_cell(gates, h, c, valid);
     h = hc[0];
     c = hc[1];

@@ -53,6 +53,46 @@ def conv_case(cin, cout, hw, stride):
     return run, 3.0 * 2.0 * cout * cin * 9 * ho * ho
 
 
+def lstm_case():
+    lstm = torch.nn.LSTM(128, 128, batch_first=True)
+    x = torch.randn(50, 16, 128, requires_grad=True)
+    g = torch.randn(50, 16, 128)
+
+    def run():
+        lstm.zero_grad()
+        x.grad = None
+        out, _ = lstm(x)
+        (out * g).sum().backward()
+
+    return run, 3 * 16 * 2.0 * 50 * 512 * 256  # forward + 2 backward GEMM-equivalents per step
+
+
+def mlp_case():
+    mlp = torch.nn.Sequential(torch.nn.Linear(256, 128), torch.nn.ReLU(), torch.nn.Linear(128, 128), torch.nn.ReLU(),
+                              torch.nn.Linear(128, 1))
+    x = torch.randn(2500, 256, requires_grad=True)
+
+    def run():
+        mlp.zero_grad()
+        x.grad = None
+        mlp(x).sum().backward()
+
+    return run, 3 * 2.0 * 2500 * (256 * 128 + 128 * 128 + 128)
+
+
+def norm_case(group):
+    norm = torch.nn.GroupNorm(32, 128) if group else torch.nn.BatchNorm2d(128)
+    x = torch.randn(1, 128, 160, 160, requires_grad=True)
+    g = torch.randn(1, 128, 160, 160)
+
+    def run():
+        norm.zero_grad()
+        x.grad = None
+        norm(x).backward(g)
+
+    return run, 0.0  # memory-bound: no GFLOP/s
+
+
 # (case name, Google Benchmark name of ours, PyTorch builder)
 CASES = [
     ("gemm 1024x1024x1024", "BM_GemmOurs/1024/1024/1024/real_time", lambda: gemm_case(1024, 1024, 1024)),
@@ -61,6 +101,10 @@ CASES = [
     ("conv3x3 128->128 80^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/80/1/real_time", lambda: conv_case(128, 128, 80, 1)),
     ("conv3x3 64->128 160^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/1/real_time", lambda: conv_case(64, 128, 160, 1)),
     ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1)),
+    ("LSTM 128->128 T=16 B=50 fwd+bwd", "BM_LSTMForwardBackward/real_time", lstm_case),
+    ("MLP 256-128-128-1 x2500 fwd+bwd", "BM_MLPForwardBackward/real_time", mlp_case),
+    ("GroupNorm(32) [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/1/real_time", lambda: norm_case(True)),
+    ("BatchNorm2d [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/0/real_time", lambda: norm_case(False)),
 ]
 
 
@@ -118,8 +162,10 @@ def main():
     for name, _, _ in cases:
         flops = built[name][1]
         o, t = statistics.median(ours[name]), statistics.median(theirs[name])
-        rows.append({"case": name, "ours_ms": round(o, 3), "torch_ms": round(t, 3), "ratio": round(t / o, 3),
-                     "ours_gflops": round(flops / o * 1e-6, 1), "torch_gflops": round(flops / t * 1e-6, 1)})
+        row = {"case": name, "ours_ms": round(o, 3), "torch_ms": round(t, 3), "ratio": round(t / o, 3)}
+        if flops:
+            row.update({"ours_gflops": round(flops / o * 1e-6, 1), "torch_gflops": round(flops / t * 1e-6, 1)})
+        rows.append(row)
     if args.json:
         for r in rows:
             print(json.dumps(r))
@@ -127,7 +173,7 @@ def main():
         print(f"{'case':36s} {'ours ms':>9s} {'torch ms':>9s} {'ratio':>6s} {'ours GF/s':>10s} {'torch GF/s':>10s}")
         for r in rows:
             print(f"{r['case']:36s} {r['ours_ms']:9.2f} {r['torch_ms']:9.2f} {r['ratio']:6.2f} "
-                  f"{r['ours_gflops']:10.1f} {r['torch_gflops']:10.1f}")
+                  f"{r.get('ours_gflops', float('nan')):10.1f} {r.get('torch_gflops', float('nan')):10.1f}")
 
 
 if __name__ == "__main__":

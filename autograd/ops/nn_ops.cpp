@@ -1,8 +1,10 @@
 // Fused neural-network ops; formulas in nn_ops.h.
 #include "autograd/ops/nn_ops.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "autograd/error.h"
 #include "autograd/ops/linalg.h"
@@ -57,6 +59,19 @@ static T sigmoid_of(T v) {
   return v >= T(0) ? T(1) / (T(1) + std::exp(-v)) : std::exp(v) / (T(1) + std::exp(v));
 }
 
+// tanh through one exp (libm's tanhf is several times slower): tanh v = sign(v) (1 - e) / (1 + e),
+// e = exp(-2 |v|), which neither overflows nor loses the small-|v| digits for float's needs.
+template <class T>
+static T tanh_of(T v) {
+  if constexpr (std::is_same_v<T, double>) {
+    return std::tanh(v);
+  } else {
+    const T e = std::exp(T(-2) * std::abs(v));
+    const T t = (T(1) - e) / (T(1) + e);
+    return v < T(0) ? -t : t;
+  }
+}
+
 template <class T>
 std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const Var<T>& c_prev, const MaskTensor& valid) {
   PNP_CHECK(gates.dim() == 2 && gates.size(1) % 4 == 0, "lstm_cell: gates must be [B, 4H], got ", shape_str(gates.shape()));
@@ -69,18 +84,18 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
   const T* pg = gates.value().data();
   const T* ph = h_prev.value().data();
   const T* pc = c_prev.value().data();
-#pragma omp parallel for if (b * hd > (1 << 14))
+#pragma omp parallel for if (b * hd >= 4096)
   for (int64_t r = 0; r < b; ++r) {
     const T* gr = pg + r * 4 * hd;
     T* ar = act.data() + r * 4 * hd;
     const bool keep = !valid.defined() || valid[r];
     for (int64_t j = 0; j < hd; ++j) {
-      const T i = sigmoid_of(gr[j]), f = sigmoid_of(gr[hd + j]), gg = std::tanh(gr[2 * hd + j]),
+      const T i = sigmoid_of(gr[j]), f = sigmoid_of(gr[hd + j]), gg = tanh_of(gr[2 * hd + j]),
               o = sigmoid_of(gr[3 * hd + j]);
       ar[j] = i, ar[hd + j] = f, ar[2 * hd + j] = gg, ar[3 * hd + j] = o;
       const T cn = f * pc[r * hd + j] + i * gg;
       c[r * hd + j] = keep ? cn : pc[r * hd + j];
-      h[r * hd + j] = keep ? o * std::tanh(cn) : ph[r * hd + j];
+      h[r * hd + j] = keep ? o * tanh_of(cn) : ph[r * hd + j];
     }
   }
   Tensor<T> cv = c_prev.value(), cn = c;
@@ -90,7 +105,7 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
         const Tensor<T>& dc = g[1];
         Tensor<T> dgates = Tensor<T>::empty({b, 4 * hd});
         Tensor<T> dh_prev = Tensor<T>::empty({b, hd}), dc_prev = Tensor<T>::empty({b, hd});
-#pragma omp parallel for if (b * hd > (1 << 14))
+#pragma omp parallel for if (b * hd >= 4096)
         for (int64_t r = 0; r < b; ++r) {
           const T* ar = act.data() + r * 4 * hd;
           T* dr = dgates.data() + r * 4 * hd;
@@ -105,7 +120,7 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
               continue;
             }
             const T i = ar[j], f = ar[hd + j], gg = ar[2 * hd + j], o = ar[3 * hd + j];
-            const T tc = std::tanh(cn[k]);
+            const T tc = tanh_of(cn[k]);
             const T dct = gc + gh * o * (T(1) - tc * tc);
             dr[j] = dct * gg * i * (T(1) - i);
             dr[hd + j] = dct * cv[k] * f * (T(1) - f);
@@ -121,6 +136,46 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
       });
 }
 
+// Sums for the norms: vectorised float lanes over blocks of 4096, the blocks added in double.
+template <class T>
+static double block_sum(const T* p, int64_t n) {
+  double total = 0;
+  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
+    const int64_t m = std::min<int64_t>(4096, n - i0);
+    T acc = 0;
+#pragma omp simd reduction(+ : acc)
+    for (int64_t i = 0; i < m; ++i) acc += p[i0 + i];
+    total += double(acc);
+  }
+  return total;
+}
+
+template <class T>
+static double block_sq_dev(const T* p, int64_t n, T mean) {
+  double total = 0;
+  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
+    const int64_t m = std::min<int64_t>(4096, n - i0);
+    T acc = 0;
+#pragma omp simd reduction(+ : acc)
+    for (int64_t i = 0; i < m; ++i) acc += (p[i0 + i] - mean) * (p[i0 + i] - mean);
+    total += double(acc);
+  }
+  return total;
+}
+
+template <class T>
+static double block_dot(const T* a, const T* b, int64_t n) {
+  double total = 0;
+  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
+    const int64_t m = std::min<int64_t>(4096, n - i0);
+    T acc = 0;
+#pragma omp simd reduction(+ : acc)
+    for (int64_t i = 0; i < m; ++i) acc += a[i0 + i] * b[i0 + i];
+    total += double(acc);
+  }
+  return total;
+}
+
 template <class T>
 Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean,
                     Tensor<T>& running_var, bool training, double momentum, double eps) {
@@ -134,6 +189,7 @@ Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, T
             shape_str(x.shape()));
   const T* px = x.value().data();
   Tensor<T> mean = Tensor<T>::empty({c}), invstd = Tensor<T>::empty({c});
+#pragma omp parallel for if (n * c * hw > (1 << 15))
   for (int64_t ch = 0; ch < c; ++ch) {
     if (!training) {
       mean[ch] = running_mean[ch];
@@ -141,15 +197,9 @@ Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, T
       continue;
     }
     double s = 0, sq = 0;
-    for (int64_t i = 0; i < n; ++i) {
-      const T* p = px + (i * c + ch) * hw;
-      for (int64_t q = 0; q < hw; ++q) s += double(p[q]);
-    }
+    for (int64_t i = 0; i < n; ++i) s += block_sum(px + (i * c + ch) * hw, hw);
     const double mu = s / double(count);
-    for (int64_t i = 0; i < n; ++i) {
-      const T* p = px + (i * c + ch) * hw;
-      for (int64_t q = 0; q < hw; ++q) sq += (double(p[q]) - mu) * (double(p[q]) - mu);
-    }
+    for (int64_t i = 0; i < n; ++i) sq += block_sq_dev(px + (i * c + ch) * hw, hw, T(mu));
     const double var = sq / double(count);
     mean[ch] = T(mu);
     invstd[ch] = T(1.0 / std::sqrt(var + eps));
@@ -181,10 +231,8 @@ Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, T
           double sg = 0, sgx = 0;
           for (int64_t i = 0; i < n; ++i) {
             const int64_t base = (i * c + ch) * hw;
-            for (int64_t q = 0; q < hw; ++q) {
-              sg += double(g[base + q]);
-              sgx += double(g[base + q]) * double(xhat[base + q]);
-            }
+            sg += block_sum(g.data() + base, hw);
+            sgx += block_dot(g.data() + base, xhat.data() + base, hw);
           }
           dw[ch] = T(sgx), db[ch] = T(sg);
           if (!dx.defined()) continue;
@@ -218,10 +266,8 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
 #pragma omp parallel for if (x.numel() > (1 << 15))
   for (int64_t ng = 0; ng < n * groups; ++ng) {
     const int64_t base = ng * count;  // a group's channels are contiguous
-    double s = 0, sq = 0;
-    for (int64_t q = 0; q < count; ++q) s += double(px[base + q]);
-    const double mu = s / double(count);
-    for (int64_t q = 0; q < count; ++q) sq += (double(px[base + q]) - mu) * (double(px[base + q]) - mu);
+    const double mu = block_sum(px + base, count) / double(count);
+    const double sq = block_sq_dev(px + base, count, T(mu));
     const T is = T(1.0 / std::sqrt(sq / double(count) + eps));
     invstd[ng] = is;
     const int64_t g0 = (ng % groups) * cpg;
@@ -239,28 +285,31 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
   return record_op<T>(
       "group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
       [xhat, invstd, wv, n, c, groups, cpg, spatial, count](const Tensor<T>& g, GradSink<T>& sink) {
-        Tensor<T> dw = Tensor<T>::zeros({c}), db = Tensor<T>::zeros({c});
-        for (int64_t i = 0; i < n; ++i)
-          for (int64_t ch = 0; ch < c; ++ch) {
-            const int64_t base = (i * c + ch) * spatial;
-            T sg = 0, sgx = 0;
-            for (int64_t q = 0; q < spatial; ++q) sg += g[base + q], sgx += g[base + q] * xhat[base + q];
-            dw[ch] += sgx, db[ch] += sg;
-          }
+        // One pass for the per-(n, c) sums of g and g xhat; every other sum derives from them:
+        // sum dxhat = sum_c w_c sg_c and sum dxhat xhat = sum_c w_c sgx_c over a group.
+        std::vector<double> sg(size_t(n * c)), sgx(size_t(n * c));
+#pragma omp parallel for if (xhat.numel() > (1 << 15))
+        for (int64_t nc = 0; nc < n * c; ++nc) {
+          sg[size_t(nc)] = block_sum(g.data() + nc * spatial, spatial);
+          sgx[size_t(nc)] = block_dot(g.data() + nc * spatial, xhat.data() + nc * spatial, spatial);
+        }
+        Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
+        for (int64_t ch = 0; ch < c; ++ch) {
+          double a = 0, b2 = 0;
+          for (int64_t i = 0; i < n; ++i) a += sgx[size_t(i * c + ch)], b2 += sg[size_t(i * c + ch)];
+          dw[ch] = T(a), db[ch] = T(b2);
+        }
         if (sink.needs(0)) {
           Tensor<T> dx = Tensor<T>::empty(xhat.shape());
 #pragma omp parallel for if (xhat.numel() > (1 << 15))
           for (int64_t ng = 0; ng < n * groups; ++ng) {
-            const int64_t base = ng * count, g0 = (ng % groups) * cpg;
+            const int64_t base = ng * count, g0 = (ng % groups) * cpg, i = ng / groups;
             // dxhat = g w; dx = invstd (dxhat - mean(dxhat) - xhat mean(dxhat xhat))
             double s1 = 0, s2 = 0;
             for (int64_t k = 0; k < cpg; ++k) {
-              const T scale = wv.defined() ? wv[g0 + k] : T(1);
-              for (int64_t q = 0; q < spatial; ++q) {
-                const int64_t idx = base + k * spatial + q;
-                const double d = double(g[idx] * scale);
-                s1 += d, s2 += d * double(xhat[idx]);
-              }
+              const double scale = wv.defined() ? double(wv[g0 + k]) : 1.0;
+              s1 += scale * sg[size_t(i * c + g0 + k)];
+              s2 += scale * sgx[size_t(i * c + g0 + k)];
             }
             const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng];
             for (int64_t k = 0; k < cpg; ++k) {

@@ -191,6 +191,39 @@ Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t 
                       });
 }
 
+template <class T>
+std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis) {
+  const int64_t a = normalize_axis(axis, x.dim(), "unstack");
+  const int64_t count = x.shape()[size_t(a)];
+  int64_t outer = 1, inner = 1;
+  for (int64_t d = 0; d < a; ++d) outer *= x.shape()[size_t(d)];
+  for (size_t d = size_t(a) + 1; d < x.shape().size(); ++d) inner *= x.shape()[d];
+  Shape part = x.shape();
+  part.erase(part.begin() + a);
+  std::vector<Tensor<T>> parts;
+  const T* src = x.value().data();
+  for (int64_t k = 0; k < count; ++k) {
+    Tensor<T> p = Tensor<T>::empty(part);
+    for (int64_t o = 0; o < outer; ++o)
+      std::memcpy(p.data() + o * inner, src + (o * count + k) * inner, size_t(inner) * sizeof(T));
+    parts.push_back(std::move(p));
+  }
+  Shape in_shape = x.shape();
+  return record_multi_op<T>("unstack", std::move(parts), {x},
+                            [in_shape, outer, inner, count](const std::vector<Tensor<T>>& g, GradSink<T>& sink) {
+                              Tensor<T> dx = Tensor<T>::empty(in_shape);
+                              for (int64_t k = 0; k < count; ++k)
+                                for (int64_t o = 0; o < outer; ++o) {
+                                  T* dst = dx.data() + (o * count + k) * inner;
+                                  if (g[size_t(k)].defined())
+                                    std::memcpy(dst, g[size_t(k)].data() + o * inner, size_t(inner) * sizeof(T));
+                                  else
+                                    std::memset(static_cast<void*>(dst), 0, size_t(inner) * sizeof(T));
+                                }
+                              sink.add(0, std::move(dx));
+                            });
+}
+
 #define PNP_INSTANTIATE_SHAPE_OPS(T)                                                  \
   template Var<T> reshape(const Var<T>&, const Shape&);                               \
   template Var<T> unsqueeze(const Var<T>&, int64_t);                                  \
@@ -200,6 +233,7 @@ Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t 
   template Var<T> concat(const std::vector<Var<T>>&, int64_t);                        \
   template Var<T> stack(const std::vector<Var<T>>&, int64_t);                         \
   template Var<T> slice(const Var<T>&, int64_t, int64_t, int64_t, int64_t);           \
+  template std::vector<Var<T>> unstack(const Var<T>&, int64_t);                       \
   template Tensor<T> permute_tensor(const Tensor<T>&, const std::vector<int64_t>&);
 PNP_INSTANTIATE_SHAPE_OPS(float)
 PNP_INSTANTIATE_SHAPE_OPS(double)

@@ -5,6 +5,7 @@
 //   concat(xs, axis)           joined along an existing axis; dx_k = the k-th slab of g
 //   stack(xs, axis)            joined along a new axis
 //   slice(x, axis, start, end, step)  y = x[..., start:end:step, ...]; dx scatters g back (0 elsewhere)
+//   unstack(x, axis)           {x[..., 0, ...], x[..., 1, ...], ...}; dx = stack of the gradients
 #pragma once
 
 #include <vector>
@@ -22,6 +23,9 @@ template <class T> Var<T> transpose(const Var<T>& x, int64_t axis_a = -2, int64_
 template <class T> Var<T> concat(const std::vector<Var<T>>& xs, int64_t axis);
 template <class T> Var<T> stack(const std::vector<Var<T>>& xs, int64_t axis);
 template <class T> Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t step = 1);
+// The inverse of stack: the slices x[..., i, ...] along `axis` (which is dropped), as one
+// multi-output op whose backward assembles the input gradient once (cheaper than many slices).
+template <class T> std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis);
 
 // Plain-tensor permutation (used by ops and layers).
 template <class T> Tensor<T> permute_tensor(const Tensor<T>& x, const std::vector<int64_t>& dims);

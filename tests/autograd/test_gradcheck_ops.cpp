@@ -177,6 +177,11 @@ TEST(GradcheckShape, ConcatStackSlice) {
   expect_gradcheck("slice step 3 odd end", [](const Vs& v) { return slice(v[0], 1, 1, 6, 3); }, {x});
   expect_gradcheck("slice negative start", [](const Vs& v) { return slice(v[0], 0, -2, 3); }, {x});
   expect_gradcheck("slice last axis", [](const Vs& v) { return slice(v[0], -1, 1, 2); }, {x});
+  expect_gradcheck("unstack axis 1, some parts unused", [](const Vs& v) {
+    std::vector<V> parts = unstack(v[0], 1);
+    return parts[0] * parts[3] + parts[6];
+  }, {x});
+  expect_gradcheck("unstack axis 0", [](const Vs& v) { return stack(unstack(v[0], 0), 2); }, {x});
 }
 
 // ---------------------------------------------------------------- index ops
