@@ -146,8 +146,33 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
   }
 }
 
+namespace {
+// dst[p * 8 + r] = rows[r][p] for p in [0, 8): an 8 x 8 transpose in registers.
+__attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld, float* dst) {
+  __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld), r2 = _mm256_loadu_ps(src + 2 * ld),
+         r3 = _mm256_loadu_ps(src + 3 * ld), r4 = _mm256_loadu_ps(src + 4 * ld), r5 = _mm256_loadu_ps(src + 5 * ld),
+         r6 = _mm256_loadu_ps(src + 6 * ld), r7 = _mm256_loadu_ps(src + 7 * ld);
+  const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1), t2 = _mm256_unpacklo_ps(r2, r3),
+               t3 = _mm256_unpackhi_ps(r2, r3), t4 = _mm256_unpacklo_ps(r4, r5), t5 = _mm256_unpackhi_ps(r4, r5),
+               t6 = _mm256_unpacklo_ps(r6, r7), t7 = _mm256_unpackhi_ps(r6, r7);
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE),
+               u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE),
+               u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
+               u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
+  _mm256_storeu_ps(dst + 0, _mm256_permute2f128_ps(u0, u4, 0x20));
+  _mm256_storeu_ps(dst + 8, _mm256_permute2f128_ps(u1, u5, 0x20));
+  _mm256_storeu_ps(dst + 16, _mm256_permute2f128_ps(u2, u6, 0x20));
+  _mm256_storeu_ps(dst + 24, _mm256_permute2f128_ps(u3, u7, 0x20));
+  _mm256_storeu_ps(dst + 32, _mm256_permute2f128_ps(u0, u4, 0x31));
+  _mm256_storeu_ps(dst + 40, _mm256_permute2f128_ps(u1, u5, 0x31));
+  _mm256_storeu_ps(dst + 48, _mm256_permute2f128_ps(u2, u6, 0x31));
+  _mm256_storeu_ps(dst + 56, _mm256_permute2f128_ps(u3, u7, 0x31));
+}
+}  // namespace
+
 void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc,
                           float* dst) {
+  static_assert(MR == 8, "the transposing packer assumes 8-row micro-panels");
   for (int64_t i = 0; i < mc; i += MR) {
     const int64_t rows = std::min(MR, mc - i);
     if (trans) {  // A^T[m, k] = A[k, m]: each k gives MR contiguous values
@@ -159,7 +184,13 @@ void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, i
         dst += MR;
       }
     } else {
-      for (int64_t p = 0; p < kc; ++p) {
+      int64_t p = 0;
+      if (rows == MR)  // full panels: 8 x 8 blocks transposed in registers
+        for (; p + 8 <= kc; p += 8) {
+          transpose_8x8(a + (m0 + i) * lda + k0 + p, lda, dst);
+          dst += 8 * MR;
+        }
+      for (; p < kc; ++p) {
         int64_t r = 0;
         for (; r < rows; ++r) dst[r] = a[(m0 + i + r) * lda + k0 + p];
         for (; r < MR; ++r) dst[r] = 0.0f;

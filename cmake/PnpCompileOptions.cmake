@@ -2,6 +2,9 @@
 # sanitizers. Targets opt in with pnp_apply_options(<target>).
 add_library(pnp_options INTERFACE)
 target_compile_options(pnp_options INTERFACE -Wall -Wextra -Wshadow=local -Wno-unknown-pragmas -Wno-missing-field-initializers)
+# Floating-point compares and selects (ReLU and its derivative, clamps, masks) only vectorise
+# when they may not trap; we never rely on FP exceptions or errno (PyTorch builds the same way).
+target_compile_options(pnp_options INTERFACE -fno-trapping-math -fno-math-errno)
 if(PNP_WERROR)
   target_compile_options(pnp_options INTERFACE -Werror)
 endif()

@@ -1,6 +1,7 @@
 // Elementwise ops; formulas in elementwise.h.
 #include "autograd/ops/elementwise.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "autograd/error.h"
@@ -58,6 +59,14 @@ Var<T> div(const Var<T>& a, const Var<T>& b) {
 // the derivative reads are saved (Saves::X, Saves::Y, both, or none).
 enum Saves { kNone = 0, kX = 1, kY = 2, kXY = 3 };
 
+// dx[i] = g[i] * deriv(x[i], y[i]) over [0, n): a plain loop the compiler vectorises (the
+// OpenMP region only splits it into chunks; inside one, vectorisation was lost).
+template <class T, class D>
+static void chain_rule(const T* __restrict g, const T* __restrict x, const T* __restrict y, T* __restrict dx, int64_t n,
+                       const D& deriv) {
+  for (int64_t i = 0; i < n; ++i) dx[i] = g[i] * deriv(x[i], y[i]);
+}
+
 template <class T, class F, class D>
 static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv, Saves saves) {
   Tensor<T> y = map_tensor(x.value(), f);
@@ -66,12 +75,15 @@ static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv, Saves save
   return record_op<T>(op, std::move(y), {&x}, [xv, yv, deriv](const Tensor<T>& g, GradSink<T>& sink) {
     Tensor<T> dx = Tensor<T>::empty(g.shape());
     const T* pg = g.data();
-    const T* px = xv.defined() ? xv.data() : nullptr;
-    const T* py = yv.defined() ? yv.data() : nullptr;
+    // A value the derivative does not read points at g (any readable buffer of the right
+    // length), so the loop has no branches and vectorises.
+    const T* px = xv.defined() ? xv.data() : pg;
+    const T* py = yv.defined() ? yv.data() : pg;
     T* pd = dx.data();
-    const int64_t n = g.numel();
-#pragma omp parallel for simd if (n > (1 << 16))
-    for (int64_t i = 0; i < n; ++i) pd[i] = pg[i] * deriv(px ? px[i] : T(0), py ? py[i] : T(0));
+    const int64_t n = g.numel(), chunk = 1 << 15;
+#pragma omp parallel for if (n > 2 * chunk)
+    for (int64_t c0 = 0; c0 < n; c0 += chunk)
+      chain_rule(pg + c0, px + c0, py + c0, pd + c0, std::min(chunk, n - c0), deriv);
     sink.add(0, std::move(dx));
   });
 }
