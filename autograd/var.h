@@ -31,6 +31,7 @@ struct GradSlot {
 template <class T>
 class Var {
  public:
+  using Scalar = T;
   Var() = default;
   // A leaf. With requires_grad it is a parameter-like variable whose gradient accumulates.
   explicit Var(Tensor<T> value, bool requires_grad = false);

@@ -5,8 +5,10 @@
 #include <hdf5.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <type_traits>
 
@@ -80,6 +82,8 @@ template <class V>
 V read_scalar_attr(hid_t obj, const char* name, hid_t type, const std::string& path) {
   check(H5Aexists(obj, name) > 0, path, std::string("attribute ") + name + " is missing");
   Handle attr(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
+  Handle space(H5Aget_space(attr), H5Sclose);
+  check(H5Sget_simple_extent_npoints(space) == 1, path, std::string("attribute ") + name + " is not a scalar");
   V value{};
   check(H5Aread(attr, type, &value) >= 0, path, std::string("cannot read attribute ") + name);
   return value;
@@ -144,18 +148,21 @@ std::vector<std::string> dataset_names(hid_t group) {
   return names;
 }
 
-void fsync_path(const std::string& path) {
+bool fsync_path(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
-  }
+  if (fd < 0) return false;
+  const bool ok = ::fsync(fd) == 0;
+  ::close(fd);
+  return ok;
 }
+
+std::atomic<uint64_t> temp_counter{0};
 
 }  // namespace
 
 std::string CheckpointLoadReport::summary() const {
   std::ostringstream out;
+  for (const auto& n : optimizer_skipped) out << "optimizer state skipped: " << n << '\n';
   for (const auto& n : missing) out << "missing from the file (left as initialised): " << n << '\n';
   for (const auto& n : unexpected) out << "in the file but not in the model (skipped): " << n << '\n';
   for (const auto& n : shape_mismatches) out << "shape mismatch (skipped): " << n << '\n';
@@ -165,10 +172,12 @@ std::string CheckpointLoadReport::summary() const {
 template <class T>
 void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, const CheckpointMeta& meta) {
   quiet_hdf5();
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  // Unique per process and call, so concurrent saves never share a temporary file.
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(temp_counter++);
   try {
     {
       Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+      // (closed explicitly below, so a failing close is an error and not a silent bad file)
       check(file >= 0, tmp, "cannot create the file (does the directory exist and is it writable?)");
       write_string_attr(file, "format", "pnpnet-cpp checkpoint", tmp);
       write_scalar_attr<int64_t>(file, "format_version", H5T_NATIVE_INT64, kCheckpointFormatVersion, tmp);
@@ -191,8 +200,11 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
         for (auto& [key, t] : optimizer->named_state()) write_tensor(opt_group, key, *t, tmp);
       }
       check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, tmp, "cannot flush");
+      const hid_t id = file.id;
+      file.id = -1;
+      check(H5Fclose(id) >= 0, tmp, "cannot close (disk full?)");
     }
-    fsync_path(tmp);
+    check(fsync_path(tmp), tmp, "cannot fsync");
     check(std::rename(tmp.c_str(), path.c_str()) == 0, path, "cannot rename the temporary file " + tmp + " over it");
     const size_t slash = path.find_last_of('/');
     fsync_path(slash == std::string::npos ? "." : path.substr(0, slash));
@@ -216,8 +228,11 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
         "format version " + std::to_string(version) + ", this build reads version " + std::to_string(kCheckpointFormatVersion));
   if (meta) {
     meta->step = read_scalar_attr<int64_t>(file, "step", H5T_NATIVE_INT64, path);
+    check(H5Aexists(file, "rng_state") > 0, path, "attribute rng_state is missing");
     Handle attr(H5Aopen(file, "rng_state", H5P_DEFAULT), H5Aclose);
-    check(attr >= 0 && H5Aread(attr, H5T_NATIVE_UINT64, meta->rng_state.data()) >= 0, path, "cannot read rng_state");
+    Handle space(H5Aget_space(attr), H5Sclose);
+    check(H5Sget_simple_extent_npoints(space) == 4, path, "attribute rng_state does not hold 4 values");
+    check(H5Aread(attr, H5T_NATIVE_UINT64, meta->rng_state.data()) >= 0, path, "cannot read rng_state");
     meta->config_json = read_string_attr(file, "config", path);
   }
   check(H5Lexists(file, "model", H5P_DEFAULT) > 0, path, "has no /model group");
@@ -247,25 +262,38 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
   }
   for (const auto& [name, used] : seen)
     if (!used) report.unexpected.push_back(name);
-  if (strict && (!report.missing.empty() || !report.unexpected.empty() || !report.shape_mismatches.empty()))
+  // The optimizer's entries, checked against this optimizer before anything is loaded.
+  std::vector<std::string> optimizer_keys;
+  std::optional<Handle> opt_group;
+  if (optimizer && H5Lexists(file, "optimizer", H5P_DEFAULT) > 0) {
+    opt_group.emplace(H5Gopen2(file, "optimizer", H5P_DEFAULT), H5Gclose);
+    const std::string type = read_string_attr(*opt_group, "type", path);
+    if (type != optimizer->type()) {
+      report.optimizer_skipped.push_back("the file's optimizer is '" + type + "', not '" + optimizer->type() + "'");
+    } else {
+      for (const auto& key : dataset_names(*opt_group)) {
+        const std::string problem = optimizer->check_state(key, dataset_shape(*opt_group, key));
+        if (problem.empty())
+          optimizer_keys.push_back(key);
+        else
+          report.optimizer_skipped.push_back(problem);
+      }
+    }
+  }
+  if (strict && (!report.missing.empty() || !report.unexpected.empty() || !report.shape_mismatches.empty() ||
+                 !report.optimizer_skipped.empty()))
     throw Error("checkpoint " + path + " does not match the model (load with strict = false to skip these):\n" +
                 report.summary());
   for (auto& [tensor, name] : to_load) {
     tensor->copy_from(read_tensor<T>(model_group, name, path));
     report.loaded.push_back(name);
   }
-  if (optimizer && H5Lexists(file, "optimizer", H5P_DEFAULT) > 0) {
-    Handle opt_group(H5Gopen2(file, "optimizer", H5P_DEFAULT), H5Gclose);
-    const std::string type = read_string_attr(opt_group, "type", path);
-    if (type == optimizer->type()) {
-      optimizer->set_lr(read_scalar_attr<double>(opt_group, "lr", H5T_NATIVE_DOUBLE, path));
-      optimizer->set_step_count(read_scalar_attr<int64_t>(opt_group, "step_count", H5T_NATIVE_INT64, path));
-      for (const auto& key : dataset_names(opt_group)) optimizer->load_state(key, read_tensor<T>(opt_group, key, path));
-      report.optimizer_loaded = true;
-    } else {
-      check(!strict, path, "optimizer state is for '" + type + "', not '" + optimizer->type() + "'");
-    }
+  if (opt_group && report.optimizer_skipped.empty()) {
+    optimizer->set_lr(read_scalar_attr<double>(*opt_group, "lr", H5T_NATIVE_DOUBLE, path));
+    optimizer->set_step_count(read_scalar_attr<int64_t>(*opt_group, "step_count", H5T_NATIVE_INT64, path));
   }
+  for (const auto& key : optimizer_keys) optimizer->load_state(key, read_tensor<T>(*opt_group, key, path));
+  report.optimizer_loaded = opt_group.has_value() && !optimizer_keys.empty();
   return report;
 }
 

@@ -33,6 +33,7 @@ struct CheckpointLoadReport {
   std::vector<std::string> unexpected;        // in the file, not in the model
   std::vector<std::string> shape_mismatches;  // "name: file [..] vs model [..]"
   bool optimizer_loaded = false;
+  std::vector<std::string> optimizer_skipped;  // optimizer state entries that did not fit
   std::string summary() const;  // one line per skipped entry
 };
 
@@ -42,7 +43,9 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 // strict: every model entry must be in the file with its shape and nothing else may be there;
 // otherwise one error lists every mismatch. Not strict: what matches is loaded and the report
 // says what was skipped (e.g. initialising an end-to-end model from a detection-only one).
-// The optimizer state is loaded when `optimizer` is given and the file has one of the same type.
+// The optimizer state is loaded when `optimizer` is given and the file has one of the same type;
+// its entries are checked like the model's (skipped and reported when not strict). Everything is
+// checked before anything is loaded, so a load that throws leaves the model untouched.
 template <class T>
 CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer,
                                      CheckpointMeta* meta, bool strict = true);

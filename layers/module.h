@@ -22,7 +22,8 @@ class Module {
   Module(const Module&) = delete;
   Module& operator=(const Module&) = delete;
 
-  // Every parameter (then every buffer) of this module and its submodules, depth first, with
+  // Every parameter (named_parameters) or buffer (named_buffers) of this module and its
+  // submodules, this module's own first, then each submodule's in registration order, with
   // dotted names.
   std::vector<std::pair<std::string, Var<T>*>> named_parameters();
   std::vector<std::pair<std::string, Tensor<T>*>> named_buffers();

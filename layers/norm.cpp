@@ -26,9 +26,9 @@ Var<T> BatchNorm2d<T>::forward(const Var<T>& x) {
             "], got ", shape_str(x.shape()));
   const bool flat = x.dim() == 2;
   const Var<T> x4 = flat ? reshape(x, {x.size(0), x.size(1), 1, 1}) : x;
-  if (this->is_training()) (*num_batches_tracked_)[0] += T(1);
   Var<T> y = batch_norm2d(x4, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), *running_mean_, *running_var_,
                           this->is_training(), options_.momentum_, options_.eps_);
+  if (this->is_training()) (*num_batches_tracked_)[0] += T(1);
   return flat ? reshape(y, x.shape()) : y;
 }
 

@@ -8,6 +8,15 @@
 namespace pnp {
 
 template <class T>
+Optimizer<T>::Optimizer(NamedParams params, double lr) : params_(std::move(params)), lr_(lr) {
+  // State is kept by parameter name: two parameters of one name would share their moments.
+  for (size_t i = 0; i < params_.size(); ++i)
+    for (size_t j = 0; j < i; ++j)
+      PNP_CHECK(params_[i].first != params_[j].first, "optimizer: two parameters are named '", params_[i].first,
+                "' (give each a unique name, e.g. from one module's named_parameters())");
+}
+
+template <class T>
 void Optimizer<T>::zero_grad() {
   for (auto& [name, p] : params_) p->zero_grad();
 }
@@ -33,18 +42,23 @@ std::vector<std::pair<std::string, Tensor<T>*>> Optimizer<T>::named_state() {
 }
 
 template <class T>
-void Optimizer<T>::load_state(const std::string& key, Tensor<T> value) {
+std::string Optimizer<T>::check_state(const std::string& key, const Shape& shape) const {
   const size_t slash = key.find('/');
-  PNP_CHECK(slash != std::string::npos, "optimizer state '", key, "' is not of the form kind/parameter");
-  const std::string name = key.substr(slash + 1);
-  bool found = false;
-  for (const auto& [pname, p] : params_)
-    if (pname == name) {
-      found = true;
-      PNP_CHECK(value.dim() == 0 || value.shape() == p->shape(), "optimizer state '", key, "' has shape ",
-                shape_str(value.shape()), " but parameter ", name, " is ", shape_str(p->shape()));
-    }
-  PNP_CHECK(found, "optimizer state '", key, "' names no parameter of this optimizer");
+  if (slash == std::string::npos) return "'" + key + "' is not of the form kind/parameter";
+  const std::string kind = key.substr(0, slash), name = key.substr(slash + 1);
+  for (const auto& [pname, p] : params_) {
+    if (pname != name) continue;
+    const Shape want = kind == "step" ? Shape{} : p->shape();
+    if (shape != want) return "'" + key + "' has shape " + shape_str(shape) + ", expected " + shape_str(want);
+    return "";
+  }
+  return "'" + key + "' names no parameter of this optimizer";
+}
+
+template <class T>
+void Optimizer<T>::load_state(const std::string& key, Tensor<T> value) {
+  const std::string problem = check_state(key, value.shape());
+  PNP_CHECK(problem.empty(), "optimizer state ", problem);
   state_[key] = std::move(value);
 }
 

@@ -20,7 +20,7 @@ template <class T>
 class Optimizer {
  public:
   using NamedParams = std::vector<std::pair<std::string, Var<T>*>>;
-  Optimizer(NamedParams params, double lr) : params_(std::move(params)), lr_(lr) {}
+  Optimizer(NamedParams params, double lr);
   virtual ~Optimizer() = default;
   virtual void step() = 0;
   virtual const char* type() const = 0;
@@ -32,8 +32,11 @@ class Optimizer {
   const NamedParams& params() const { return params_; }
   // The state tensors as (kind/parameter name, tensor), e.g. "exp_avg/fc0.weight".
   std::vector<std::pair<std::string, Tensor<T>*>> named_state();
-  // Restores one state tensor (from a checkpoint); the parameter must exist.
+  // Restores one state tensor (from a checkpoint). Throws unless the parameter exists and the
+  // shape fits the kind ("step" is a scalar, every other kind has the parameter's shape).
   void load_state(const std::string& key, Tensor<T> value);
+  // Why load_state would refuse this entry ("" when it would accept it).
+  std::string check_state(const std::string& key, const Shape& shape) const;
 
  protected:
   // The state tensor `kind` of parameter i, created as zeros of `shape` (default: the
@@ -91,8 +94,9 @@ class Adam : public Optimizer<T> {
 template <class T>
 double clip_grad_norm(const std::vector<Var<T>*>& params, double max_norm);
 
-// Learning rate at a step: linear warm-up from 0 over warmup_steps, then base_lr times gamma
-// for every milestone fraction of total_steps already reached (the paper: x0.1 at 70% and 90%).
+// Learning rate at a step: during the first warmup_steps it ramps linearly, base_lr (step + 1) /
+// warmup_steps (milestones do not apply yet); afterwards base_lr times gamma for every milestone
+// fraction of total_steps already reached (the paper: x0.1 at 70% and 90% of training).
 struct StepDecaySchedule {
   double base_lr = 1e-3;
   int64_t total_steps = 1;

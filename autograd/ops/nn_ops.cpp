@@ -59,14 +59,20 @@ static T sigmoid_of(T v) {
   return v >= T(0) ? T(1) / (T(1) + std::exp(-v)) : std::exp(v) / (T(1) + std::exp(v));
 }
 
-// tanh through one exp (libm's tanhf is several times slower): tanh v = sign(v) (1 - e) / (1 + e),
-// e = exp(-2 |v|), which neither overflows nor loses the small-|v| digits for float's needs.
+// tanh through one exp (libm's tanhf is several times slower): tanh v = sign(v) (1 - e) / (1 + e)
+// with e = exp(-2 |v|), which cannot overflow; below |v| = 1/16, where 1 - e cancels, the series
+// v - v^3/3 + 2 v^5/15 - 17 v^7/315 (relative error < 1e-9 there). Double uses std::tanh.
 template <class T>
 static T tanh_of(T v) {
   if constexpr (std::is_same_v<T, double>) {
     return std::tanh(v);
   } else {
-    const T e = std::exp(T(-2) * std::abs(v));
+    const T a = std::abs(v);
+    if (a < T(0.0625)) {
+      const T v2 = v * v;
+      return v * (T(1) + v2 * (T(-1.0 / 3) + v2 * (T(2.0 / 15) + v2 * T(-17.0 / 315))));
+    }
+    const T e = std::exp(T(-2) * a);
     const T t = (T(1) - e) / (T(1) + e);
     return v < T(0) ? -t : t;
   }

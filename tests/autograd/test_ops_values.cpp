@@ -173,6 +173,30 @@ TEST(OpsValues, FloatKernelsMatchDouble) {
       "conv2d narrow rows (wo < panel width)",
       [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
       {r({1, 8, 40, 5}), r({8, 8, 3, 3}), r({8})});
+  // The fused NN ops at sizes above their threading thresholds (the float training paths).
+  expect_float_matches_double("linear", [](const auto& v) { return linear(v[0], v[1], v[2]); },
+                              {r({300, 64}), r({48, 64}), r({48})});
+  expect_float_matches_double(
+      "lstm_cell masked",
+      [](const auto& v) {
+        MaskTensor valid = MaskTensor::ones({64});
+        valid[3] = valid[40] = 0;
+        auto hc = lstm_cell(v[0], v[1], v[2], valid);
+        return concat(std::vector<std::decay_t<decltype(hc[0])>>{hc[0], hc[1]}, 1);
+      },
+      {r({64, 4 * 96}), r({64, 96}), r({64, 96})});
+  expect_float_matches_double(
+      "batch_norm2d train",
+      [](const auto& v) {
+        using S = typename std::decay_t<decltype(v[0])>::Scalar;
+        Tensor<S> rm = Tensor<S>::zeros({16}), rv = Tensor<S>::ones({16});
+        return batch_norm2d(v[0], v[1], v[2], rm, rv, true, 0.1, 1e-5);
+      },
+      {r({2, 16, 33, 35}), r({16}), r({16})}, 1e-4);
+  expect_float_matches_double("group_norm", [](const auto& v) { return group_norm(v[0], 4, v[1], v[2], 1e-5); },
+                              {r({2, 16, 33, 35}), r({16}), r({16})}, 1e-4);
+  expect_float_matches_double("tanh via lstm small values", [](const auto& v) { return lstm_cell(v[0] * 1e-3, v[1], v[2], MaskTensor())[0]; },
+                              {r({8, 16}), r({8, 4}), r({8, 4})});
   expect_float_matches_double("matmul batched", [](const auto& v) { return matmul(v[0], v[1]); },
                               {r({3, 70, 50}), r({3, 50, 90})});
   expect_float_matches_double("matmul shared rhs", [](const auto& v) { return matmul(v[0], v[1]); },

@@ -186,6 +186,7 @@ TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
     Big first;
     save_checkpoint<float>(path, first, nullptr, {0, {}, "{}"});
   }
+  int64_t newest = 0;
   for (int attempt = 0; attempt < 5; ++attempt) {
     const pid_t child = fork();
     ASSERT_GE(child, 0);
@@ -205,7 +206,56 @@ TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
     const Tensor<float>& w = loaded.w->value();
     for (int64_t i = 0; i < w.numel(); i += 4099) ASSERT_EQ(w[i], float(meta.step)) << "a torn checkpoint";
     ASSERT_EQ(w[w.numel() - 1], float(meta.step));
+    newest = std::max(newest, meta.step);
   }
+  EXPECT_GT(newest, 0) << "the child never completed a save: the kills tested nothing";
+  fs::remove_all(fs::path(path).parent_path());  // the killed child's temporary files too
+}
+
+TEST(Checkpoint, PartialLoadWithOptimizerSkipsWhatDoesNotFit) {
+  TinyModel small(8);
+  Adam<float> small_opt(small.named_parameters(), AdamOptions(1e-3));
+  Rng rng(3);
+  train(small, small_opt, rng, 0, 2);
+  const std::string path = temp_path("partial_opt.h5");
+  save_checkpoint(path, small, &small_opt, {});
+  TinyModel wide(16);
+  Adam<float> wide_opt(wide.named_parameters(), AdamOptions(1e-3));
+  const std::vector<float> before = flat_params(wide);
+  EXPECT_THROW(load_checkpoint(path, wide, &wide_opt, nullptr, true), Error);
+  EXPECT_EQ(flat_params(wide), before) << "a failed strict load must leave the model untouched";
+  CheckpointLoadReport report;
+  ASSERT_NO_THROW(report = load_checkpoint(path, wide, &wide_opt, nullptr, false));
+  EXPECT_FALSE(report.optimizer_skipped.empty());
+  EXPECT_NE(report.summary().find("optimizer state skipped"), std::string::npos);
+  SGD<float> sgd(wide.named_parameters(), SGDOptions(0.1));
+  const CheckpointLoadReport other = load_checkpoint(path, wide, &sgd, nullptr, false);
+  EXPECT_FALSE(other.optimizer_loaded);
+  EXPECT_NE(other.summary().find("not 'sgd'"), std::string::npos) << other.summary();
+}
+
+TEST(Optim, StepDecayScheduleWithWarmup) {
+  StepDecaySchedule s;
+  s.base_lr = 1e-3;
+  s.total_steps = 100;
+  s.warmup_steps = 4;
+  EXPECT_DOUBLE_EQ(s.lr(0), 0.25e-3);
+  EXPECT_DOUBLE_EQ(s.lr(3), 1e-3);
+  EXPECT_DOUBLE_EQ(s.lr(69), 1e-3);
+  EXPECT_DOUBLE_EQ(s.lr(70), 1e-4);
+  EXPECT_NEAR(s.lr(90), 1e-5, 1e-18);
+  EXPECT_NEAR(s.lr(99), 1e-5, 1e-18);
+}
+
+TEST(Optim, StateIsCheckedAndNamesMustBeUnique) {
+  Var<float> a = Var<float>::parameter(Tensor<float>::zeros({3})), b = Var<float>::parameter(Tensor<float>::zeros({2}));
+  EXPECT_THROW(Adam<float>({{"w", &a}, {"w", &b}}, AdamOptions()), Error);
+  Adam<float> opt({{"a", &a}, {"b", &b}}, AdamOptions());
+  EXPECT_THROW(opt.load_state("exp_avg/a", Tensor<float>::zeros({})), Error);  // only "step" is a scalar
+  EXPECT_THROW(opt.load_state("exp_avg/c", Tensor<float>::zeros({3})), Error);
+  EXPECT_THROW(opt.load_state("nokind", Tensor<float>::zeros({3})), Error);
+  EXPECT_NO_THROW(opt.load_state("step/a", Tensor<float>::zeros({})));
+  EXPECT_NO_THROW(opt.load_state("exp_avg/b", Tensor<float>::zeros({2})));
 }
 
 TEST(Determinism, SameSeedSameParameters) {
