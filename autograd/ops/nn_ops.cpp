@@ -266,38 +266,58 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
   if (bias.defined()) check_same_shape(bias.shape(), Shape{c}, "group_norm", "bias and [C]");
   const int64_t cpg = c / groups, count = cpg * spatial;
   const T* px = x.value().data();
-  Tensor<T> xhat = Tensor<T>::empty(x.shape()), y = Tensor<T>::empty(x.shape()), invstd = Tensor<T>::empty({n * groups});
+  // Saved for backward: x itself (alive anyway as the input) and each group's mean and
+  // 1 / std; xhat is recomputed there, which spares writing a second full-size tensor here.
+  Tensor<T> y = Tensor<T>::empty(x.shape()), mean = Tensor<T>::empty({n * groups}), invstd = Tensor<T>::empty({n * groups});
   const T* w = weight.defined() ? weight.value().data() : nullptr;
   const T* bb = bias.defined() ? bias.value().data() : nullptr;
 #pragma omp parallel for if (x.numel() > (1 << 15))
   for (int64_t ng = 0; ng < n * groups; ++ng) {
     const int64_t base = ng * count;  // a group's channels are contiguous
-    const double mu = block_sum(px + base, count) / double(count);
-    const double sq = block_sq_dev(px + base, count, T(mu));
-    const T is = T(1.0 / std::sqrt(sq / double(count) + eps));
-    invstd[ng] = is;
+    // One pass: sums of (x - K) and (x - K)^2 shifted by the group's first value K, which keeps
+    // the variance exact to float rounding even when |mean| >> std.
+    const T shift0 = px[base];
+    double s1 = 0, s2 = 0;
+    for (int64_t i0 = 0; i0 < count; i0 += 4096) {
+      const int64_t m = std::min<int64_t>(4096, count - i0);
+      T a1 = 0, a2 = 0;
+#pragma omp simd reduction(+ : a1, a2)
+      for (int64_t i = 0; i < m; ++i) {
+        const T d = px[base + i0 + i] - shift0;
+        a1 += d;
+        a2 += d * d;
+      }
+      s1 += double(a1), s2 += double(a2);
+    }
+    const double m1 = s1 / double(count);
+    const double var = std::max(0.0, s2 / double(count) - m1 * m1);
+    const T mu = T(double(shift0) + m1), is = T(1.0 / std::sqrt(var + eps));
+    mean[ng] = mu, invstd[ng] = is;
     const int64_t g0 = (ng % groups) * cpg;
     for (int64_t k = 0; k < cpg; ++k) {
-      const T scale = w ? w[g0 + k] : T(1), shift = bb ? bb[g0 + k] : T(0);
-      for (int64_t q = 0; q < spatial; ++q) {
-        const int64_t idx = base + k * spatial + q;
-        const T xh = (px[idx] - T(mu)) * is;
-        xhat[idx] = xh;
-        y[idx] = xh * scale + shift;
-      }
+      const T scale = (w ? w[g0 + k] : T(1)) * is;
+      const T offset = (bb ? bb[g0 + k] : T(0)) - mu * scale;
+      const T* src = px + base + k * spatial;
+      T* dst = y.data() + base + k * spatial;
+      for (int64_t q = 0; q < spatial; ++q) dst[q] = src[q] * scale + offset;
     }
   }
   Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
+  Tensor<T> xv = x.value();
   return record_op<T>(
       "group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
-      [xhat, invstd, wv, n, c, groups, cpg, spatial, count](const Tensor<T>& g, GradSink<T>& sink) {
-        // One pass for the per-(n, c) sums of g and g xhat; every other sum derives from them:
-        // sum dxhat = sum_c w_c sg_c and sum dxhat xhat = sum_c w_c sgx_c over a group.
+      [xv, mean, invstd, wv, n, c, groups, cpg, spatial, count](const Tensor<T>& g, GradSink<T>& sink) {
+        // One pass for the per-(n, c) sums of g and g x; every other sum derives from them:
+        // sum g xhat = is (sum g x - mu sum g); sum dxhat = sum_c w_c sg_c and
+        // sum dxhat xhat = sum_c w_c sgx_c over a group.
         std::vector<double> sg(size_t(n * c)), sgx(size_t(n * c));
-#pragma omp parallel for if (xhat.numel() > (1 << 15))
+#pragma omp parallel for if (xv.numel() > (1 << 15))
         for (int64_t nc = 0; nc < n * c; ++nc) {
-          sg[size_t(nc)] = block_sum(g.data() + nc * spatial, spatial);
-          sgx[size_t(nc)] = block_dot(g.data() + nc * spatial, xhat.data() + nc * spatial, spatial);
+          const int64_t ng = (nc / c) * groups + (nc % c) / cpg;
+          const double sum_g = block_sum(g.data() + nc * spatial, spatial);
+          sg[size_t(nc)] = sum_g;
+          sgx[size_t(nc)] = double(invstd[ng]) * (block_dot(g.data() + nc * spatial, xv.data() + nc * spatial, spatial) -
+                                                  double(mean[ng]) * sum_g);
         }
         Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
         for (int64_t ch = 0; ch < c; ++ch) {
@@ -306,8 +326,8 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
           dw[ch] = T(a), db[ch] = T(b2);
         }
         if (sink.needs(0)) {
-          Tensor<T> dx = Tensor<T>::empty(xhat.shape());
-#pragma omp parallel for if (xhat.numel() > (1 << 15))
+          Tensor<T> dx = Tensor<T>::empty(xv.shape());
+#pragma omp parallel for if (xv.numel() > (1 << 15))
           for (int64_t ng = 0; ng < n * groups; ++ng) {
             const int64_t base = ng * count, g0 = (ng % groups) * cpg, i = ng / groups;
             // dxhat = g w; dx = invstd (dxhat - mean(dxhat) - xhat mean(dxhat xhat))
@@ -317,13 +337,13 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
               s1 += scale * sg[size_t(i * c + g0 + k)];
               s2 += scale * sgx[size_t(i * c + g0 + k)];
             }
-            const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng];
+            const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng], mu = mean[ng];
             for (int64_t k = 0; k < cpg; ++k) {
               const T scale = wv.defined() ? wv[g0 + k] : T(1);
-              for (int64_t q = 0; q < spatial; ++q) {
-                const int64_t idx = base + k * spatial + q;
-                dx[idx] = is * (g[idx] * scale - m1 - xhat[idx] * m2);
-              }
+              const T* gk = g.data() + base + k * spatial;
+              const T* xk = xv.data() + base + k * spatial;
+              T* dk = dx.data() + base + k * spatial;
+              for (int64_t q = 0; q < spatial; ++q) dk[q] = is * (gk[q] * scale - m1 - (xk[q] - mu) * is * m2);
             }
           }
           sink.add(0, std::move(dx));
