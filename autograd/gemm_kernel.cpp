@@ -132,8 +132,10 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
   const bool split_n = n >= m;
   const int64_t extent = split_n ? n : m, unit = split_n ? NR : MR;
   const int64_t tiles = (extent + unit - 1) / unit;
+  // A multiple of the thread count, so an even split never leaves one thread a chunk behind.
   const int64_t min_tiles = std::max<int64_t>(1, 512 / unit);
-  const int64_t chunks = std::clamp<int64_t>(tiles / min_tiles, std::min<int64_t>(threads, tiles), 8 * threads);
+  const int64_t per_thread = std::clamp<int64_t>(tiles / (threads * min_tiles), 1, 8);
+  const int64_t chunks = std::min<int64_t>(tiles, threads * per_thread);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
   for (int64_t chunk = 0; chunk < chunks; ++chunk) {
     const int64_t begin = std::min(extent, tiles * chunk / chunks * unit);

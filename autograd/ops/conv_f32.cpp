@@ -17,57 +17,9 @@ namespace {
 
 constexpr int64_t NR = kGemmNR;
 
-// Writes col[r, q0 .. q0 + count) of one kernel row r = (channel plane, a, b) to dst, one value
-// every `step` floats: the output pixels are walked a row segment at a time, and each segment is
-// one clipped copy from the input row it reads.
-void im2col_run(const ConvGeometry& g, const float* plane, int64_t a, int64_t b, int64_t q0, int64_t count, float* dst,
-                int64_t step) {
-  int64_t i = q0 / g.wo, j = q0 % g.wo, t = 0;
-  while (t < count) {
-    const int64_t len = std::min(count - t, g.wo - j);
-    const int64_t ih = i * g.sh - g.ph + a * g.dh;
-    float* d = dst + t * step;
-    if (ih < 0 || ih >= g.h) {
-      for (int64_t u = 0; u < len; ++u) d[u * step] = 0.0f;
-    } else {
-      const float* row = plane + ih * g.w;
-      const int64_t iw0 = j * g.sw - g.pw + b * g.dw;
-      // u is valid when 0 <= iw0 + u * sw < w.
-      const int64_t lo = std::min(len, iw0 >= 0 ? int64_t(0) : (-iw0 + g.sw - 1) / g.sw);
-      const int64_t hi = std::clamp<int64_t>(iw0 >= g.w ? 0 : (g.w - 1 - iw0) / g.sw + 1, lo, len);
-      for (int64_t u = 0; u < lo; ++u) d[u * step] = 0.0f;
-      if (g.sw == 1 && step == 1) {
-        std::memcpy(d + lo, row + iw0 + lo, size_t(hi - lo) * sizeof(float));
-      } else {
-        for (int64_t u = lo; u < hi; ++u) d[u * step] = row[iw0 + u * g.sw];
-      }
-      for (int64_t u = hi; u < len; ++u) d[u * step] = 0.0f;
-    }
-    t += len;
-    j = 0;
-    ++i;
-  }
-}
-
 struct KernelOffset {
   int64_t c, a, b;
 };
-KernelOffset decode(const ConvGeometry& g, int64_t r) { return {r / (g.kh * g.kw), (r / g.kw) % g.kh, r % g.kw}; }
-
-// B panel of the weight-gradient GEMM, col^T: pixel rows [k0, k0 + kc), kernel-row columns [n0, n0 + nc).
-void pack_col_transposed(const ConvGeometry& g, const float* x, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
-                         float* dst) {
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    const int64_t cols = std::min(NR, nc - jj);
-    float* panel = dst + (jj / NR) * kc * NR;
-    for (int64_t t = 0; t < cols; ++t) {
-      const KernelOffset o = decode(g, n0 + jj + t);
-      im2col_run(g, x + o.c * g.h * g.w, o.a, o.b, k0, kc, panel + t, NR);
-    }
-    for (int64_t t = cols; t < NR; ++t)
-      for (int64_t p = 0; p < kc; ++p) panel[p * NR + t] = 0.0f;
-  }
-}
 
 // A "shifted-plane" GEMM operand B[r, q]: row r reads plane rows[r].plane at
 // (u + rows[r].dy, v + rows[r].dx) for the grid position q = u * grid_w + v, and is 0 outside
@@ -220,6 +172,80 @@ ShiftedOperand forward_operand(const ConvGeometry& g, const float* x, Tensor<flo
   return op;
 }
 
+// dst[p * NR + t] = rows[t][p] for t, p in [0, 8): an 8 x 8 transpose in registers.
+__attribute__((target("avx2"))) void transpose_rows_8x8(const float* const* rows, int64_t p0, float* dst) {
+  __m256 r[8];
+  for (int t = 0; t < 8; ++t) r[t] = _mm256_loadu_ps(rows[t] + p0);
+  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]),
+               t2 = _mm256_unpacklo_ps(r[2], r[3]), t3 = _mm256_unpackhi_ps(r[2], r[3]),
+               t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]),
+               t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE),
+               u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE),
+               u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
+               u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
+  _mm256_storeu_ps(dst + 0 * NR, _mm256_permute2f128_ps(u0, u4, 0x20));
+  _mm256_storeu_ps(dst + 1 * NR, _mm256_permute2f128_ps(u1, u5, 0x20));
+  _mm256_storeu_ps(dst + 2 * NR, _mm256_permute2f128_ps(u2, u6, 0x20));
+  _mm256_storeu_ps(dst + 3 * NR, _mm256_permute2f128_ps(u3, u7, 0x20));
+  _mm256_storeu_ps(dst + 4 * NR, _mm256_permute2f128_ps(u0, u4, 0x31));
+  _mm256_storeu_ps(dst + 5 * NR, _mm256_permute2f128_ps(u1, u5, 0x31));
+  _mm256_storeu_ps(dst + 6 * NR, _mm256_permute2f128_ps(u2, u6, 0x31));
+  _mm256_storeu_ps(dst + 7 * NR, _mm256_permute2f128_ps(u3, u7, 0x31));
+}
+
+// B panels of col^T for the weight gradient: reduction (padded-grid position) rows [k0, k0 + kc),
+// kernel-row columns [n0, n0 + nc), from the padded windows: B[q, r] = base[offsets[r] + q].
+void pack_windows_transposed(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
+                             float* dst) {
+  for (int64_t jj = 0; jj < nc; jj += NR) {
+    const int64_t cols = std::min(NR, nc - jj);
+    float* panel = dst + (jj / NR) * kc * NR;
+    int64_t t = 0;
+    for (; t + 8 <= cols; t += 8) {
+      const float* rows[8];
+      for (int u = 0; u < 8; ++u) rows[u] = base + offsets[n0 + jj + t + u] + k0;
+      int64_t p = 0;
+      for (; p + 8 <= kc; p += 8) transpose_rows_8x8(rows, p, panel + p * NR + t);
+      for (; p < kc; ++p)
+        for (int u = 0; u < 8; ++u) panel[p * NR + t + u] = rows[u][p];
+    }
+    for (; t < cols; ++t) {
+      const float* row = base + offsets[n0 + jj + t] + k0;
+      for (int64_t p = 0; p < kc; ++p) panel[p * NR + t] = row[p];
+    }
+    for (; t < NR; ++t)
+      for (int64_t p = 0; p < kc; ++p) panel[p * NR + t] = 0.0f;
+  }
+}
+
+// dW[fg, K] = beta dW + dY[fg, pixels] col^T, for one image's group. Over the padded grid of the
+// forward operand: dY is widened to the padded width with zeros, so the extra columns add nothing.
+void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw,
+                     Tensor<float>& phases) {
+  const ShiftedOperand op = forward_operand(g, x, phases);
+  const PaddedOperand padded = pad_operand(op);
+  const int64_t wp = padded.wp, np = g.ho * wp, K = g.k();
+  Tensor<float> dy_wide = Tensor<float>::empty({g.fg * np});  // [fg, ho, wp]
+#pragma omp parallel for if (g.fg * np > (1 << 15))
+  for (int64_t f = 0; f < g.fg; ++f)
+    for (int64_t u = 0; u < g.ho; ++u) {
+      float* row = dy_wide.data() + f * np + u * wp;
+      std::memcpy(row, dy + (f * g.ho + u) * g.wo, size_t(g.wo) * sizeof(float));
+      std::memset(row + g.wo, 0, size_t(wp - g.wo) * sizeof(float));
+    }
+  const float* a = dy_wide.data();
+  sgemm_driver(
+      g.fg, K, np, 1.0f,
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
+        gemm_pack_a_rowmajor(a, np, false, m0, mc, k0, kc, dst);
+      },
+      [&padded](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+        pack_windows_transposed(padded.buffer.data(), padded.offsets.data(), k0, kc, n0, nc, dst);
+      },
+      beta, dw, K);
+}
+
 // Kernel taps a that reach input coordinates ≡ phase (mod stride), with the output offset
 // delta such that output index = input index / stride + delta within the phase grid.
 struct Tap {
@@ -315,20 +341,11 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
   ConvGeometry one = g;
   one.c = g.cg, one.f = g.fg, one.groups = 1;
   if (dw) {
+    Tensor<float> phases;
     for (int64_t gr = 0; gr < g.groups; ++gr)
-      for (int64_t n = 0; n < g.n; ++n) {
-        const float* xg = x + (n * g.c + gr * g.cg) * g.h * g.w;
-        const float* dyg = dy + (n * g.f + gr * g.fg) * P;
-        sgemm_driver(
-            g.fg, K, P, 1.0f,
-            [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-              gemm_pack_a_rowmajor(dyg, P, false, m0, mc, k0, kc, dst);
-            },
-            [&one, xg](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-              pack_col_transposed(one, xg, k0, kc, n0, nc, dst);
-            },
-            n == 0 ? 0.0f : 1.0f, dw + gr * g.fg * K, K);
-      }
+      for (int64_t n = 0; n < g.n; ++n)
+        weight_gradient(one, x + (n * g.c + gr * g.cg) * g.h * g.w, dy + (n * g.f + gr * g.fg) * P, n == 0 ? 0.0f : 1.0f,
+                        dw + gr * g.fg * K, phases);
   }
   if (dx) {
     for (int64_t n = 0; n < g.n; ++n)
