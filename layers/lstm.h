@@ -5,7 +5,8 @@
 //   outputs [B, T, H]: the hidden state at every step, 0 past a sequence's length (what
 //   pad_packed_sequence gives); last_h, last_c [B, H]: the state after each sequence's last
 //   valid step (PyTorch's h_n, c_n). The input projection of all steps is one GEMM; each step
-//   is one GEMM for the recurrent term and one fused cell (ops/nn_ops.h lstm_cell).
+//   is one GEMM for the recurrent term and one fused cell (ops/nn_ops.h lstm_cell). A length
+//   of 0 is allowed (that sequence's state stays 0).
 #pragma once
 
 #include "layers/module.h"

@@ -137,7 +137,7 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
           }
         }
         sink.add(0, std::move(dgates));
-        sink.add(1, std::move(dh_prev));
+        if (valid.defined()) sink.add(1, std::move(dh_prev));  // all valid: h_prev reaches h only through the gates
         sink.add(2, std::move(dc_prev));
       });
 }
