@@ -51,6 +51,8 @@ void expect_float_matches_double(const std::string& name, F op, const std::vecto
   for (int64_t i = 0; i < yd.numel(); ++i)
     ASSERT_NEAR(yf.value()[i], yd.value()[i], tol * scale) << name << " output " << i;
   for (size_t k = 0; k < inputs.size(); ++k) {
+    ASSERT_EQ(vd[k].has_grad(), vf[k].has_grad()) << name << ": input " << k << " gets a gradient in one precision only";
+    if (!vd[k].has_grad()) continue;  // the input does not reach the output (e.g. h_prev of an all-valid LSTM cell)
     const T& gd = vd[k].grad();
     const Tensor<float>& gf = vf[k].grad();
     double gs = 1e-6;
