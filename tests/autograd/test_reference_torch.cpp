@@ -3,46 +3,15 @@
 // committed in tests/data/, so these tests never need Python.
 #include <gtest/gtest.h>
 
-#include <cmath>
-#include <fstream>
-#include <nlohmann/json.hpp>
-
-#include "autograd/autograd.h"
+#include "common/reference.h"
 
 using namespace pnp;
+using namespace pnp::testing;
 using json = nlohmann::json;
 using V = Var<double>;
 using T = Tensor<double>;
 
 namespace {
-
-json load(const std::string& file) {
-  const std::string path = std::string(PNP_TEST_DATA_DIR) + "/" + file;
-  std::ifstream in(path);
-  if (!in) throw Error("cannot open reference file " + path + " (regenerate with /usr/bin/python3 scripts/make_reference.py)");
-  json j = json::parse(in);
-  if (j.value("format", "") != "pnp-reference" || j.value("version", 0) != 1)
-    throw Error(path + ": not a pnp-reference version 1 file");
-  return j;
-}
-
-template <class S>
-Tensor<S> tensor(const json& c, const std::string& name) {
-  const json& t = c.at("tensors").at(name);
-  const Shape shape = t.at("shape").get<Shape>();
-  const std::vector<S> data = t.at("data").get<std::vector<S>>();
-  return Tensor<S>::from_data(shape, data);
-}
-
-bool has(const json& c, const std::string& name) { return c.at("tensors").contains(name); }
-
-void expect_close(const T& ours, const T& ref, const std::string& what) {
-  ASSERT_EQ(ours.shape(), ref.shape()) << what;
-  for (int64_t i = 0; i < ref.numel(); ++i) {
-    const double tol = 1e-10 * std::abs(ref[i]) + 1e-15;  // relative, with a floor for exact zeros
-    ASSERT_LE(std::abs(ours[i] - ref[i]), tol) << what << " element " << i << ": ours " << ours[i] << " torch " << ref[i];
-  }
-}
 
 // Runs `forward` on leaves made from the named inputs, backpropagates grad_out and compares
 // the output and every grad_<input> present in the case.
@@ -50,13 +19,13 @@ void check_case(const json& c, const std::vector<std::string>& input_names,
                 const std::function<V(const std::vector<V>&)>& forward) {
   const std::string name = c.at("op").get<std::string>() + "/" + c.at("name").get<std::string>();
   std::vector<V> inputs;
-  for (const auto& n : input_names) inputs.push_back(V::parameter(tensor<double>(c, n)));
+  for (const auto& n : input_names) inputs.push_back(V::parameter(reference_tensor<double>(c, n)));
   V out = forward(inputs);
-  expect_close(out.value(), tensor<double>(c, "out"), name + " output");
-  out.backward(tensor<double>(c, "grad_out"));
+  expect_close(out.value(), reference_tensor<double>(c, "out"), name + " output");
+  out.backward(reference_tensor<double>(c, "grad_out"));
   for (size_t i = 0; i < input_names.size(); ++i) {
     const std::string g = "grad_" + input_names[i];
-    if (has(c, g)) expect_close(inputs[i].grad(), tensor<double>(c, g), name + " " + g);
+    if (has_tensor(c, g)) expect_close(inputs[i].grad(), reference_tensor<double>(c, g), name + " " + g);
   }
 }
 
@@ -68,7 +37,7 @@ Reduction reduction(const json& c) {
 }  // namespace
 
 TEST(ReferenceTorch, Conv2d) {
-  const json j = load("reference_conv2d.json");
+  const json j = load_reference("reference_conv2d.json");
   int cases = 0;
   for (const json& c : j.at("cases")) {
     const json& a = c.at("attrs");
@@ -87,7 +56,7 @@ TEST(ReferenceTorch, Conv2d) {
 }
 
 TEST(ReferenceTorch, PoolingAndUpsampling) {
-  const json j = load("reference_pool.json");
+  const json j = load_reference("reference_pool.json");
   int cases = 0;
   for (const json& c : j.at("cases")) {
     const json& a = c.at("attrs");
@@ -110,7 +79,7 @@ TEST(ReferenceTorch, PoolingAndUpsampling) {
 }
 
 TEST(ReferenceTorch, BilinearSampleMatchesGridSample) {
-  const json j = load("reference_sample.json");
+  const json j = load_reference("reference_sample.json");
   int cases = 0;
   for (const json& c : j.at("cases")) {
     check_case(c, {"map", "points"}, [](const std::vector<V>& v) { return bilinear_sample(v[0], v[1]); });
@@ -120,19 +89,19 @@ TEST(ReferenceTorch, BilinearSampleMatchesGridSample) {
 }
 
 TEST(ReferenceTorch, Losses) {
-  const json j = load("reference_loss.json");
+  const json j = load_reference("reference_loss.json");
   int cases = 0;
   for (const json& c : j.at("cases")) {
     const std::string op = c.at("op");
     const json& a = c.at("attrs");
     if (op == "smooth_l1") {
-      const T target = tensor<double>(c, "target");
+      const T target = reference_tensor<double>(c, "target");
       check_case(c, {"pred"}, [&](const std::vector<V>& v) {
         return smooth_l1(v[0], target, a.at("beta").get<double>(), reduction(c));
       });
     } else if (op == "bce_with_logits") {
-      const T targets = tensor<double>(c, "targets"), weights = tensor<double>(c, "weights");
-      const MaskTensor mask = tensor<uint8_t>(c, "mask");
+      const T targets = reference_tensor<double>(c, "targets"), weights = reference_tensor<double>(c, "weights");
+      const MaskTensor mask = reference_tensor<uint8_t>(c, "mask");
       check_case(c, {"logits"}, [&](const std::vector<V>& v) {
         return bce_with_logits(v[0], targets, weights, mask, reduction(c));
       });
@@ -141,12 +110,12 @@ TEST(ReferenceTorch, Losses) {
           return bce_with_logits(v[0], targets, T(), MaskTensor(), reduction(c));
         });
     } else if (op == "softmax_cross_entropy") {
-      const IndexTensor labels = tensor<int64_t>(c, "labels");
+      const IndexTensor labels = reference_tensor<int64_t>(c, "labels");
       check_case(c, {"logits"}, [&](const std::vector<V>& v) {
         return softmax_cross_entropy(v[0], labels, a.at("ignore_index").get<int64_t>(), reduction(c));
       });
     } else if (op == "max_margin") {
-      const IndexTensor pairs = tensor<int64_t>(c, "pairs");
+      const IndexTensor pairs = reference_tensor<int64_t>(c, "pairs");
       check_case(c, {"scores"}, [&](const std::vector<V>& v) { return max_margin(v[0], pairs, a.at("margin").get<double>()); });
     } else {
       FAIL() << "unknown op " << op;
