@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The main job: set-up, build, and run what exists. Today that is the autograd framework; the
-# synthetic dataset, training and evaluation arrive with the data, detection and tracking issues.
+# The main job: set-up, build, and run what exists. Today that is the autograd framework and the
+# layers; the synthetic dataset, training and evaluation arrive with the data, detection and
+# tracking issues.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -14,9 +15,10 @@ build/bin/pnp_autograd_demo
 
 cat <<'MSG'
 
+== Built: autograd/ (tensors, tape, ops, gradcheck) and layers/ (modules, LSTM, optimizers,
+   HDF5 checkpoints); ctest --test-dir build runs their tests.
 == What is not built yet
    - data/    nuScenes-format reader, BEV voxels, the synthetic world (pnp_synth)   -> issue 4
-   - layers/  modules, LSTM, optimizers, HDF5 checkpoints                          -> issue 3
    - pnpnet/  backbone, detection header, tracker, forecaster                      -> issues 5+
    - train/   pnp_train and pnp_eval                                               -> issue 5
    So this command cannot yet make a dataset, train or evaluate; it will once those land.
