@@ -33,32 +33,17 @@ template <class T>
 LSTMOutput<T> LSTM<T>::forward(const Var<T>& x, const IndexTensor& lengths) {
   PNP_CHECK(x.dim() == 3 && x.size(2) == options_.input_, "LSTM(", options_.input_, ", ", options_.hidden_,
             "): input must be [B, T, ", options_.input_, "], got ", shape_str(x.shape()));
-  const int64_t b = x.size(0), steps = x.size(1), hd = options_.hidden_;
+  const int64_t b = x.size(0), steps = x.size(1);
   if (lengths.defined()) {
     PNP_CHECK(lengths.shape() == Shape{b}, "LSTM: lengths must be [", b, "], got ", shape_str(lengths.shape()));
     for (int64_t i = 0; i < b; ++i)
       PNP_CHECK(lengths[i] >= 0 && lengths[i] <= steps, "LSTM: length ", lengths[i], " of sequence ", i,
                 " is outside [0, ", steps, "]");
   }
-  // All steps' input projections at once: [B, T, 4H].
-  const std::vector<Var<T>> projected = unstack(linear(x, *w_ih_, *b_ih_), 1);  // T x [B, 4H]
-  Var<T> h(Tensor<T>::zeros({b, hd})), c(Tensor<T>::zeros({b, hd}));
-  std::vector<Var<T>> per_step;
-  const Var<T> zero(Tensor<T>::zeros({}));
-  for (int64_t t = 0; t < steps; ++t) {
-    MaskTensor valid;
-    if (lengths.defined()) {
-      valid = MaskTensor::empty({b});
-      for (int64_t i = 0; i < b; ++i) valid[i] = t < lengths[i];
-    }
-    const Var<T> gates = projected[size_t(t)] + linear(h, *w_hh_, *b_hh_);
-    std::vector<Var<T>> hc = lstm_cell(gates, h, c, valid);
-    h = hc[0];
-    c = hc[1];
-    // Past its length a sequence outputs 0 (its state carries on unchanged inside h, c).
-    per_step.push_back(valid.defined() ? where(valid.reshape({b, 1}), h, zero) : h);
-  }
-  return {stack(per_step, 1), h, c};
+  PNP_CHECK(steps > 0, "LSTM: the input has no time steps (", shape_str(x.shape()), ")");
+  // All steps' input projections in one GEMM, then the recurrence as one fused op.
+  std::vector<Var<T>> r = lstm_sequence(linear(x, *w_ih_, *b_ih_), *w_hh_, *b_hh_, lengths);
+  return {r[0], r[1], r[2]};
 }
 
 template class LSTM<float>;

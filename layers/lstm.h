@@ -4,9 +4,10 @@
 // forward(x [B, T, I], lengths [B] (optional: all T)) runs a batch of ragged sequences:
 //   outputs [B, T, H]: the hidden state at every step, 0 past a sequence's length (what
 //   pad_packed_sequence gives); last_h, last_c [B, H]: the state after each sequence's last
-//   valid step (PyTorch's h_n, c_n). The input projection of all steps is one GEMM; each step
-//   is one GEMM for the recurrent term and one fused cell (ops/nn_ops.h lstm_cell). A length
-//   of 0 is allowed (that sequence's state stays 0).
+//   valid step (PyTorch's h_n, c_n). The input projection of all steps is one GEMM; the
+//   recurrence is one fused op (ops/nn_ops.h lstm_sequence: a GEMM and the cell update per step,
+//   backpropagation through time in one backward with one GEMM for W_hh's gradient). A length of
+//   0 is allowed (that sequence's state stays 0).
 #pragma once
 
 #include "layers/module.h"

@@ -142,6 +142,112 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
       });
 }
 
+template <class T>
+std::vector<Var<T>> lstm_sequence(const Var<T>& xw, const Var<T>& w_hh, const Var<T>& b_hh, const IndexTensor& lengths) {
+  PNP_CHECK(xw.dim() == 3 && xw.size(2) % 4 == 0, "lstm_sequence: input projections must be [B, T, 4H], got ",
+            shape_str(xw.shape()));
+  const int64_t b = xw.size(0), steps = xw.size(1), h4 = xw.size(2), hd = h4 / 4;
+  check_same_shape(w_hh.shape(), Shape{h4, hd}, "lstm_sequence", "W_hh and [4H, H]");
+  check_same_shape(b_hh.shape(), Shape{h4}, "lstm_sequence", "b_hh and [4H]");
+  if (lengths.defined()) check_same_shape(lengths.shape(), Shape{b}, "lstm_sequence", "lengths and [B]");
+  auto valid = [&lengths](int64_t row, int64_t t) { return !lengths.defined() || t < lengths[row]; };
+  // Saved per step, laid out [T, B, ...] so each step is one contiguous block.
+  Tensor<T> act = Tensor<T>::empty({steps, b, h4});      // activated gates i, f, g, o
+  Tensor<T> c_prev = Tensor<T>::empty({steps, b, hd});   // c before the step
+  Tensor<T> h_prev = Tensor<T>::empty({steps, b, hd});   // h before the step (for dW_hh)
+  Tensor<T> out = Tensor<T>::empty({b, steps, hd});
+  Tensor<T> h = Tensor<T>::zeros({b, hd}), c = Tensor<T>::zeros({b, hd});
+  Tensor<T> gates = Tensor<T>::empty({b, h4});
+  const T* pxw = xw.value().data();
+  const T* pw = w_hh.value().data();
+  const T* pb = b_hh.value().data();
+  for (int64_t t = 0; t < steps; ++t) {
+    std::memcpy(h_prev.data() + t * b * hd, h.data(), size_t(b * hd) * sizeof(T));
+    std::memcpy(c_prev.data() + t * b * hd, c.data(), size_t(b * hd) * sizeof(T));
+    for (int64_t r = 0; r < b; ++r)
+      for (int64_t j = 0; j < h4; ++j) gates[r * h4 + j] = pxw[(r * steps + t) * h4 + j] + pb[j];
+    gemm<T>(false, true, b, h4, hd, T(1), h.data(), hd, pw, hd, T(1), gates.data(), h4);  // += h W_hh^T
+    T* at = act.data() + t * b * h4;
+#pragma omp parallel for if (b * hd >= 4096)
+    for (int64_t r = 0; r < b; ++r) {
+      const bool keep = valid(r, t);
+      for (int64_t j = 0; j < hd; ++j) {
+        const T* gr = gates.data() + r * h4;
+        T* ar = at + r * h4;
+        const T i = sigmoid_of(gr[j]), f = sigmoid_of(gr[hd + j]), gg = tanh_of(gr[2 * hd + j]),
+                o = sigmoid_of(gr[3 * hd + j]);
+        ar[j] = i, ar[hd + j] = f, ar[2 * hd + j] = gg, ar[3 * hd + j] = o;
+        const int64_t k = r * hd + j;
+        if (keep) {
+          c[k] = f * c[k] + i * gg;
+          h[k] = o * tanh_of(c[k]);
+        }
+        out[(r * steps + t) * hd + j] = keep ? h[k] : T(0);
+      }
+    }
+  }
+  Tensor<T> wv = w_hh.value();
+  return record_multi_op<T>(
+      "lstm_sequence", {out, h, c}, {xw, w_hh, b_hh},
+      [act, c_prev, h_prev, wv, lengths, b, steps, hd, h4](const std::vector<Tensor<T>>& g, GradSink<T>& sink) {
+        auto valid_row = [&lengths](int64_t row, int64_t t) { return !lengths.defined() || t < lengths[row]; };
+        const Tensor<T>& d_out = g[0];
+        Tensor<T> dh = g[1].defined() ? g[1].clone() : Tensor<T>::zeros({b, hd});
+        Tensor<T> dc = g[2].defined() ? g[2].clone() : Tensor<T>::zeros({b, hd});
+        Tensor<T> dgates = Tensor<T>::empty({steps, b, h4});  // [T, B, 4H]
+        Tensor<T> dh_gates = Tensor<T>::empty({b, hd});
+        for (int64_t t = steps - 1; t >= 0; --t) {
+          const T* at = act.data() + t * b * h4;
+          const T* cp = c_prev.data() + t * b * hd;
+          T* dg = dgates.data() + t * b * h4;
+#pragma omp parallel for if (b * hd >= 4096)
+          for (int64_t r = 0; r < b; ++r) {
+            const bool keep = valid_row(r, t);
+            for (int64_t j = 0; j < hd; ++j) {
+              const int64_t k = r * hd + j;
+              T* dr = dg + r * h4;
+              if (!keep) {  // the state passed through unchanged; its output was a constant 0
+                dr[j] = dr[hd + j] = dr[2 * hd + j] = dr[3 * hd + j] = T(0);
+                continue;
+              }
+              const T gh = dh[k] + (d_out.defined() ? d_out[(r * steps + t) * hd + j] : T(0));
+              const T* ar = at + r * h4;
+              const T i = ar[j], f = ar[hd + j], gg = ar[2 * hd + j], o = ar[3 * hd + j];
+              const T cn = f * cp[k] + i * gg, tc = tanh_of(cn);
+              const T dct = dc[k] + gh * o * (T(1) - tc * tc);
+              dr[j] = dct * gg * i * (T(1) - i);
+              dr[hd + j] = dct * cp[k] * f * (T(1) - f);
+              dr[2 * hd + j] = dct * i * (T(1) - gg * gg);
+              dr[3 * hd + j] = gh * tc * o * (T(1) - o);
+              dc[k] = dct * f;
+            }
+          }
+          // dh_prev = dgates W_hh for the rows that stepped; the others keep their dh.
+          gemm<T>(false, false, b, hd, h4, T(1), dg, h4, wv.data(), hd, T(0), dh_gates.data(), hd);
+          for (int64_t r = 0; r < b; ++r)
+            if (valid_row(r, t)) std::memcpy(dh.data() + r * hd, dh_gates.data() + r * hd, size_t(hd) * sizeof(T));
+        }
+        if (sink.needs(0)) {  // d xw [B, T, 4H] = dgates re-laid from [T, B, 4H]
+          Tensor<T> dxw = Tensor<T>::empty({b, steps, h4});
+          for (int64_t t = 0; t < steps; ++t)
+            for (int64_t r = 0; r < b; ++r)
+              std::memcpy(dxw.data() + (r * steps + t) * h4, dgates.data() + (t * b + r) * h4, size_t(h4) * sizeof(T));
+          sink.add(0, std::move(dxw));
+        }
+        if (sink.needs(1)) {  // dW_hh = sum_t dgates_t^T h_prev_t: one GEMM over all T x B rows
+          Tensor<T> dw = Tensor<T>::empty({h4, hd});
+          gemm<T>(true, false, h4, hd, steps * b, T(1), dgates.data(), h4, h_prev.data(), hd, T(0), dw.data(), hd);
+          sink.add(1, std::move(dw));
+        }
+        if (sink.needs(2)) {
+          Tensor<T> db = Tensor<T>::zeros({h4});
+          for (int64_t q = 0; q < steps * b; ++q)
+            for (int64_t j = 0; j < h4; ++j) db[j] += dgates[q * h4 + j];
+          sink.add(2, std::move(db));
+        }
+      });
+}
+
 // Sums for the norms: vectorised float lanes over blocks of 4096, the blocks added in double.
 template <class T>
 static double block_sum(const T* p, int64_t n) {
@@ -356,6 +462,7 @@ Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const V
 #define PNP_INSTANTIATE_NN_OPS(T)                                                                              \
   template Var<T> linear(const Var<T>&, const Var<T>&, const Var<T>&);                                         \
   template std::vector<Var<T>> lstm_cell(const Var<T>&, const Var<T>&, const Var<T>&, const MaskTensor&);      \
+  template std::vector<Var<T>> lstm_sequence(const Var<T>&, const Var<T>&, const Var<T>&, const IndexTensor&);  \
   template Var<T> batch_norm2d(const Var<T>&, const Var<T>&, const Var<T>&, Tensor<T>&, Tensor<T>&, bool, double, \
                                double);                                                                        \
   template Var<T> group_norm(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double);

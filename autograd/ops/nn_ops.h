@@ -22,6 +22,15 @@ template <class T> Var<T> linear(const Var<T>& x, const Var<T>& weight, const Va
 template <class T>
 std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const Var<T>& c_prev, const MaskTensor& valid);
 
+// A whole LSTM sequence as one op (forward steps, then backpropagation through time in one
+// backward): xw [B, T, 4H] are the input projections x W_ih^T + b_ih of every step, the
+// recurrence adds h W_hh^T + b_hh, and each step is lstm_cell's update with valid rows
+// t < lengths[b] (undefined lengths: all T). Returns {outputs [B, T, H] (0 past a length),
+// last h [B, H], last c [B, H]}. The backward runs the steps in reverse and computes the
+// gradient of W_hh and b_hh for all steps in one GEMM.
+template <class T>
+std::vector<Var<T>> lstm_sequence(const Var<T>& xw, const Var<T>& w_hh, const Var<T>& b_hh, const IndexTensor& lengths);
+
 template <class T>
 Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean,
                     Tensor<T>& running_var, bool training, double momentum = 0.1, double eps = 1e-5);

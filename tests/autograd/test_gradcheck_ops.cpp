@@ -394,6 +394,23 @@ TEST(GradcheckNN, LstmCellWithRaggedMask) {
                    {randn({2, 12}, 214), randn({2, 3}, 215), randn({2, 3}, 216)});
 }
 
+TEST(GradcheckNN, LstmSequenceRaggedAndFull) {
+  for (bool ragged : {true, false}) {
+    const IndexTensor lengths = ragged ? IndexTensor::from_data({3}, {4, 1, 0}) : IndexTensor();
+    expect_gradcheck(
+        std::string("lstm_sequence") + (ragged ? " ragged (lengths 4, 1, 0)" : " full"),
+        [&lengths](const Vs& v) {
+          std::vector<V> r = lstm_sequence(v[0], v[1], v[2], lengths);
+          return concat(std::vector<V>{reshape(r[0], {3, 8}), r[1] * 0.5, r[2] * 0.3}, 1);
+        },
+        {randn({3, 4, 8}, 241, 1.2), randn({8, 2}, 242, 0.7), randn({8}, 243)},
+        GradcheckOptions{.input_names = {"xw", "w_hh", "b_hh"}});
+  }
+  // Only the outputs used (last states unused: their gradients arrive undefined).
+  expect_gradcheck("lstm_sequence outputs only", [](const Vs& v) { return lstm_sequence(v[0], v[1], v[2], IndexTensor())[0]; },
+                   {randn({2, 3, 12}, 244), randn({12, 3}, 245, 0.5), randn({12}, 246)});
+}
+
 TEST(GradcheckNN, BatchNormTrainAndEval) {
   for (bool training : {true, false}) {
     const std::string mode = training ? " train" : " eval";

@@ -188,6 +188,13 @@ TEST(OpsValues, FloatKernelsMatchDouble) {
       },
       {r({64, 4 * 96}), r({64, 96}), r({64, 96})});
   expect_float_matches_double(
+      "lstm_sequence ragged",
+      [](const auto& v) {
+        const IndexTensor lengths = IndexTensor::from_data({40}, std::vector<int64_t>(40, 5));
+        return lstm_sequence(v[0], v[1], v[2], lengths)[0];
+      },
+      {r({40, 7, 4 * 32}), r({4 * 32, 32}), r({4 * 32})}, 1e-4);
+  expect_float_matches_double(
       "batch_norm2d train",
       [](const auto& v) {
         using S = typename std::decay_t<decltype(v[0])>::Scalar;
