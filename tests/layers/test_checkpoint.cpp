@@ -73,10 +73,20 @@ std::vector<float> flat_params(TinyModel& m) {
   return out;
 }
 
+// A directory of this test process's own, removed when the process ends.
+struct TempDir {
+  fs::path path = fs::temp_directory_path() / ("pnp_ckpt_" + std::to_string(::getpid()));
+  TempDir() { fs::create_directories(path); }
+  ~TempDir() {
+    std::error_code ignored;
+    fs::remove_all(path, ignored);
+  }
+};
+
 std::string temp_path(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("pnp_ckpt_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  return (dir / name).string();
+  static TempDir dir;
+  fs::create_directories(dir.path);
+  return (dir.path / name).string();
 }
 
 }  // namespace
@@ -209,7 +219,6 @@ TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
     newest = std::max(newest, meta.step);
   }
   EXPECT_GT(newest, 0) << "the child never completed a save: the kills tested nothing";
-  fs::remove_all(fs::path(path).parent_path());  // the killed child's temporary files too
 }
 
 TEST(Checkpoint, PartialLoadWithOptimizerSkipsWhatDoesNotFit) {
