@@ -14,7 +14,8 @@ function(pnp_add_test)
   target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_include_directories(${T_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${T_NAME} PRIVATE
-    PNP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+    PNP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    PNP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   pnp_apply_options(${T_NAME})
   set_target_properties(${T_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin/tests)
   gtest_discover_tests(${T_NAME} DISCOVERY_MODE PRE_TEST PROPERTIES LABELS "${T_LABELS}")

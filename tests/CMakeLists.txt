@@ -14,3 +14,6 @@ pnp_add_test(NAME test_modules SOURCES ${L}/test_modules.cpp LIBS pnp_layers LAB
 pnp_add_test(NAME test_layers_gradcheck SOURCES ${L}/test_layers_gradcheck.cpp LIBS pnp_layers LABELS gradcheck)
 pnp_add_test(NAME test_layers_reference SOURCES ${L}/test_layers_reference.cpp LIBS pnp_layers nlohmann_json::nlohmann_json LABELS reference)
 pnp_add_test(NAME test_checkpoint SOURCES ${L}/test_checkpoint.cpp LIBS pnp_layers LABELS unit)
+
+set(D ${CMAKE_CURRENT_SOURCE_DIR}/data_lib)
+pnp_add_test(NAME test_pointcloud SOURCES ${D}/test_pointcloud.cpp LIBS pnp_data LABELS unit)
