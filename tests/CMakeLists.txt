@@ -17,3 +17,4 @@ pnp_add_test(NAME test_checkpoint SOURCES ${L}/test_checkpoint.cpp LIBS pnp_laye
 
 set(D ${CMAKE_CURRENT_SOURCE_DIR}/data_lib)
 pnp_add_test(NAME test_pointcloud SOURCES ${D}/test_pointcloud.cpp LIBS pnp_data LABELS unit)
+pnp_add_test(NAME test_voxelize SOURCES ${D}/test_voxelize.cpp LIBS pnp_data LABELS unit)
