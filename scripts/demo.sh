@@ -15,10 +15,11 @@ build/bin/pnp_autograd_demo
 
 cat <<'MSG'
 
-== Built: autograd/ (tensors, tape, ops, gradcheck) and layers/ (modules, LSTM, optimizers,
-   HDF5 checkpoints); ctest --test-dir build runs their tests.
+== Built: autograd/ (tensors, tape, ops, gradcheck), layers/ (modules, LSTM, optimizers,
+   HDF5 checkpoints) and the first of data/ (.pcd.bin reader, pose transforms, BEV voxels);
+   ctest --test-dir build runs their tests.
 == What is not built yet
-   - data/    nuScenes-format reader, BEV voxels, the synthetic world (pnp_synth)   -> issue 4
+   - data/    nuScenes table reader, multi-sweep loader, clips, pnp_synth, tools  -> issue 4
    - pnpnet/  backbone, detection header, tracker, forecaster                      -> issues 5+
    - train/   pnp_train and pnp_eval                                               -> issue 5
    So this command cannot yet make a dataset, train or evaluate; it will once those land.
