@@ -6,25 +6,34 @@
 
 using namespace pnp;
 
-static void BM_Conv3x3ForwardBackward(benchmark::State& state) {
-  const int64_t cin = state.range(0), cout = state.range(1), hw = state.range(2), stride = state.range(3);
-  Rng rng(1);
-  Var<float> x = Var<float>::parameter(Tensor<float>::normal({1, cin, hw, hw}, rng));
-  Var<float> w = Var<float>::parameter(Tensor<float>::normal({cout, cin, 3, 3}, rng, 0.0, 0.05));
-  Var<float> b = Var<float>::parameter(Tensor<float>::zeros({cout}));
-  Conv2dOptions opt;
-  opt.set_stride(stride).set_padding(1);
-  const int64_t ho = (hw + 2 - 3) / stride + 1;
-  const Tensor<float> gy = Tensor<float>::normal({1, cout, ho, ho}, rng);
-  for (auto _ : state) {
-    Var<float> y = conv2d(x, w, b, opt);
-    y.backward(gy);
-    x.zero_grad();
-    w.zero_grad();
-    b.zero_grad();
+// One 3x3, padding-1 convolution case: Args Cin, Cout, H (= W), stride.
+struct ConvCase {
+  explicit ConvCase(const benchmark::State& state)
+      : cin(state.range(0)), cout(state.range(1)), hw(state.range(2)), stride(state.range(3)), ho((hw + 2 - 3) / stride + 1) {
+    Rng rng(1);
+    x = Var<float>::parameter(Tensor<float>::normal({1, cin, hw, hw}, rng));
+    w = Var<float>::parameter(Tensor<float>::normal({cout, cin, 3, 3}, rng, 0.0, 0.05));
+    b = Var<float>::parameter(Tensor<float>::zeros({cout}));
+    gy = Tensor<float>::normal({1, cout, ho, ho}, rng);
+    opt.set_stride(stride).set_padding(1);
   }
-  const double flops = 3.0 * 2.0 * double(cout) * double(cin * 9) * double(ho * ho);
-  state.counters["GFLOP"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  double forward_flops() const { return 2.0 * double(cout) * double(cin * 9) * double(ho * ho); }
+  int64_t cin, cout, hw, stride, ho;
+  Var<float> x, w, b;
+  Tensor<float> gy;
+  Conv2dOptions opt;
+};
+
+static void BM_Conv3x3ForwardBackward(benchmark::State& state) {
+  ConvCase c(state);
+  for (auto _ : state) {
+    Var<float> y = conv2d(c.x, c.w, c.b, c.opt);
+    y.backward(c.gy);
+    c.x.zero_grad();
+    c.w.zero_grad();
+    c.b.zero_grad();
+  }
+  state.counters["GFLOP"] = benchmark::Counter(3.0 * c.forward_flops() * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_Conv3x3ForwardBackward)
     ->Args({64, 128, 160, 2})
@@ -36,20 +45,13 @@ BENCHMARK(BM_Conv3x3ForwardBackward)
 
 // Forward only (inference), same shapes.
 static void BM_Conv3x3Forward(benchmark::State& state) {
-  const int64_t cin = state.range(0), cout = state.range(1), hw = state.range(2), stride = state.range(3);
-  Rng rng(1);
-  Var<float> x(Tensor<float>::normal({1, cin, hw, hw}, rng));
-  Var<float> w(Tensor<float>::normal({cout, cin, 3, 3}, rng, 0.0, 0.05));
-  Var<float> b(Tensor<float>::zeros({cout}));
-  Conv2dOptions opt;
-  opt.set_stride(stride).set_padding(1);
-  const int64_t ho = (hw + 2 - 3) / stride + 1;
+  ConvCase c(state);
+  NoGradGuard no_grad;
   for (auto _ : state) {
-    Var<float> y = conv2d(x, w, b, opt);
+    Var<float> y = conv2d(c.x, c.w, c.b, c.opt);
     benchmark::DoNotOptimize(y.value().data());
   }
-  const double flops = 2.0 * double(cout) * double(cin * 9) * double(ho * ho);
-  state.counters["GFLOP"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP"] = benchmark::Counter(c.forward_flops() * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_Conv3x3Forward)
     ->Args({64, 128, 160, 2})

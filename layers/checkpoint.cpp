@@ -101,21 +101,6 @@ void write_tensor(hid_t group, const std::string& name, const Tensor<T>& t, cons
     check(H5Dwrite(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path, "cannot write dataset " + name);
 }
 
-template <class T>
-Tensor<T> read_tensor(hid_t group, const std::string& name, const std::string& path) {
-  Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
-  check(ds >= 0, path, "cannot open dataset " + name);
-  Handle space(H5Dget_space(ds), H5Sclose);
-  const int rank = H5Sget_simple_extent_ndims(space);
-  std::vector<hsize_t> dims(size_t(std::max(rank, 0)));
-  if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
-  Shape shape(dims.begin(), dims.end());
-  Tensor<T> t = Tensor<T>::empty(shape);
-  if (t.numel() > 0)
-    check(H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path, "cannot read dataset " + name);
-  return t;
-}
-
 Shape dataset_shape(hid_t group, const std::string& name) {
   Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
   Handle space(H5Dget_space(ds), H5Sclose);
@@ -123,6 +108,16 @@ Shape dataset_shape(hid_t group, const std::string& name) {
   std::vector<hsize_t> dims(size_t(std::max(rank, 0)));
   if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
   return Shape(dims.begin(), dims.end());
+}
+
+template <class T>
+Tensor<T> read_tensor(hid_t group, const std::string& name, const std::string& path) {
+  Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
+  check(ds >= 0, path, "cannot open dataset " + name);
+  Tensor<T> t = Tensor<T>::empty(dataset_shape(group, name));
+  if (t.numel() > 0)
+    check(H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path, "cannot read dataset " + name);
+  return t;
 }
 
 // Names of the datasets below a group, as paths relative to it ("exp_avg/fc0.weight").

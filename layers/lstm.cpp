@@ -4,10 +4,7 @@
 #include <cmath>
 
 #include "autograd/error.h"
-#include "autograd/ops/elementwise.h"
-#include "autograd/ops/index_ops.h"
 #include "autograd/ops/nn_ops.h"
-#include "autograd/ops/shape_ops.h"
 #include "layers/init.h"
 
 namespace pnp {

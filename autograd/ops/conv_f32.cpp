@@ -300,7 +300,7 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
   if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
   const PaddedOperand padded = pad_operand(all);
-  std::vector<float> phase_out;
+  Tensor<float> phase_out;  // from the tensor cache: several MiB for a large strided layer
   for (const Phase& ph : phases) {
     const float* a = a_all.data() + ph.a_begin;
     const int64_t* offsets = padded.offsets.data() + ph.row_begin;
@@ -308,7 +308,7 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
       window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, dx, nullptr);
       continue;
     }
-    phase_out.resize(size_t(g.cg * ph.gu * ph.gv));
+    if (phase_out.numel() < g.cg * ph.gu * ph.gv) phase_out = Tensor<float>::empty({g.cg * ph.gu * ph.gv});
     window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, phase_out.data(), nullptr);
 #pragma omp parallel for if (g.cg * ph.gu * ph.gv > (1 << 15))
     for (int64_t c = 0; c < g.cg; ++c)

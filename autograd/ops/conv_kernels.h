@@ -2,7 +2,8 @@
 // the convolution as implicit GEMMs through our packed SGEMM driver: the im2col panels are
 // packed straight from the image inside the GEMM, so no column matrix is ever written.
 //   forward:  Y[f, q] = sum_r W[f, r] col[r, q]            r = (c, a, b), q = output pixel
-//   dW:       dW[f, r] += sum_q dY[f, q] col[r, q]          col^T panels packed from x
+//   dW:       dW[f, r] += sum_q dY[f, q] col[r, q]          col^T panels: 8 x 8 register transposes
+//                                                           of the padded windows of x
 //   dX:       one GEMM per stride phase (input pixels congruent mod the stride): each phase is
 //             a stride-1 correlation of dY with the taps that reach it, M = C, K = F x taps
 // Stride-1 operands are first copied into a zero-padded buffer so that each GEMM row is one
