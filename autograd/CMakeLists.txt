@@ -1,9 +1,10 @@
 # autograd: tensors, the caching allocator, the tape, Vars, every op and gradcheck.
-# Depends on Eigen and OpenMP only; every other library builds on it.
+# Depends on Eigen and OpenMP only; every other library builds on it. Also the progress bar.
 add_library(pnp_autograd
   allocator.cpp
   gemm_kernel.cpp
   gradcheck.cpp
+  progress.cpp
   rng.cpp
   runtime.cpp
   shape.cpp
