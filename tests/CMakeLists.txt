@@ -18,3 +18,7 @@ pnp_add_test(NAME test_checkpoint SOURCES ${L}/test_checkpoint.cpp LIBS pnp_laye
 set(D ${CMAKE_CURRENT_SOURCE_DIR}/data_lib)
 pnp_add_test(NAME test_pointcloud SOURCES ${D}/test_pointcloud.cpp LIBS pnp_data LABELS unit)
 pnp_add_test(NAME test_voxelize SOURCES ${D}/test_voxelize.cpp LIBS pnp_data LABELS unit)
+pnp_add_test(NAME test_json_rows SOURCES ${D}/test_json_rows.cpp LIBS pnp_data LABELS unit)
+pnp_add_test(NAME test_synth_dataset SOURCES ${D}/test_synth_dataset.cpp LIBS pnp_data nlohmann_json::nlohmann_json LABELS unit)
+pnp_add_test(NAME test_clips SOURCES ${D}/test_clips.cpp LIBS pnp_data LABELS unit)
+pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_data LABELS unit)

@@ -1,0 +1,318 @@
+// Clips, augmentation, the frame loader and its HDF5 cache; see clips.h.
+#include "data/clips.h"
+
+#include <hdf5.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "autograd/error.h"
+#include "autograd/progress.h"
+
+namespace pnp {
+
+namespace {
+
+const double kPi = 3.14159265358979323846;
+
+uint64_t mix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+// RAII for HDF5 ids (Debian's libhdf5 is built thread-safe, so the worker thread may read).
+struct H5 {
+  hid_t id;
+  herr_t (*close)(hid_t);
+  H5(hid_t h, herr_t (*c)(hid_t)) : id(h), close(c) {}
+  ~H5() {
+    if (id >= 0) close(id);
+  }
+  H5(const H5&) = delete;
+  H5& operator=(const H5&) = delete;
+  operator hid_t() const { return id; }
+};
+
+std::string frame_key(const std::string& scene, int32_t frame) { return "/" + scene + "/" + std::to_string(frame); }
+
+}  // namespace
+
+Augmentation Augmentation::sample(Rng& rng, const AugmentConfig& c) {
+  Augmentation a;
+  if (!c.enabled) return a;
+  a.scale = rng.uniform(c.scale_min, c.scale_max);
+  a.rotation = rng.uniform(-c.rotate_deg, c.rotate_deg) * kPi / 180;
+  a.tx = rng.uniform(-c.translate_xy_m, c.translate_xy_m);
+  a.ty = rng.uniform(-c.translate_xy_m, c.translate_xy_m);
+  a.tz = rng.uniform(-c.translate_z_m, c.translate_z_m);
+  a.flip = c.flip && rng.uniform() < 0.5;
+  return a;
+}
+
+void Augmentation::apply_points(Tensor<float>& points) const {
+  if (is_identity()) return;
+  const int64_t n = points.size(0), stride = points.size(1);
+  float* p = points.data();
+  const double c = std::cos(rotation) * scale, s = std::sin(rotation) * scale, f = flip ? -1 : 1;
+  for (int64_t i = 0; i < n; ++i) {
+    const double x = p[i * stride], y = f * p[i * stride + 1], z = p[i * stride + 2];
+    p[i * stride] = float(c * x - s * y + tx);
+    p[i * stride + 1] = float(s * x + c * y + ty);
+    p[i * stride + 2] = float(scale * z + tz);
+  }
+}
+
+void Augmentation::apply_box(BoxLabel& b) const {
+  if (is_identity()) return;
+  const double c = std::cos(rotation), s = std::sin(rotation), f = flip ? -1 : 1;
+  const double x = b.x, y = f * b.y;
+  b.x = scale * (c * x - s * y) + tx;
+  b.y = scale * (s * x + c * y) + ty;
+  b.z = scale * b.z + tz;
+  b.width *= scale;
+  b.length *= scale;
+  b.height *= scale;
+  b.yaw = std::remainder(f * b.yaw + rotation, 2 * kPi);
+  const double vx = b.vx, vy = f * b.vy;
+  b.vx = scale * (c * vx - s * vy);
+  b.vy = scale * (s * vx + c * vy);
+}
+
+DatasetIndex::DatasetIndex(const NuScenes& ns, const std::vector<Row>& scene_rows, const FrameConfig& config) {
+  for (Row r : scene_rows) scenes.push_back(scene_frames(ns, r, config));
+}
+
+int64_t DatasetIndex::frame_count() const {
+  int64_t n = 0;
+  for (const SceneFrames& s : scenes) n += int64_t(s.frames.size());
+  return n;
+}
+
+ClipSampler::ClipSampler(const DatasetIndex& index, int32_t length, uint64_t seed, const AugmentConfig& augment)
+    : length_(length), seed_(seed), augment_(augment) {
+  PNP_CHECK(length >= 1, "ClipSampler: clip length must be >= 1, got ", length);
+  for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s)
+    for (int32_t f = 0; f + length <= int32_t(index.scenes[size_t(s)].frames.size()); ++f) starts_.emplace_back(s, f);
+  PNP_CHECK(!starts_.empty(), "ClipSampler: no scene has ", length, " frames (clip length too long for the split?)");
+}
+
+ClipSpec ClipSampler::spec(int64_t clip_index) const {
+  Rng rng(mix(seed_ ^ mix(uint64_t(clip_index))));
+  const auto& [scene, start] = starts_[size_t(rng.randint(0, int64_t(starts_.size())))];
+  return {scene, start, length_, Augmentation::sample(rng, augment_)};
+}
+
+std::vector<ClipSpec> sequential_clips(const DatasetIndex& index) {
+  std::vector<ClipSpec> out;
+  for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s)
+    if (!index.scenes[size_t(s)].frames.empty()) out.push_back({s, 0, int32_t(index.scenes[size_t(s)].frames.size()), {}});
+  return out;
+}
+
+// Read side of the frame cache.
+class FrameCache {
+ public:
+  FrameCache(const std::string& path, const SweepConfig& sweeps) : path_(path), file_(-1, H5Fclose) {
+    PNP_CHECK(std::filesystem::exists(path), "frame cache not found: ", path, " (build it with pnp_data prepare, or set cache_path to \"\")");
+    file_.id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    PNP_CHECK(file_.id >= 0, "cannot open the frame cache ", path, " as HDF5 (rebuild it with pnp_data prepare)");
+    int stored[1] = {0};
+    double stored_distance[1] = {0};
+    PNP_CHECK(read_int_attribute(file_, "sweeps", stored) && read_double_attribute(file_, "min_distance_m", stored_distance),
+              "frame cache ", path, " has no sweeps/min_distance_m attributes (rebuild it with pnp_data prepare)");
+    PNP_CHECK(stored[0] == sweeps.sweeps && stored_distance[0] == sweeps.min_distance_m, "frame cache ", path, " was built with sweeps = ",
+              stored[0], ", min_distance_m = ", stored_distance[0], " but the loader wants ", sweeps.sweeps, ", ", sweeps.min_distance_m,
+              ": rebuild it with pnp_data prepare");
+  }
+
+  void read(const std::string& scene, int32_t frame, Tensor<float>& points, IndexTensor& sweep) const {
+    const std::string key = frame_key(scene, frame);
+    PNP_CHECK(H5Lexists(file_, ("/" + scene).c_str(), H5P_DEFAULT) > 0 && H5Lexists(file_, key.c_str(), H5P_DEFAULT) > 0,
+              "frame cache ", path_, " has no frame ", key, " (built for another split? rebuild with pnp_data prepare)");
+    H5 group(H5Gopen2(file_, key.c_str(), H5P_DEFAULT), H5Gclose);
+    H5 pts(H5Dopen2(group, "points", H5P_DEFAULT), H5Dclose);
+    H5 sw(H5Dopen2(group, "sweep", H5P_DEFAULT), H5Dclose);
+    PNP_CHECK(pts.id >= 0 && sw.id >= 0, "frame cache ", path_, ": frame ", key, " is incomplete (rebuild with pnp_data prepare)");
+    H5 space(H5Dget_space(pts), H5Sclose);
+    hsize_t dims[2] = {0, 0};
+    PNP_CHECK(H5Sget_simple_extent_ndims(space) == 2 && H5Sget_simple_extent_dims(space, dims, nullptr) == 2 && dims[1] == 4,
+              "frame cache ", path_, ": ", key, "/points is not [N, 4]");
+    const int64_t n = int64_t(dims[0]);
+    points = Tensor<float>::empty({n, 4});
+    std::vector<uint8_t> sweep_bytes(static_cast<size_t>(n));
+    PNP_CHECK(n == 0 || (H5Dread(pts, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, points.data()) >= 0 &&
+                         H5Dread(sw, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sweep_bytes.data()) >= 0),
+              "frame cache ", path_, ": reading ", key, " failed (corrupt file? rebuild with pnp_data prepare)");
+    sweep = IndexTensor::empty({n});
+    for (int64_t i = 0; i < n; ++i) sweep.data()[i] = sweep_bytes[size_t(i)];
+  }
+
+ private:
+  static bool read_int_attribute(hid_t file, const char* name, int* out) {
+    if (H5Aexists(file, name) <= 0) return false;
+    H5 a(H5Aopen(file, name, H5P_DEFAULT), H5Aclose);
+    return H5Aread(a, H5T_NATIVE_INT, out) >= 0;
+  }
+  static bool read_double_attribute(hid_t file, const char* name, double* out) {
+    if (H5Aexists(file, name) <= 0) return false;
+    H5 a(H5Aopen(file, name, H5P_DEFAULT), H5Aclose);
+    return H5Aread(a, H5T_NATIVE_DOUBLE, out) >= 0;
+  }
+  std::string path_;
+  H5 file_;
+};
+
+FrameLoader::FrameLoader(const NuScenes& ns, const DatasetIndex& index, const LoaderConfig& config)
+    : ns_(ns), index_(index), config_(config) {
+  config_.voxels.validate();
+  PNP_CHECK(config_.voxels.sweeps == config_.sweeps.sweeps, "LoaderConfig: voxels.sweeps (", config_.voxels.sweeps,
+            ") must equal sweeps.sweeps (", config_.sweeps.sweeps, ")");
+  if (!config_.cache_path.empty()) cache_ = std::make_unique<FrameCache>(config_.cache_path, config_.sweeps);
+}
+
+FrameLoader::~FrameLoader() = default;
+
+void FrameLoader::points(int32_t scene, int32_t frame, Tensor<float>& points, IndexTensor& sweep) const {
+  const SceneFrames& s = index_.scenes[size_t(scene)];
+  if (cache_) {
+    cache_->read(s.name, frame, points, sweep);
+    return;
+  }
+  SweepCloud cloud = aggregate_sweeps(ns_, s.sweeps, s.frames[size_t(frame)].sweep, config_.sweeps);
+  const int64_t n = cloud.points.size(0);
+  points = Tensor<float>::empty({n, 4});
+  for (int64_t i = 0; i < n; ++i)
+    for (int c = 0; c < 4; ++c) points.data()[i * 4 + c] = cloud.points.data()[i * 5 + c];
+  sweep = std::move(cloud.sweep);
+}
+
+ClipFrame FrameLoader::load(int32_t scene, int32_t frame, const Augmentation& augmentation) const {
+  const SceneFrames& s = index_.scenes[size_t(scene)];
+  PNP_CHECK(frame >= 0 && frame < int32_t(s.frames.size()), "FrameLoader: frame ", frame, " outside scene '", s.name, "' (", s.frames.size(),
+            " frames)");
+  ClipFrame out;
+  out.scene = scene;
+  out.frame_index = frame;
+  out.frame = s.frames[size_t(frame)];
+  out.ego_to_global = ego_to_global(ns_, out.frame.sample_data);
+  Tensor<float> pts;
+  IndexTensor sweep;
+  points(scene, frame, pts, sweep);
+  augmentation.apply_points(pts);
+  out.points = pts.size(0);
+  out.voxels = voxelize(pts, sweep, config_.voxels);
+  out.labels = frame_labels(ns_, out.frame, config_.labels);
+  for (BoxLabel& b : out.labels) {
+    augmentation.apply_box(b);
+    b.in_range = b.x >= config_.labels.x_min && b.x < config_.labels.x_max && b.y >= config_.labels.y_min && b.y < config_.labels.y_max;
+  }
+  return out;
+}
+
+Clip FrameLoader::load(const ClipSpec& spec) const {
+  Clip clip;
+  clip.spec = spec;
+  for (int32_t k = 0; k < spec.length; ++k) clip.frames.push_back(load(spec.scene, spec.start + k, spec.augmentation));
+  return clip;
+}
+
+void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const SweepConfig& sweeps, const std::string& path, bool quiet) {
+  const std::string tmp = path + ".tmp";
+  H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+  PNP_CHECK(file.id >= 0, "pnp_data prepare: cannot create ", tmp);
+  {
+    H5 scalar(H5Screate(H5S_SCALAR), H5Sclose);
+    H5 a(H5Acreate2(file, "sweeps", H5T_NATIVE_INT, scalar, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    const int v = sweeps.sweeps;
+    H5Awrite(a, H5T_NATIVE_INT, &v);
+    H5 b(H5Acreate2(file, "min_distance_m", H5T_NATIVE_DOUBLE, scalar, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    H5Awrite(b, H5T_NATIVE_DOUBLE, &sweeps.min_distance_m);
+  }
+  ProgressBar progress("prepare", index.frame_count(), "frames", quiet);
+  for (const SceneFrames& s : index.scenes) {
+    H5 scene_group(H5Gcreate2(file, ("/" + s.name).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    PNP_CHECK(scene_group.id >= 0, "pnp_data prepare: cannot create group ", s.name, " in ", tmp);
+    for (int32_t f = 0; f < int32_t(s.frames.size()); ++f) {
+      const SweepCloud cloud = aggregate_sweeps(ns, s.sweeps, s.frames[size_t(f)].sweep, sweeps);
+      const hsize_t n = hsize_t(cloud.points.size(0));
+      std::vector<float> pts(n * 4);
+      std::vector<uint8_t> sw(n);
+      for (hsize_t i = 0; i < n; ++i) {
+        for (int c = 0; c < 4; ++c) pts[i * 4 + hsize_t(c)] = cloud.points.data()[i * 5 + hsize_t(c)];
+        sw[i] = uint8_t(cloud.sweep.data()[i]);
+      }
+      H5 group(H5Gcreate2(file, frame_key(s.name, f).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      const hsize_t dims[2] = {n, 4};
+      H5 space(H5Screate_simple(2, dims, nullptr), H5Sclose), space1(H5Screate_simple(1, dims, nullptr), H5Sclose);
+      H5 d(H5Dcreate2(group, "points", H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+      H5 e(H5Dcreate2(group, "sweep", H5T_NATIVE_UINT8, space1, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+      PNP_CHECK(d.id >= 0 && e.id >= 0 && (n == 0 || (H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, pts.data()) >= 0 &&
+                                                      H5Dwrite(e, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sw.data()) >= 0)),
+                "pnp_data prepare: writing ", frame_key(s.name, f), " to ", tmp, " failed (disk full?)");
+      progress.tick();
+    }
+  }
+  PNP_CHECK(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "pnp_data prepare: flushing ", tmp, " failed");
+  H5Fclose(file.id);
+  file.id = -1;
+  std::filesystem::rename(tmp, path);
+}
+
+BackgroundLoader::BackgroundLoader(const FrameLoader& loader, std::function<ClipSpec(int64_t)> specs, int64_t count, int depth)
+    : loader_(loader), specs_(std::move(specs)), count_(count), depth_(std::max(1, depth)) {
+  worker_ = std::thread([this] { run(); });
+}
+
+BackgroundLoader::~BackgroundLoader() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  worker_.join();
+}
+
+void BackgroundLoader::run() {
+  for (;;) {
+    int64_t i = 0;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [&] { return stop_ || int(ready_.size()) < depth_; });
+      if (stop_ || produced_ >= count_) return;
+      i = produced_;
+    }
+    try {
+      Clip clip = loader_.load(specs_(i));
+      std::lock_guard<std::mutex> lock(mutex_);
+      ready_.push_back(std::move(clip));
+      ++produced_;
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      error_ = std::current_exception();
+      produced_ = count_;
+    }
+    changed_.notify_all();
+  }
+}
+
+std::optional<Clip> BackgroundLoader::next() {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::unique_lock<std::mutex> lock(mutex_);
+  changed_.wait(lock, [&] { return !ready_.empty() || error_ || consumed_ >= count_; });
+  wait_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!ready_.empty()) {
+    Clip clip = std::move(ready_.front());
+    ready_.pop_front();
+    ++consumed_;
+    lock.unlock();
+    changed_.notify_all();
+    return clip;
+  }
+  if (error_) std::rethrow_exception(error_);
+  return std::nullopt;
+}
+
+}  // namespace pnp
