@@ -138,10 +138,10 @@ class FrameCache {
     PNP_CHECK(pts.id >= 0 && sw.id >= 0, "frame cache ", path_, ": frame ", key, " is incomplete (rebuild with pnp_data prepare)");
     H5 space(H5Dget_space(pts), H5Sclose);
     hsize_t dims[2] = {0, 0};
-    PNP_CHECK(H5Sget_simple_extent_ndims(space) == 2 && H5Sget_simple_extent_dims(space, dims, nullptr) == 2 && dims[1] == 4,
-              "frame cache ", path_, ": ", key, "/points is not [N, 4]");
+    PNP_CHECK(H5Sget_simple_extent_ndims(space) == 2 && H5Sget_simple_extent_dims(space, dims, nullptr) == 2 && dims[1] == 3,
+              "frame cache ", path_, ": ", key, "/points is not [N, 3]");
     const int64_t n = int64_t(dims[0]);
-    points = Tensor<float>::empty({n, 4});
+    points = Tensor<float>::empty({n, 3});
     std::vector<uint8_t> sweep_bytes(static_cast<size_t>(n));
     PNP_CHECK(n == 0 || (H5Dread(pts, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, points.data()) >= 0 &&
                          H5Dread(sw, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sweep_bytes.data()) >= 0),
@@ -183,9 +183,9 @@ void FrameLoader::points(int32_t scene, int32_t frame, Tensor<float>& points, In
   }
   SweepCloud cloud = aggregate_sweeps(ns_, s.sweeps, s.frames[size_t(frame)].sweep, config_.sweeps);
   const int64_t n = cloud.points.size(0);
-  points = Tensor<float>::empty({n, 4});
+  points = Tensor<float>::empty({n, 3});
   for (int64_t i = 0; i < n; ++i)
-    for (int c = 0; c < 4; ++c) points.data()[i * 4 + c] = cloud.points.data()[i * 5 + c];
+    for (int c = 0; c < 3; ++c) points.data()[i * 3 + c] = cloud.points.data()[i * 5 + c];
   sweep = std::move(cloud.sweep);
 }
 
@@ -238,14 +238,14 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
     for (int32_t f = 0; f < int32_t(s.frames.size()); ++f) {
       const SweepCloud cloud = aggregate_sweeps(ns, s.sweeps, s.frames[size_t(f)].sweep, sweeps);
       const hsize_t n = hsize_t(cloud.points.size(0));
-      std::vector<float> pts(n * 4);
+      std::vector<float> pts(n * 3);
       std::vector<uint8_t> sw(n);
       for (hsize_t i = 0; i < n; ++i) {
-        for (int c = 0; c < 4; ++c) pts[i * 4 + hsize_t(c)] = cloud.points.data()[i * 5 + hsize_t(c)];
+        for (int c = 0; c < 3; ++c) pts[i * 3 + hsize_t(c)] = cloud.points.data()[i * 5 + hsize_t(c)];
         sw[i] = uint8_t(cloud.sweep.data()[i]);
       }
       H5 group(H5Gcreate2(file, frame_key(s.name, f).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-      const hsize_t dims[2] = {n, 4};
+      const hsize_t dims[2] = {n, 3};
       H5 space(H5Screate_simple(2, dims, nullptr), H5Sclose), space1(H5Screate_simple(1, dims, nullptr), H5Sclose);
       H5 d(H5Dcreate2(group, "points", H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
       H5 e(H5Dcreate2(group, "sweep", H5T_NATIVE_UINT8, space1, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);

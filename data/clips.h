@@ -5,7 +5,8 @@
 //     (seed, i), so a resumed run sees the same clips as an uninterrupted one.
 //   * sequential_clips: whole scenes in order, for evaluation.
 //   * FrameLoader: builds a frame from the raw .pcd.bin sweeps or from an HDF5 frame cache
-//     (`pnp_data prepare`), which stores the aggregated, ego-motion-compensated points.
+//     (`pnp_data prepare`), which stores the aggregated, ego-motion-compensated points (x, y, z
+//     as float32 and the sweep index as uint8: 13 bytes a point, ~4 MB a 10-sweep frame).
 //   * BackgroundLoader: builds the next clips on a worker thread so training never waits.
 #pragma once
 
@@ -98,7 +99,8 @@ class FrameLoader {
  public:
   FrameLoader(const NuScenes& ns, const DatasetIndex& index, const LoaderConfig& config);
   ~FrameLoader();
-  // The frame's aggregated points [N, 4] (x, y, z in ego(t_frame), intensity) and sweep indices.
+  // The frame's aggregated points [N, 3] (x, y, z in ego(t_frame); the occupancy input needs no
+  // intensity) and their sweep indices [N].
   void points(int32_t scene, int32_t frame, Tensor<float>& points, IndexTensor& sweep) const;
   ClipFrame load(int32_t scene, int32_t frame, const Augmentation& augmentation) const;
   Clip load(const ClipSpec& spec) const;

@@ -3,10 +3,13 @@
 // voxelizes at the paper's nuScenes resolution.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <filesystem>
 
 #include "autograd/error.h"
 #include "data/pointcloud.h"
+#include "autograd/rng.h"
 #include "data/voxelize.h"
 
 using namespace pnp;
@@ -65,4 +68,32 @@ TEST(Voxelize, RealSweepAtPaperResolution) {
   }
   EXPECT_LE(v.cells.numel(), inside);
   std::printf("real sweep: %ld points in range -> %ld occupied voxels\n", long(inside), long(v.cells.numel()));
+}
+
+TEST(Voxelize, LargeCloudsGiveTheSortedUniqueCells) {
+  // Above 4096 points the cells are radix-sorted: compare with std::sort on the same indices.
+  Rng rng(4);
+  const int64_t n = 60000;
+  Tensor<float> points = Tensor<float>::empty({n, 3});
+  IndexTensor sweep = IndexTensor::empty({n});
+  for (int64_t i = 0; i < n; ++i) {
+    points.data()[i * 3] = float(rng.uniform(-52, 52));
+    points.data()[i * 3 + 1] = float(rng.uniform(-52, 52));
+    points.data()[i * 3 + 2] = float(rng.uniform(-3.5, 5.5));
+    sweep.data()[i] = rng.randint(0, 10);
+  }
+  const VoxelGridConfig c;
+  const OccupiedVoxels v = voxelize(points, sweep, c);
+  std::vector<int64_t> expected;
+  for (int64_t i = 0; i < n; ++i) {
+    const double x = points.data()[i * 3], y = points.data()[i * 3 + 1], z = points.data()[i * 3 + 2];
+    if (x < c.x_min || x >= c.x_max || y < c.y_min || y >= c.y_max || z < c.z_min || z >= c.z_max) continue;
+    const int64_t col = int64_t((x - c.x_min) / c.voxel_x), row = int64_t((y - c.y_min) / c.voxel_y), bin = int64_t((z - c.z_min) / c.voxel_z);
+    expected.push_back(((sweep.data()[i] * 32 + bin) * 640 + row) * 640 + col);
+  }
+  std::sort(expected.begin(), expected.end());
+  expected.erase(std::unique(expected.begin(), expected.end()), expected.end());
+  ASSERT_EQ(v.cells.numel(), int64_t(expected.size()));
+  EXPECT_TRUE(std::equal(expected.begin(), expected.end(), v.cells.data()));
+  EXPECT_GT(expected.size(), 40000u);
 }
