@@ -99,12 +99,12 @@ class Checker {
       read_json_rows(path(t.name), [&](const JsonRow& row) {
         try {
           const std::string& token = row.string("token");
-          auto [it, fresh] = tokens.emplace(token, Row(tokens.size()));
+          auto [it, fresh] = tokens.emplace(token, Row(names.size()));
           if (!fresh) problem(row.where() + ": duplicate token");
           names.push_back(&it->first);
         } catch (const Error& e) {
           problem(e.what());
-          names.push_back(&tokens.emplace("\x01row" + std::to_string(row.index()), Row(tokens.size())).first->first);
+          names.push_back(&tokens.emplace("\x01row" + std::to_string(row.index()), Row(names.size())).first->first);
         }
       });
       usable_[t.name] = true;
@@ -303,6 +303,10 @@ class Checker {
       buffer.resize(bytes / 4);
       std::ifstream in(file, std::ios::binary);
       in.read(reinterpret_cast<char*>(buffer.data()), std::streamsize(bytes));
+      if (!in || in.gcount() != std::streamsize(bytes)) {
+        problem(where("sample_data", r) + ": reading LiDAR file " + file + " failed after " + std::to_string(in.gcount()) + " bytes");
+        continue;
+      }
       for (size_t i = 0; i < buffer.size(); ++i)
         if (!std::isfinite(buffer[i])) {
           problem(where("sample_data", r) + ": LiDAR file " + file + " has a non-finite value at point " + std::to_string(i / 5));

@@ -4,6 +4,7 @@
 #include <hdf5.h>
 
 #include <chrono>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 
@@ -37,6 +38,29 @@ struct H5 {
 };
 
 std::string frame_key(const std::string& scene, int32_t frame) { return "/" + scene + "/" + std::to_string(frame); }
+
+// HDF5 prints its error stack by default, per thread; our messages say what went wrong instead.
+void quiet_hdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
+void write_string_attribute(hid_t obj, const char* name, const std::string& value) {
+  H5 type(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(type, value.size() + 1);
+  H5 space(H5Screate(H5S_SCALAR), H5Sclose);
+  H5 attr(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  H5Awrite(attr, type, value.c_str());
+}
+
+std::string read_string_attribute(hid_t obj, const char* name) {
+  if (H5Aexists(obj, name) <= 0) return "";
+  H5 attr(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
+  H5 type(H5Aget_type(attr), H5Tclose);
+  std::string value(H5Tget_size(type), '\0');
+  H5 mem(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(mem, value.size());
+  if (H5Aread(attr, mem, value.data()) < 0) return "";
+  value.resize(std::strlen(value.c_str()));
+  return value;
+}
 
 }  // namespace
 
@@ -116,6 +140,7 @@ std::vector<ClipSpec> sequential_clips(const DatasetIndex& index) {
 class FrameCache {
  public:
   FrameCache(const std::string& path, const SweepConfig& sweeps) : path_(path), file_(-1, H5Fclose) {
+    quiet_hdf5();
     PNP_CHECK(std::filesystem::exists(path), "frame cache not found: ", path, " (build it with pnp_data prepare, or set cache_path to \"\")");
     file_.id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
     PNP_CHECK(file_.id >= 0, "cannot open the frame cache ", path, " as HDF5 (rebuild it with pnp_data prepare)");
@@ -128,11 +153,15 @@ class FrameCache {
               ": rebuild it with pnp_data prepare");
   }
 
-  void read(const std::string& scene, int32_t frame, Tensor<float>& points, IndexTensor& sweep) const {
+  // Reads one frame; `sample_data` is the frame's own sweep token, checked against the cache's.
+  void read(const std::string& scene, int32_t frame, const std::string& sample_data, Tensor<float>& points, IndexTensor& sweep) const {
+    quiet_hdf5();
     const std::string key = frame_key(scene, frame);
     PNP_CHECK(H5Lexists(file_, ("/" + scene).c_str(), H5P_DEFAULT) > 0 && H5Lexists(file_, key.c_str(), H5P_DEFAULT) > 0,
               "frame cache ", path_, " has no frame ", key, " (built for another split? rebuild with pnp_data prepare)");
     H5 group(H5Gopen2(file_, key.c_str(), H5P_DEFAULT), H5Gclose);
+    PNP_CHECK(read_string_attribute(group, "sample_data") == sample_data, "frame cache ", path_, ": frame ", key,
+              " was built from another dataset (its sample_data token differs): rebuild it with pnp_data prepare");
     H5 pts(H5Dopen2(group, "points", H5P_DEFAULT), H5Dclose);
     H5 sw(H5Dopen2(group, "sweep", H5P_DEFAULT), H5Dclose);
     PNP_CHECK(pts.id >= 0 && sw.id >= 0, "frame cache ", path_, ": frame ", key, " is incomplete (rebuild with pnp_data prepare)");
@@ -178,7 +207,7 @@ FrameLoader::~FrameLoader() = default;
 void FrameLoader::points(int32_t scene, int32_t frame, Tensor<float>& points, IndexTensor& sweep) const {
   const SceneFrames& s = index_.scenes[size_t(scene)];
   if (cache_) {
-    cache_->read(s.name, frame, points, sweep);
+    cache_->read(s.name, frame, ns_.token("sample_data", s.frames[size_t(frame)].sample_data), points, sweep);
     return;
   }
   SweepCloud cloud = aggregate_sweeps(ns_, s.sweeps, s.frames[size_t(frame)].sweep, config_.sweeps);
@@ -220,6 +249,8 @@ Clip FrameLoader::load(const ClipSpec& spec) const {
 }
 
 void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const SweepConfig& sweeps, const std::string& path, bool quiet) {
+  PNP_CHECK(sweeps.sweeps >= 1 && sweeps.sweeps <= 256, "pnp_data prepare: the cache stores sweep indices as uint8; sweeps must be 1..256");
+  quiet_hdf5();
   const std::string tmp = path + ".tmp";
   H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
   PNP_CHECK(file.id >= 0, "pnp_data prepare: cannot create ", tmp);
@@ -245,6 +276,7 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
         sw[i] = uint8_t(cloud.sweep.data()[i]);
       }
       H5 group(H5Gcreate2(file, frame_key(s.name, f).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      write_string_attribute(group, "sample_data", ns.token("sample_data", s.frames[size_t(f)].sample_data));
       const hsize_t dims[2] = {n, 3};
       H5 space(H5Screate_simple(2, dims, nullptr), H5Sclose), space1(H5Screate_simple(1, dims, nullptr), H5Sclose);
       H5 d(H5Dcreate2(group, "points", H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);

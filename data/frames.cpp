@@ -144,8 +144,8 @@ std::vector<BoxLabel> frame_labels(const NuScenes& ns, const Frame& frame, const
     b.length = a.size[1];
     b.height = a.size[2];
     b.num_lidar_pts = a.num_lidar_pts;
-    b.visibility = a.visibility == kNone ? 0 : int32_t(a.visibility) + 1;
-    const std::string& level = a.visibility == kNone ? std::string() : ns.token("visibility", a.visibility);
+    b.visibility = 0;  // unknown unless the token is one of nuScenes' "1".."4"
+    const std::string level = a.visibility == kNone ? std::string() : ns.token("visibility", a.visibility);
     if (level.size() == 1 && level[0] >= '1' && level[0] <= '4') b.visibility = level[0] - '0';
     return b;
   };

@@ -51,9 +51,13 @@ std::vector<std::pair<std::string, std::vector<std::string>>> all_splits(const N
   const std::string own = ns.dataroot() + "/" + ns.version() + "/splits.json";
   if (std::filesystem::exists(own)) out = read_splits(own);
   const std::string official = official_splits_file();
-  if (std::filesystem::exists(official))
-    for (auto& [name, scenes] : read_splits(official))
-      if (std::none_of(out.begin(), out.end(), [&](const auto& s) { return s.first == name; })) out.emplace_back(name, std::move(scenes));
+  PNP_CHECK(std::filesystem::exists(official), "the official nuScenes split lists are missing: ", official,
+            " (they ship in configs/splits/; set PNP_SPLITS_FILE to their path)");
+  for (auto& [name, scenes] : read_splits(official)) {
+    PNP_CHECK(std::none_of(out.begin(), out.end(), [&](const auto& s) { return s.first == name; }), own, ": split '", name,
+              "' has the name of an official split; a dataset's own splits need other names (e.g. synth_train), as in the devkit");
+    out.emplace_back(name, std::move(scenes));
+  }
   return out;
 }
 

@@ -22,3 +22,10 @@ pnp_add_test(NAME test_json_rows SOURCES ${D}/test_json_rows.cpp LIBS pnp_data L
 pnp_add_test(NAME test_synth_dataset SOURCES ${D}/test_synth_dataset.cpp LIBS pnp_data nlohmann_json::nlohmann_json LABELS unit)
 pnp_add_test(NAME test_clips SOURCES ${D}/test_clips.cpp LIBS pnp_data LABELS unit)
 pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_data LABELS unit)
+
+set(P ${CMAKE_CURRENT_SOURCE_DIR}/pnpnet)
+pnp_add_test(NAME test_box_geometry SOURCES ${P}/test_box_geometry.cpp LIBS pnp_pnpnet LABELS unit)
+
+set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)
+pnp_add_test(NAME test_detection_metrics SOURCES ${T}/test_detection_metrics.cpp LIBS pnp_train LABELS unit)
+pnp_add_test(NAME test_nusc_eval SOURCES ${T}/test_nusc_eval.cpp LIBS pnp_train LABELS unit)

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 
 #include "autograd/error.h"
@@ -161,6 +162,27 @@ std::string visibility_token(double visible_fraction) {
 uint64_t scene_seed(uint64_t seed, int scene) { return splitmix(seed * 0x9e3779b97f4a7c15ULL + uint64_t(scene) * 2 + 1); }
 uint64_t town_seed(uint64_t seed, int town) { return splitmix(seed * 0xc2b2ae3d27d4eb4fULL + uint64_t(town) * 2 + 2); }
 
+// Exceptions cannot leave an OpenMP loop (std::terminate): the first is kept and rethrown after it.
+class ParallelErrors {
+ public:
+  template <class F>
+  void run(F&& f) {
+    try {
+      f();
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!first_) first_ = std::current_exception();
+    }
+  }
+  void rethrow() {
+    if (first_) std::rethrow_exception(first_);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::exception_ptr first_;
+};
+
 // What the writer keeps of one keyframe sweep's ray-cast.
 struct KeyframeCast {
   std::vector<int32_t> hits;
@@ -213,13 +235,17 @@ SynthResult write_synthetic_dataset(const SynthOptions& opt) {
   const int town_count = std::min(opt.towns, opt.scenes);
   std::vector<std::unique_ptr<Town>> towns;
   for (int k = 0; k < town_count; ++k) towns.push_back(std::make_unique<Town>(town_seed(seed, k)));
+  ParallelErrors errors;
   #pragma omp parallel for schedule(dynamic, 1)
   for (int k = 0; k < town_count; ++k) {
-    int rows = 0, cols = 0;
-    double ox = 0, oy = 0;
-    const std::vector<uint8_t> mask = towns[size_t(k)]->drivable_mask(kMapResolution, rows, cols, ox, oy);
-    write_gray_png((root / "maps" / (make_token(seed, kMap, uint64_t(k)) + ".png")).string(), mask, rows, cols);
+    errors.run([&] {
+      int rows = 0, cols = 0;
+      double ox = 0, oy = 0;
+      const std::vector<uint8_t> mask = towns[size_t(k)]->drivable_mask(kMapResolution, rows, cols, ox, oy);
+      write_gray_png((root / "maps" / (make_token(seed, kMap, uint64_t(k)) + ".png")).string(), mask, rows, cols);
+    });
   }
+  errors.rethrow();
   for (int k = 0; k < town_count; ++k) {
     ojson logs = ojson::array();
     for (int s = k; s < opt.scenes; s += town_count) logs.push_back(make_token(seed, kLog, uint64_t(s)));
@@ -305,6 +331,7 @@ SynthResult write_synthetic_dataset(const SynthOptions& opt) {
     if (!opt.metadata_only) {
       #pragma omp parallel for schedule(dynamic, 1) reduction(+ : scene_points)
       for (int k = 0; k < chain_sweeps; ++k) {
+        errors.run([&] {
         const double t = sweep_time(k);
         const Pose2D ego = scene.ego_pose(t);
         const RigidTransform ego_to_global = RigidTransform::from_pose({ego.x, ego.y, 0}, yaw_quaternion(ego.yaw));
@@ -324,7 +351,9 @@ SynthResult write_synthetic_dataset(const SynthOptions& opt) {
         if (rel >= 0 && rel % kSweepsPerKeyframe == 0)
           casts[size_t(rel / kSweepsPerKeyframe)] = {std::move(sweep.actor_hits), std::move(sweep.visible_fraction)};
         progress.tick();
+        });
       }
+      errors.rethrow();
     }
     result.points += scene_points;
 

@@ -187,7 +187,7 @@ int run_loader(const std::string& dataroot, const std::string& version, const st
   std::printf("{\"source\": \"%s\", \"clips\": %d, \"frames\": %lld, \"seconds\": %.2f, \"frames_per_s\": %.1f, "
               "\"points_per_frame\": %.0f, \"cells_per_frame\": %.0f}\n",
               cache.empty() ? "raw sweeps" : cache.c_str(), clips, (long long)frames, seconds, double(frames) / seconds,
-              double(points) / double(frames), double(cells) / double(frames));
+              double(points) / double(std::max<int64_t>(frames, 1)), double(cells) / double(std::max<int64_t>(frames, 1)));
   return 0;
 }
 
@@ -229,8 +229,8 @@ int main(int argc, char** argv) {
   add_dataset(loader);
   loader->add_option("--split", split, "split name")->required();
   loader->add_option("--cache", file, "frame cache from pnp_data prepare (default: raw sweeps)");
-  loader->add_option("--clips", clips, "clips to load");
-  loader->add_option("--length", length, "frames per clip");
+  loader->add_option("--clips", clips, "clips to load")->check(CLI::PositiveNumber);
+  loader->add_option("--length", length, "frames per clip")->check(CLI::PositiveNumber);
   loader->add_option("--sweeps", sweeps, "sweeps per frame");
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();

@@ -1,0 +1,148 @@
+// Scoring results files on a generated dataset: the ground truth written as results scores 1,
+// shifted boxes fail exactly the thresholds they should, and malformed or incomplete results are
+// refused with a message.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "autograd/error.h"
+#include "data/frames.h"
+#include "data/splits.h"
+#include "data/synth/dataset_writer.h"
+#include "train/nusc_eval.h"
+
+using namespace pnp;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Dataset {
+  std::string root;
+  ~Dataset() { fs::remove_all(root); }
+};
+
+const std::string& dataset() {
+  static const Dataset d = [] {
+    Dataset out{(fs::temp_directory_path() / ("pnp_eval_test_" + std::to_string(::getpid()))).string()};
+    fs::remove_all(out.root);
+    synth::SynthOptions o;
+    o.out = out.root;
+    o.scenes = 2;
+    o.seed = 5;
+    o.scene_seconds = 4;
+    o.quiet = true;
+    synth::write_synthetic_dataset(o);
+    return out;
+  }();
+  return d.root;
+}
+
+// The split's car annotations as a results file, each moved by (dx, 0) metres; with_empty also
+// lists the boxes that no LiDAR ray hit.
+DetectionResults ground_truth_as_results(const NuScenes& ns, const std::string& split, double dx, bool with_empty) {
+  DetectionResults r;
+  r.meta = {{"use_camera", false}, {"use_lidar", true}, {"use_radar", false}, {"use_map", false}, {"use_external", false}};
+  double score = 1.0;
+  for (Row scene : split_scenes(ns, split))
+    for (Row sample : ns.scene_samples(scene)) {
+      const std::string token = ns.token("sample", sample);
+      r.sample_order.push_back(token);
+      std::vector<ResultBox>& boxes = r.boxes[token];
+      for (Row a : ns.sample_annotations(sample)) {
+        const SampleAnnotationRow& ann = ns.tables().sample_annotation[size_t(a)];
+        if (detection_name(ns.tables().category[size_t(ns.tables().instance[size_t(ann.instance)].category)].name) != "car") continue;
+        if (!with_empty && ann.num_lidar_pts + ann.num_radar_pts == 0) continue;
+        ResultBox b;
+        b.translation = {ann.translation[0] + dx, ann.translation[1], ann.translation[2]};
+        b.size = ann.size;
+        b.rotation = ann.rotation;
+        b.detection_name = "car";
+        b.attribute_name = "vehicle.parked";
+        b.detection_score = (score -= 1e-4);
+        boxes.push_back(b);
+      }
+    }
+  return r;
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(NuscEval, GroundTruthAsResultsScoresOne) {
+  const NuScenes ns(dataset(), "v1.0-synth");
+  const std::vector<Row> scenes = split_scenes(ns, "synth_val");
+  // The boxes with points: a perfect nuScenes AP. The system metric counts every object in range,
+  // so its recall is the fraction of them with points.
+  const auto m = evaluate_detection_results(ns, "synth_val", scenes, ground_truth_as_results(ns, "synth_val", 0.0, false));
+  for (const char* key : {"AP@0.5", "AP@1.0", "AP@2.0", "AP@4.0", "AP"}) EXPECT_NEAR(m["nusc_detection"]["car"][key].get<double>(), 1.0, 1e-12) << key;
+  const double recall = m["system"]["car"]["max_recall@IoU0.5"].get<double>();
+  EXPECT_LT(recall, 1.0);
+  EXPECT_GT(recall, 0.2);
+  EXPECT_LT(m["counts"]["nusc_gt"].get<int64_t>(), m["counts"]["system_gt"].get<int64_t>());
+  EXPECT_GT(m["counts"]["nusc_gt"].get<int64_t>(), 20);
+  EXPECT_EQ(m["split"], "synth_val");
+  // Every box: the system metrics are perfect; for the devkit the boxes on objects without points
+  // are false positives (its ground truth drops them, its predictions are not filtered by points).
+  const auto all = evaluate_detection_results(ns, "synth_val", scenes, ground_truth_as_results(ns, "synth_val", 0.0, true));
+  for (const char* key : {"AP@IoU0.1", "AP@IoU0.5", "max_recall@IoU0.1", "max_recall@IoU0.5"})
+    EXPECT_NEAR(all["system"]["car"][key].get<double>(), 1.0, 1e-12) << key;
+  EXPECT_LT(all["nusc_detection"]["car"]["AP"].get<double>(), 0.95);
+}
+
+TEST(NuscEval, ShiftedBoxesFailTheTightThresholds) {
+  const NuScenes ns(dataset(), "v1.0-synth");
+  // Every box 1.5 m off: misses at 0.5 and 1 m, hits at 2 and 4 m. (Boxes near the 50 m range
+  // edge can cross it when moved, so AP at 2 / 4 m is close to, not exactly, 1.)
+  const auto m = evaluate_detection_results(ns, "synth_val", split_scenes(ns, "synth_val"), ground_truth_as_results(ns, "synth_val", 1.5, false));
+  const auto& d = m["nusc_detection"]["car"];
+  EXPECT_EQ(d["AP@0.5"].get<double>(), 0.0);
+  EXPECT_EQ(d["AP@1.0"].get<double>(), 0.0);
+  EXPECT_GT(d["AP@2.0"].get<double>(), 0.9);
+  EXPECT_GT(d["AP@4.0"].get<double>(), 0.9);
+  EXPECT_NEAR(d["AP"].get<double>(), (d["AP@2.0"].get<double>() + d["AP@4.0"].get<double>()) / 4, 1e-12);
+  // 1.5 m along x on 4-5 m long cars: the IoU of most is above 0.1, of few above 0.5.
+  EXPECT_GT(m["system"]["car"]["max_recall@IoU0.1"].get<double>(), 0.5);
+  EXPECT_LT(m["system"]["car"]["max_recall@IoU0.5"].get<double>(), m["system"]["car"]["max_recall@IoU0.1"].get<double>());
+}
+
+TEST(NuscEval, ResultsFilesRoundTripAndBadOnesAreRefused) {
+  const NuScenes ns(dataset(), "v1.0-synth");
+  DetectionResults results = ground_truth_as_results(ns, "synth_val", 0.0, false);
+  const std::string path = dataset() + "/results.json";
+  write_detection_results(path, results);
+  const DetectionResults back = read_detection_results(path);
+  EXPECT_EQ(back.sample_order, results.sample_order);
+  EXPECT_EQ(back.boxes.begin()->second.size(), results.boxes.begin()->second.size());
+  EXPECT_EQ(back.boxes.begin()->second[0].translation, results.boxes.begin()->second[0].translation);
+
+  // A missing sample.
+  DetectionResults missing = results;
+  const std::string dropped = missing.sample_order.back();
+  missing.sample_order.pop_back();
+  missing.boxes.erase(dropped);
+  std::string e = error_of([&] { evaluate_detection_results(ns, "synth_val", split_scenes(ns, "synth_val"), missing); });
+  EXPECT_NE(e.find("the results lack 1 of the"), std::string::npos) << e;
+  EXPECT_NE(e.find(dropped), std::string::npos) << e;
+  // A sample of another split.
+  e = error_of([&] { evaluate_detection_results(ns, "synth_train", split_scenes(ns, "synth_train"), results); });
+  EXPECT_NE(e.find("lack"), std::string::npos) << e;
+  // Malformed files.
+  std::ofstream(dataset() + "/bad1.json") << R"({"results": {}})";
+  EXPECT_NE(error_of([&] { read_detection_results(dataset() + "/bad1.json"); }).find("missing the \"meta\""), std::string::npos);
+  std::ofstream(dataset() + "/bad2.json") << R"({"meta": {}, "results": {"abc": [{"sample_token": "abc", "translation": [1, 2],
+      "size": [1, 2, 3], "rotation": [1, 0, 0, 0], "velocity": [0, 0], "detection_name": "car", "detection_score": 0.5}]}})";
+  e = error_of([&] { read_detection_results(dataset() + "/bad2.json"); });
+  EXPECT_NE(e.find("sample abc box 0: field 'translation' must be a list of 3 numbers"), std::string::npos) << e;
+  std::ofstream(dataset() + "/bad3.json") << R"({"meta": {}, "results": {"abc": [)";
+  EXPECT_NE(error_of([&] { read_detection_results(dataset() + "/bad3.json"); }).find("malformed JSON at byte"), std::string::npos);
+}

@@ -1,0 +1,205 @@
+// Evaluating detection results files; see nusc_eval.h.
+#include "train/nusc_eval.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <set>
+
+#include "autograd/error.h"
+#include "data/frames.h"
+#include "train/detection_metrics.h"
+
+namespace pnp {
+
+namespace {
+
+using json = nlohmann::ordered_json;  // keeps the file's order of samples (the devkit breaks score ties by it)
+
+template <size_t N>
+std::array<double, N> numbers(const json& box, const char* field, const std::string& where) {
+  PNP_CHECK(box.contains(field) && box[field].is_array() && box[field].size() == N, where, ": field '", field, "' must be a list of ", N,
+            " numbers");
+  std::array<double, N> out{};
+  for (size_t i = 0; i < N; ++i) {
+    PNP_CHECK(box[field][i].is_number(), where, ": field '", field, "' holds a non-number");
+    out[i] = box[field][i].get<double>();
+    PNP_CHECK(std::isfinite(out[i]), where, ": field '", field, "' holds a non-finite number");
+  }
+  return out;
+}
+
+double quaternion_yaw(const std::array<double, 4>& q) { return RigidTransform::from_pose({0, 0, 0}, q).yaw(); }
+
+}  // namespace
+
+DetectionResults read_detection_results(const std::string& path) {
+  std::ifstream in(path);
+  PNP_CHECK(in, "cannot open the results file ", path);
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw Error(detail::concat(path, ": malformed JSON at byte ", e.byte, ": ", e.what()));
+  }
+  PNP_CHECK(j.is_object() && j.contains("results") && j["results"].is_object(), path,
+            ": a nuScenes results file is {\"meta\": {...}, \"results\": {SAMPLE_TOKEN: [boxes]}}");
+  PNP_CHECK(j.contains("meta") && j["meta"].is_object(), path, ": missing the \"meta\" object (use_lidar, use_camera, ...)");
+  DetectionResults out;
+  out.meta = j["meta"];
+  for (auto it = j["results"].begin(); it != j["results"].end(); ++it) {
+    const std::string& sample = it.key();
+    PNP_CHECK(it.value().is_array(), path, ": results of sample ", sample, " must be a list of boxes");
+    PNP_CHECK(it.value().size() <= 500, path, ": sample ", sample, " has ", it.value().size(), " boxes; the devkit allows at most 500");
+    out.sample_order.push_back(sample);
+    std::vector<ResultBox>& boxes = out.boxes[sample];
+    for (size_t k = 0; k < it.value().size(); ++k) {
+      const json& b = it.value()[k];
+      const std::string where = detail::concat(path, ": sample ", sample, " box ", k);
+      PNP_CHECK(b.is_object(), where, " is not an object");
+      PNP_CHECK(b.value("sample_token", "") == sample, where, ": its sample_token differs from the key it is listed under");
+      ResultBox r;
+      r.translation = numbers<3>(b, "translation", where);
+      r.size = numbers<3>(b, "size", where);
+      r.rotation = numbers<4>(b, "rotation", where);
+      r.velocity = numbers<2>(b, "velocity", where);
+      PNP_CHECK(b.contains("detection_name") && b["detection_name"].is_string(), where, ": missing detection_name");
+      r.detection_name = b["detection_name"].get<std::string>();
+      PNP_CHECK(b.contains("detection_score") && b["detection_score"].is_number(), where, ": missing detection_score");
+      r.detection_score = b["detection_score"].get<double>();
+      PNP_CHECK(std::isfinite(r.detection_score), where, ": detection_score is not finite");
+      r.attribute_name = b.value("attribute_name", "");
+      boxes.push_back(std::move(r));
+    }
+  }
+  return out;
+}
+
+void write_detection_results(const std::string& path, const DetectionResults& results) {
+  nlohmann::ordered_json out;
+  out["meta"] = results.meta;
+  out["results"] = nlohmann::ordered_json::object();
+  for (const std::string& sample : results.sample_order) {
+    nlohmann::ordered_json list = nlohmann::ordered_json::array();
+    for (const ResultBox& r : results.boxes.at(sample))
+      list.push_back({{"sample_token", sample},
+                      {"translation", r.translation},
+                      {"size", r.size},
+                      {"rotation", r.rotation},
+                      {"velocity", r.velocity},
+                      {"detection_name", r.detection_name},
+                      {"detection_score", r.detection_score},
+                      {"attribute_name", r.attribute_name}});
+    out["results"][sample] = std::move(list);
+  }
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp);
+    f << out.dump() << "\n";
+    f.close();
+    PNP_CHECK(f, "cannot write ", tmp);
+  }
+  PNP_CHECK(std::rename(tmp.c_str(), path.c_str()) == 0, "cannot rename ", tmp, " to ", path);
+}
+
+nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
+                                                  const DetectionResults& results, const DetectionEvalConfig& config) {
+  const NuScenesTables& t = ns.tables();
+  // The split's samples, which the results must match exactly.
+  std::vector<Row> samples;
+  for (Row s : scenes)
+    for (Row sample : ns.scene_samples(s)) samples.push_back(sample);
+  std::set<std::string> expected;
+  for (Row s : samples) expected.insert(ns.token("sample", s));
+  int64_t missing = 0;
+  std::string first_missing;
+  for (const std::string& token : expected)
+    if (!results.boxes.count(token)) {
+      if (missing++ == 0) first_missing = token;
+    }
+  PNP_CHECK(missing == 0, "the results lack ", missing, " of the ", expected.size(), " samples of split '", split, "' (first: ", first_missing,
+            "); every sample needs an entry, an empty list when it has no boxes");
+  for (const std::string& token : results.sample_order)
+    PNP_CHECK(expected.count(token), "the results hold sample ", token, ", which is not in split '", split, "' of ", ns.dataroot(), "/",
+              ns.version());
+
+  std::vector<ScoredBox> nusc_pred, nusc_gt, sys_pred, sys_gt;
+  for (int64_t f = 0; f < int64_t(samples.size()); ++f) {
+    const Row sample = samples[size_t(f)];
+    const Row lidar = ns.keyframe_of(sample, "LIDAR_TOP");
+    PNP_CHECK(lidar != kNone, "sample ", ns.token("sample", sample), " has no LIDAR_TOP keyframe");
+    const RigidTransform ego = ego_to_global(ns, lidar);
+    const RigidTransform to_ego = ego.inverse();
+    const double ego_yaw = ego.yaw();
+    auto add = [&](const std::array<double, 3>& tr, const std::array<double, 3>& size, const std::array<double, 4>& rot, double score,
+                   bool nusc_keep, std::vector<ScoredBox>& nusc, std::vector<ScoredBox>& sys) {
+      const double dist = std::hypot(tr[0] - ego.translation.x(), tr[1] - ego.translation.y());
+      if (nusc_keep && dist < config.class_range_m) nusc.push_back({f, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
+      const Eigen::Vector3d local = to_ego.apply(Eigen::Vector3d(tr[0], tr[1], tr[2]));
+      if (std::abs(local.x()) < config.bev_range_m && std::abs(local.y()) < config.bev_range_m)
+        sys.push_back({f, BevBox{local.x(), local.y(), size[0], size[1], quaternion_yaw(rot) - ego_yaw}, score});
+    };
+    for (Row a : ns.sample_annotations(sample)) {
+      const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
+      if (detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name) != config.class_name) continue;
+      add(ann.translation, ann.size, ann.rotation, 0, ann.num_lidar_pts + ann.num_radar_pts > 0, nusc_gt, sys_gt);
+    }
+    for (const ResultBox& r : results.boxes.at(ns.token("sample", sample)))
+      if (r.detection_name == config.class_name) add(r.translation, r.size, r.rotation, r.detection_score, true, nusc_pred, sys_pred);
+  }
+
+  nlohmann::ordered_json nusc, sys;
+  double sum = 0;
+  for (double th : config.distance_thresholds) {
+    char key[32];
+    std::snprintf(key, sizeof key, "AP@%.1f", th);
+    const double ap = nusc_detection_ap(nusc_pred, nusc_gt, th);
+    nusc[key] = ap;
+    sum += ap;
+  }
+  nusc["AP"] = sum / double(config.distance_thresholds.size());
+  for (double th : config.iou_thresholds) {
+    const IouApResult r = iou_ap(sys_pred, sys_gt, th);
+    char ap_key[32], recall_key[40];
+    std::snprintf(ap_key, sizeof ap_key, "AP@IoU%.1f", th);
+    std::snprintf(recall_key, sizeof recall_key, "max_recall@IoU%.1f", th);
+    sys[ap_key] = r.ap;
+    sys[recall_key] = r.max_recall;
+  }
+  nlohmann::ordered_json out;
+  out["split"] = split;
+  out["nusc_detection"][config.class_name] = nusc;
+  out["system"][config.class_name] = sys;
+  out["counts"] = {{"samples", samples.size()},
+                   {"frames_system", "keyframes"},
+                   {"nusc_gt", nusc_gt.size()},
+                   {"nusc_predictions", nusc_pred.size()},
+                   {"system_gt", sys_gt.size()},
+                   {"system_predictions", sys_pred.size()}};
+  return out;
+}
+
+std::string format_detection_table(const nlohmann::ordered_json& metrics, const std::string& method) {
+  std::string out;
+  char line[512];
+  for (auto it = metrics["nusc_detection"].begin(); it != metrics["nusc_detection"].end(); ++it) {
+    const auto& d = it.value();
+    const auto& s = metrics["system"][it.key()];
+    std::snprintf(line, sizeof line,
+                  "Table 1 (nuScenes detection, %s, split %s; AP in %%)\n"
+                  "  %-18s %8s %8s %8s %8s %8s\n"
+                  "  %-18s %8.1f %8.1f %8.1f %8.1f %8.1f\n"
+                  "System metrics (BEV IoU matching, %s)\n"
+                  "  %-18s %10s %10s %14s %14s\n"
+                  "  %-18s %10.1f %10.1f %14.1f %14.1f\n",
+                  it.key().c_str(), metrics["split"].get<std::string>().c_str(), "method", "0.5m", "1.0m", "2.0m", "4.0m", "mean",
+                  method.c_str(), 100 * d["AP@0.5"].get<double>(), 100 * d["AP@1.0"].get<double>(), 100 * d["AP@2.0"].get<double>(),
+                  100 * d["AP@4.0"].get<double>(), 100 * d["AP"].get<double>(), metrics["counts"]["frames_system"].get<std::string>().c_str(),
+                  "method", "AP@0.1", "AP@0.5", "recall@0.1", "recall@0.5", method.c_str(), 100 * s["AP@IoU0.1"].get<double>(),
+                  100 * s["AP@IoU0.5"].get<double>(), 100 * s["max_recall@IoU0.1"].get<double>(), 100 * s["max_recall@IoU0.5"].get<double>());
+    out += line;
+  }
+  return out;
+}
+
+}  // namespace pnp
