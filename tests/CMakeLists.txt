@@ -29,3 +29,7 @@ pnp_add_test(NAME test_box_geometry SOURCES ${P}/test_box_geometry.cpp LIBS pnp_
 set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)
 pnp_add_test(NAME test_detection_metrics SOURCES ${T}/test_detection_metrics.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_nusc_eval SOURCES ${T}/test_nusc_eval.cpp LIBS pnp_train LABELS unit)
+
+# The command-line tools, end to end (exit codes and messages).
+add_test(NAME cli.data_tools COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_data_tools.sh ${CMAKE_BINARY_DIR}/bin)
+set_tests_properties(cli.data_tools PROPERTIES LABELS unit)
