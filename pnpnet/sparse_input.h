@@ -1,0 +1,23 @@
+// The backbone's sparse input layer: the first convolution computed straight from the list of
+// occupied voxels (data/voxelize.h), so its cost grows with the points and not with the grid. The
+// input is binary occupancy, so
+//   y[f, i, j] = bias[f] + sum over occupied (c, r, q) with r = i s - p + a, q = j s - p + b of weight[f, c, a, b],
+// the dense conv2d of the occupancy grid (autograd/ops/conv.h) exactly, summed in another order.
+// Only the weight and bias get gradients (the occupancy is data).
+//   Forward: every output row band on its own thread scatters the weight columns of the cells
+//   that reach it, into an [HO, WO, F] buffer (contiguous over filters), then one transpose.
+//   Backward: dW[f, c, :, :] only gathers from cells of channel c, so channels are split over
+//   threads: no races, and the result does not depend on the thread count.
+#pragma once
+
+#include "autograd/ops/conv.h"
+#include "data/voxelize.h"
+
+namespace pnp {
+
+// input: cells of a [C, H, W] grid; weight [F, C, KH, KW]; bias [F] or undefined.
+// Returns [1, F, HO, WO]. groups and dilation must be 1.
+template <class T>
+Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options);
+
+}  // namespace pnp
