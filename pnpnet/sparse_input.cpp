@@ -4,8 +4,10 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "autograd/error.h"
+#include "layers/init.h"
 
 namespace pnp {
 
@@ -138,6 +140,32 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
                         sink.add(0, std::move(dweight));
                       });
 }
+
+template <class T>
+SparseInputConv<T>::SparseInputConv(int64_t in, int64_t out, int64_t kernel, int64_t stride, Rng& rng)
+    : options_(Conv2dOptions().set_stride(stride).set_padding(kernel / 2)) {
+  const int64_t fan_in = in * kernel * kernel;
+  Tensor<T> w = Tensor<T>::empty({out, in, kernel, kernel});
+  init::kaiming_uniform(w, rng, fan_in);
+  weight_ = &this->register_parameter("weight", std::move(w));
+  Tensor<T> b = Tensor<T>::empty({out});
+  const double bound = 1.0 / std::sqrt(double(fan_in));
+  init::uniform(b, rng, -bound, bound);
+  bias_ = &this->register_parameter("bias", std::move(b));
+}
+
+template <class T>
+Var<T> SparseInputConv<T>::forward(const OccupiedVoxels& voxels) {
+  return sparse_conv2d(voxels, *weight_, *bias_, options_);
+}
+
+template <class T>
+Var<T> SparseInputConv<T>::forward_dense(const Var<T>& occupancy) {
+  return conv2d(occupancy, *weight_, *bias_, options_);
+}
+
+template class SparseInputConv<float>;
+template class SparseInputConv<double>;
 
 template Var<float> sparse_conv2d(const OccupiedVoxels&, const Var<float>&, const Var<float>&, const Conv2dOptions&);
 template Var<double> sparse_conv2d(const OccupiedVoxels&, const Var<double>&, const Var<double>&, const Conv2dOptions&);

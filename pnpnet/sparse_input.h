@@ -12,6 +12,7 @@
 
 #include "autograd/ops/conv.h"
 #include "data/voxelize.h"
+#include "layers/module.h"
 
 namespace pnp {
 
@@ -19,5 +20,19 @@ namespace pnp {
 // Returns [1, F, HO, WO]. groups and dilation must be 1.
 template <class T>
 Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options);
+
+// The layer: weight [out, in, k, k] and bias [out] with Conv2d's initialisation and names.
+template <class T>
+class SparseInputConv : public Module<T> {
+ public:
+  SparseInputConv(int64_t in, int64_t out, int64_t kernel, int64_t stride, Rng& rng);
+  Var<T> forward(const OccupiedVoxels& voxels);   // [1, out, HO, WO]
+  Var<T> forward_dense(const Var<T>& occupancy);  // the same on a dense [1, in, H, W] grid
+
+ private:
+  Conv2dOptions options_;
+  Var<T>* weight_;
+  Var<T>* bias_;
+};
 
 }  // namespace pnp

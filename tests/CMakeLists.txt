@@ -34,3 +34,4 @@ pnp_add_test(NAME test_nusc_eval SOURCES ${T}/test_nusc_eval.cpp LIBS pnp_train 
 add_test(NAME cli.data_tools COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_data_tools.sh ${CMAKE_BINARY_DIR}/bin)
 set_tests_properties(cli.data_tools PROPERTIES LABELS unit)
 pnp_add_test(NAME test_sparse_input SOURCES ${P}/test_sparse_input.cpp LIBS pnp_pnpnet LABELS unit gradcheck)
+pnp_add_test(NAME test_backbone SOURCES ${P}/test_backbone.cpp LIBS pnp_pnpnet LABELS unit)

@@ -1,0 +1,97 @@
+// The detection backbone CNN_bev of PnPNet's Appendix A and the detection header, widths from the
+// config:
+//   stem: three 3x3 convolutions, strides 2, 1, 2 (down by 4); the first is the sparse input layer
+//         (pnpnet/sparse_input.h) computed from the occupied voxels;
+//   scales: the 1/4 map, and 1/8 and 1/16 maps from stride-2 convolutions;
+//   cross-scale modules (x3): every scale receives every scale, x_i <- relu(x_i + sum_j T_ij(x_j)),
+//         T_ii a 3x3 conv, T_ij for a finer j a 3x3 conv of stride 2^(i-j), for a coarser j a 1x1
+//         conv then nearest upsampling by 2^(j-i) (Inception-like branches with a residual);
+//   FPN: 1x1 laterals, top-down nearest upsampling and sums, a 3x3 conv: one 1/4 map of
+//         output_channels [128].
+//   header: [4] 3x3 convs of [128] filters, then a 1x1 conv to (6 + 1) x C outputs per cell:
+//         (dx, dy, log w, log l, sin yaw, cos yaw, score logit) per class (see detection.h).
+// Every conv but the last is followed by GroupNorm (norm_groups, 0 = none) and ReLU.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <vector>
+
+#include "data/voxelize.h"
+#include "layers/conv2d.h"
+#include "layers/norm.h"
+#include "pnpnet/sparse_input.h"
+
+namespace pnp {
+
+struct BackboneConfig {
+  int64_t input_channels = 320;                            // height bins x sweeps (+ map rasters)
+  std::array<int64_t, 3> stem_channels = {32, 64, 128};
+  std::array<int64_t, 3> scale_channels = {128, 128, 128};  // at 1/4, 1/8, 1/16
+  int64_t cross_scale_modules = 3;
+  int64_t output_channels = 128;
+  int64_t norm_groups = 8;
+  void validate() const;  // throws naming the field
+};
+
+struct HeaderConfig {
+  int64_t layers = 4, channels = 128, classes = 1;
+  int64_t norm_groups = 8;
+  void validate() const;
+};
+
+// conv -> GroupNorm -> optional ReLU.
+template <class T>
+class ConvBlock : public Layer<T> {
+ public:
+  ConvBlock(int64_t in, int64_t out, int64_t kernel, int64_t stride, int64_t norm_groups, bool relu, Rng& rng);
+  Var<T> forward(const Var<T>& x) override;
+
+ private:
+  std::shared_ptr<Conv2d<T>> conv_;
+  std::shared_ptr<GroupNorm<T>> norm_;
+  bool relu_;
+};
+
+template <class T>
+class CrossScaleModule : public Module<T> {
+ public:
+  CrossScaleModule(const std::array<int64_t, 3>& channels, int64_t norm_groups, Rng& rng);
+  std::array<Var<T>, 3> forward(const std::array<Var<T>, 3>& x);
+
+ private:
+  std::array<std::array<std::shared_ptr<ConvBlock<T>>, 3>, 3> transforms_;  // [to][from]
+};
+
+template <class T>
+class Backbone : public Module<T> {
+ public:
+  Backbone(const BackboneConfig& config, Rng& rng);
+  // The occupancy of one frame -> [1, output_channels, rows / 4, columns / 4].
+  Var<T> forward(const OccupiedVoxels& voxels);
+  // The same network on a dense [1, C, H, W] input (tests compare the two).
+  Var<T> forward_dense(const Var<T>& occupancy);
+  const BackboneConfig& config() const { return config_; }
+
+ private:
+  Var<T> after_first(const Var<T>& first);  // everything after the first convolution
+  BackboneConfig config_;
+  std::shared_ptr<SparseInputConv<T>> first_;
+  std::shared_ptr<GroupNorm<T>> first_norm_;
+  std::shared_ptr<ConvBlock<T>> stem2_, stem3_, down1_, down2_, fpn_out_;
+  std::vector<std::shared_ptr<CrossScaleModule<T>>> modules_;
+  std::array<std::shared_ptr<Conv2d<T>>, 3> laterals_;
+};
+
+template <class T>
+class DetectionHeader : public Layer<T> {
+ public:
+  DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng);
+  Var<T> forward(const Var<T>& features) override;  // [1, in, H, W] -> [1, 7 C, H, W]
+
+ private:
+  std::vector<std::shared_ptr<ConvBlock<T>>> layers_;
+  std::shared_ptr<Conv2d<T>> output_;
+};
+
+}  // namespace pnp

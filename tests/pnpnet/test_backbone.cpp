@@ -1,0 +1,91 @@
+// The backbone on the occupied-voxel list equals the same network on the dense grid, has the
+// Appendix A shapes, and every parameter receives a gradient through the header.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "autograd/autograd.h"
+#include "pnpnet/backbone.h"
+
+using namespace pnp;
+
+namespace {
+
+OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<int64_t> cells;
+  for (int64_t i = 0; i < c * h * w; ++i)
+    if (rng.uniform() < fraction) cells.push_back(i);
+  OccupiedVoxels v;
+  v.channels = c, v.rows = h, v.columns = w;
+  v.cells = IndexTensor::from_data({int64_t(cells.size())}, cells);
+  return v;
+}
+
+BackboneConfig small_config() {
+  BackboneConfig c;
+  c.input_channels = 6;
+  c.stem_channels = {8, 8, 16};
+  c.scale_channels = {16, 16, 16};
+  c.cross_scale_modules = 2;
+  c.output_channels = 16;
+  c.norm_groups = 4;
+  return c;
+}
+
+}  // namespace
+
+TEST(Backbone, SparseInputEqualsDenseAndHasTheQuarterResolution) {
+  Rng rng(1);
+  Backbone<double> net(small_config(), rng);
+  const OccupiedVoxels v = random_voxels(6, 32, 48, 0.05, 2);
+  Tensor<float> dense_f = v.dense();
+  Tensor<double> dense = Tensor<double>::empty({1, 6, 32, 48});
+  for (int64_t i = 0; i < dense.numel(); ++i) dense.data()[i] = dense_f.data()[i];
+  const Var<double> a = net.forward(v), b = net.forward_dense(Var<double>(dense));
+  EXPECT_EQ(a.shape(), (Shape{1, 16, 8, 12}));
+  ASSERT_EQ(a.shape(), b.shape());
+  double max_diff = 0;
+  for (int64_t i = 0; i < a.numel(); ++i) max_diff = std::max(max_diff, std::abs(a.value().data()[i] - b.value().data()[i]));
+  EXPECT_LT(max_diff, 1e-10);
+}
+
+TEST(Backbone, EveryParameterGetsAGradientThroughTheHeader) {
+  Rng rng(3);
+  Backbone<float> net(small_config(), rng);
+  HeaderConfig hc;
+  hc.layers = 2, hc.channels = 16, hc.classes = 2, hc.norm_groups = 4;
+  DetectionHeader<float> header(16, hc, rng);
+  const Var<float> out = header.forward(net.forward(random_voxels(6, 32, 32, 0.08, 4)));
+  EXPECT_EQ(out.shape(), (Shape{1, 14, 8, 8}));  // (6 + 1) x 2 classes
+  sum(out * out).backward();
+  int64_t params = 0;
+  for (auto& [name, p] : net.named_parameters()) {
+    ++params;
+    ASSERT_TRUE(p->has_grad()) << name;
+    double norm = 0;
+    for (int64_t i = 0; i < p->grad().numel(); ++i) norm += std::abs(p->grad().data()[i]);
+    EXPECT_GT(norm, 0) << name;
+  }
+  for (auto& [name, p] : header.named_parameters()) EXPECT_TRUE(p->has_grad()) << name;
+  EXPECT_GT(params, 40);
+  // PyTorch-style names.
+  bool found_first = false, found_cross = false;
+  for (auto& [name, p] : net.named_parameters()) {
+    found_first |= name == "stem1.weight";
+    found_cross |= name == "cross1.t02.conv.weight";
+  }
+  EXPECT_TRUE(found_first);
+  EXPECT_TRUE(found_cross);
+}
+
+TEST(Backbone, ConfigErrorsNameTheField) {
+  BackboneConfig c = small_config();
+  c.norm_groups = 3;
+  try {
+    c.validate();
+    ADD_FAILURE() << "accepted channels not divisible by norm_groups";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("backbone.stem_channels"), std::string::npos) << e.what();
+  }
+}
