@@ -35,3 +35,4 @@ add_test(NAME cli.data_tools COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_d
 set_tests_properties(cli.data_tools PROPERTIES LABELS unit)
 pnp_add_test(NAME test_sparse_input SOURCES ${P}/test_sparse_input.cpp LIBS pnp_pnpnet LABELS unit gradcheck)
 pnp_add_test(NAME test_backbone SOURCES ${P}/test_backbone.cpp LIBS pnp_pnpnet LABELS unit)
+pnp_add_test(NAME test_detection_targets SOURCES ${T}/test_detection_targets.cpp LIBS pnp_train LABELS unit)

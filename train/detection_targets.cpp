@@ -1,0 +1,132 @@
+// Detection targets and loss; see detection_targets.h.
+#include "train/detection_targets.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "autograd/error.h"
+#include "autograd/ops/elementwise.h"
+#include "autograd/ops/index_ops.h"
+#include "autograd/ops/loss.h"
+#include "autograd/ops/reduce.h"
+#include "autograd/ops/shape_ops.h"
+
+namespace pnp {
+
+DetectionTargets make_detection_targets(const std::vector<BoxLabel>& labels, const DetectionGrid& grid, int64_t classes,
+                                        const TargetConfig& config) {
+  DetectionTargets t;
+  t.classes = classes, t.rows = grid.rows, t.columns = grid.columns;
+  const int64_t pixels = grid.rows * grid.columns;
+  t.label.assign(size_t(classes * pixels), 0);
+  t.box.assign(size_t(classes * pixels), -1);
+  t.regression.assign(size_t(classes * pixels * kBoxParams), 0.f);
+  std::vector<double> best_iou(size_t(classes * pixels), 0.0);  // over trainable boxes
+  std::vector<bool> near_ignored(size_t(classes * pixels), false);
+
+  for (int32_t b = 0; b < int32_t(labels.size()); ++b) {
+    const BoxLabel& l = labels[size_t(b)];
+    if (l.class_index < 0 || l.class_index >= classes) continue;
+    const bool trainable = l.in_range && l.has_points;
+    const BevBox box{l.x, l.y, l.width, l.length, l.yaw};
+    const double reach = 0.5 * std::hypot(l.width, l.length);
+    const int64_t c0 = std::max<int64_t>(0, int64_t(std::floor((l.x - reach - grid.x_min) / grid.cell_x)));
+    const int64_t c1 = std::min<int64_t>(grid.columns - 1, int64_t(std::floor((l.x + reach - grid.x_min) / grid.cell_x)));
+    const int64_t r0 = std::max<int64_t>(0, int64_t(std::floor((l.y - reach - grid.y_min) / grid.cell_y)));
+    const int64_t r1 = std::min<int64_t>(grid.rows - 1, int64_t(std::floor((l.y + reach - grid.y_min) / grid.cell_y)));
+    double best = -1;
+    int64_t best_cell = -1;
+    for (int64_t r = r0; r <= r1; ++r)
+      for (int64_t c = c0; c <= c1; ++c) {
+        BevBox moved = box;
+        moved.x = grid.centre_x(c);
+        moved.y = grid.centre_y(r);
+        const double iou = bev_iou(moved, box);
+        const size_t cell = size_t(l.class_index * pixels + r * grid.columns + c);
+        if (!trainable) {
+          if (iou >= config.negative_iou) near_ignored[cell] = true;
+          continue;
+        }
+        if (iou > best) best = iou, best_cell = int64_t(cell);
+        if (iou >= config.negative_iou && iou > best_iou[cell]) {
+          best_iou[cell] = iou;
+          t.box[cell] = b;
+        }
+      }
+    if (trainable && config.best_cell_positive && best_cell >= 0 && best_iou[size_t(best_cell)] < config.positive_iou) {
+      // The best cell of this box becomes positive for it unless a better-matching box has it.
+      if (t.box[size_t(best_cell)] == b || best_iou[size_t(best_cell)] <= best) {
+        t.box[size_t(best_cell)] = b;
+        best_iou[size_t(best_cell)] = std::max(config.positive_iou + 1e-9, best);  // marks it positive
+      }
+    }
+  }
+  for (int64_t cell = 0; cell < classes * pixels; ++cell) {
+    const double iou = best_iou[size_t(cell)];
+    if (t.box[size_t(cell)] >= 0 && iou > config.positive_iou) {
+      t.label[size_t(cell)] = 1;
+      ++t.positives;
+      const BoxLabel& l = labels[size_t(t.box[size_t(cell)])];
+      const int64_t p = cell % pixels, r = p / grid.columns, c = p % grid.columns;
+      float* reg = &t.regression[size_t(cell * kBoxParams)];
+      reg[0] = float((l.x - grid.centre_x(c)) / grid.cell_x);
+      reg[1] = float((l.y - grid.centre_y(r)) / grid.cell_y);
+      reg[2] = float(std::log(std::max(l.width, 1e-3)));
+      reg[3] = float(std::log(std::max(l.length, 1e-3)));
+      reg[4] = float(std::sin(l.yaw));
+      reg[5] = float(std::cos(l.yaw));
+    } else {
+      t.box[size_t(cell)] = -1;
+      if (iou >= config.negative_iou || near_ignored[size_t(cell)]) t.label[size_t(cell)] = -1;
+    }
+  }
+  return t;
+}
+
+DetectionLoss detection_loss(const Var<float>& header, const DetectionTargets& t, const DetectionLossConfig& config) {
+  const int64_t C = t.classes, pixels = t.rows * t.columns;
+  PNP_CHECK(header.shape() == (Shape{1, C * (kBoxParams + 1), t.rows, t.columns}), "detection_loss: header ", shape_str(header.shape()),
+            " does not match the targets (", C, " classes on ", t.rows, " x ", t.columns, ")");
+  const Var<float> per_class = reshape(header, {C, kBoxParams + 1, pixels});        // [C, 7, HW]
+  const Var<float> logits = reshape(slice(per_class, 1, kBoxParams, kBoxParams + 1), {C * pixels});  // [C HW]
+
+  // Hard negatives: the negatives with the largest loss softplus(x), chosen on values (no gradient).
+  const float* x = logits.value().data();
+  std::vector<int64_t> negatives;
+  for (int64_t i = 0; i < C * pixels; ++i)
+    if (t.label[size_t(i)] == 0) negatives.push_back(i);
+  const int64_t keep = std::min<int64_t>(int64_t(negatives.size()),
+                                         std::max<int64_t>(config.min_negatives, int64_t(std::ceil(config.negative_ratio * double(t.positives)))));
+  std::partial_sort(negatives.begin(), negatives.begin() + keep, negatives.end(), [&](int64_t a, int64_t b) {
+    return x[a] != x[b] ? x[a] > x[b] : a < b;  // softplus is increasing: the largest logits lose most
+  });
+  Tensor<float> targets = Tensor<float>::zeros({C * pixels}), weights = Tensor<float>::zeros({C * pixels});
+  std::vector<int64_t> positive_rows;
+  for (int64_t i = 0; i < C * pixels; ++i)
+    if (t.label[size_t(i)] == 1) {
+      targets.data()[i] = 1.f;
+      weights.data()[i] = 1.f;
+      positive_rows.push_back(i);
+    }
+  for (int64_t k = 0; k < keep; ++k) weights.data()[negatives[size_t(k)]] = 1.f;
+  const double normaliser = double(std::max<int64_t>(1, t.positives));
+  DetectionLoss out;
+  out.positives = t.positives;
+  out.negatives = keep;
+  out.classification = bce_with_logits(logits, targets, weights, MaskTensor(), Reduction::Sum) / normaliser;
+  if (!positive_rows.empty()) {
+    const Var<float> boxes = reshape(permute(slice(per_class, 1, 0, kBoxParams), {0, 2, 1}), {C * pixels, kBoxParams});  // [C HW, 6]
+    const Var<float> pred = index_select(boxes, 0, IndexTensor::from_data({int64_t(positive_rows.size())}, positive_rows));  // [P, 6]
+    Tensor<float> target = Tensor<float>::empty({int64_t(positive_rows.size()), kBoxParams});
+    for (size_t k = 0; k < positive_rows.size(); ++k)
+      std::copy_n(&t.regression[size_t(positive_rows[k] * kBoxParams)], kBoxParams, target.data() + k * kBoxParams);
+    out.regression = smooth_l1(pred, target, config.smooth_l1_beta, Reduction::Sum) / normaliser;
+  } else {
+    out.regression = sum(reshape(slice(per_class, 1, 0, 1), {C * pixels})) * 0.0;  // keeps the graph shape; zero
+  }
+  out.total = out.classification + out.regression * config.regression_weight;
+  return out;
+}
+
+}  // namespace pnp

@@ -1,0 +1,53 @@
+// Training targets and the loss of the detection header (Appendix B).
+//   Targets: a cell is positive for a ground-truth box when that box, moved to the cell centre with
+//   its own size and heading, overlaps the original by IoU > positive_iou [0.9]; negative below
+//   negative_iou [0.4]; ignored in between. Boxes that detection training ignores (no LiDAR points,
+//   outside the range: BoxLabel's flags) make the cells around them ignored, never negative.
+//   Decision: at 0.625 m cells an IoU above 0.9 needs the centre within ~0.1 m across a car, so
+//   many boxes would have no positive cell at all; with best_cell_positive the best cell of every
+//   trainable box is positive too.
+//   Loss: sigmoid cross-entropy on the positives and the hardest negatives (negative_ratio per
+//   positive, at least min_negatives), smooth-l1 on the 6 box terms of the positives; both summed
+//   and divided by the number of positives (at least 1).
+#pragma once
+
+#include <vector>
+
+#include "autograd/var.h"
+#include "data/frames.h"
+#include "pnpnet/detection.h"
+
+namespace pnp {
+
+struct TargetConfig {
+  double positive_iou = 0.9, negative_iou = 0.4;
+  bool best_cell_positive = true;
+};
+
+struct DetectionTargets {
+  int64_t classes = 0, rows = 0, columns = 0;
+  std::vector<int8_t> label;        // [C, H, W]: 1 positive, 0 negative, -1 ignored
+  std::vector<int32_t> box;         // [C, H, W]: index into the labels of a positive cell, else -1
+  std::vector<float> regression;    // [C, H, W, 6]: dx, dy (cells), log w, log l, sin, cos at positives
+  int64_t positives = 0;
+};
+
+DetectionTargets make_detection_targets(const std::vector<BoxLabel>& labels, const DetectionGrid& grid, int64_t classes,
+                                        const TargetConfig& config = {});
+
+struct DetectionLossConfig {
+  double negative_ratio = 3.0;
+  int64_t min_negatives = 64;
+  double regression_weight = 1.0;
+  double smooth_l1_beta = 1.0 / 9.0;
+};
+
+struct DetectionLoss {
+  Var<float> total, classification, regression;  // scalars
+  int64_t positives = 0, negatives = 0;
+};
+
+// header [1, 7 C, H, W] (the detection header's output for one frame).
+DetectionLoss detection_loss(const Var<float>& header, const DetectionTargets& targets, const DetectionLossConfig& config = {});
+
+}  // namespace pnp
