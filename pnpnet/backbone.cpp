@@ -146,6 +146,19 @@ Var<T> DetectionHeader<T>::forward(const Var<T>& features) {
   return output_->forward(x);  // [1, 7 C, H, W]
 }
 
+template <class T>
+Detector<T>::Detector(const BackboneConfig& backbone, const HeaderConfig& header, Rng& rng) {
+  backbone_ = this->register_module("backbone", std::make_shared<Backbone<T>>(backbone, rng));
+  header_ = this->register_module("header", std::make_shared<DetectionHeader<T>>(backbone.output_channels, header, rng));
+}
+
+template <class T>
+Var<T> Detector<T>::forward(const OccupiedVoxels& voxels) {
+  return header_->forward(backbone_->forward(voxels));
+}
+
+template class Detector<float>;
+template class Detector<double>;
 template class ConvBlock<float>;
 template class ConvBlock<double>;
 template class CrossScaleModule<float>;

@@ -95,3 +95,20 @@ class DetectionHeader : public Layer<T> {
 };
 
 }  // namespace pnp
+
+namespace pnp {
+
+// The detector of one frame: backbone + detection header, registered as "backbone" and "header".
+template <class T>
+class Detector : public Module<T> {
+ public:
+  Detector(const BackboneConfig& backbone, const HeaderConfig& header, Rng& rng);
+  Var<T> forward(const OccupiedVoxels& voxels);  // [1, 7 C, rows / 4, columns / 4]
+  Backbone<T>& backbone() { return *backbone_; }
+
+ private:
+  std::shared_ptr<Backbone<T>> backbone_;
+  std::shared_ptr<DetectionHeader<T>> header_;
+};
+
+}  // namespace pnp

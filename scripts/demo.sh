@@ -1,42 +1,29 @@
 #!/usr/bin/env bash
-# The main job: set-up, build, and run what exists. Today: the autograd framework and the layers
-# (a small conv net fitted with SGD), and the data pipeline (a synthetic town written as a
-# nuScenes-format dataset, checked, counted, one frame rendered, the clip loader timed).
-# Training and evaluation arrive with the detection and tracking issues.
-#   DEMO_DIR=... scripts/demo.sh   where the dataset goes (default: build/demo)
+# The main job: set-up, build, then PnPNet's detector end to end on the synthetic world:
+#   pnp_train --config configs/synthetic_det.json   (makes data/synth with pnp_synth when it is
+#                                                    missing, trains, checkpoints, plots the loss)
+#   pnp_eval  --config ... --checkpoint ...          (every frame of synth_val; prints Table 1)
+# and a look at the data (check, one rendered frame). Tracking and forecasting arrive with their
+# issues.
+#   DEMO_RUN=... scripts/demo.sh   the run folder (default runs/synthetic_det)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 bash scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j "$(nproc)"
-out="${DEMO_DIR:-build/demo}"
-data="$out/synth"
+run="${DEMO_RUN:-runs/synthetic_det}"
 
 echo
-echo "== autograd: a small conv net fitted with SGD (build/bin/pnp_autograd_demo)"
-build/bin/pnp_autograd_demo
-
+echo "== train the detector (configs/synthetic_det.json; the dataset is generated first when data/synth is missing)"
+build/bin/pnp_train --config configs/synthetic_det.json --out "$run"
 echo
-echo "== data: a synthetic town as a nuScenes dataset (4 scenes of 20 s: LiDAR at 20 Hz, keyframes at 2 Hz)"
-rm -rf "$data"
-build/bin/pnp_synth --out "$data" --scenes 4 --seed 0
-echo "== data: the whole-dataset check (every table, token, chain and LiDAR file)"
-build/bin/pnp_data check --dataroot "$data" --version v1.0-synth
-echo "== data: counts"
-build/bin/pnp_data info --dataroot "$data" --version v1.0-synth
-echo "== data: one frame drawn (10 aggregated sweeps, boxes with heading and instance id)"
-build/bin/pnp_data render --dataroot "$data" --version v1.0-synth --scene synth-0000 --frame 60 --out "$out/synth_frame.png"
-echo "== data: the clip loader (5-frame clips, augmented, built on a background thread)"
-build/bin/pnp_data loader --dataroot "$data" --version v1.0-synth --split synth_train --clips 10
-
-cat <<'MSG'
-
-== Built: autograd/ (tensors, tape, ops, gradcheck), layers/ (modules, LSTM, optimizers,
-   HDF5 checkpoints), data/ (nuScenes reader, labels, multi-sweep BEV voxels, clips, cache,
-   the synthetic world pnp_synth, the pnp_data tools); ctest --test-dir build runs their tests.
-== What is not built yet
-   - pnpnet/  backbone, detection header, tracker, forecaster                      -> issues 5+
-   - train/   pnp_train and pnp_eval                                               -> issue 5
-   So this command cannot yet train or evaluate; it will once those land.
-MSG
+echo "== the dataset: whole-dataset check and one frame drawn"
+build/bin/pnp_data check --dataroot data/synth --version v1.0-synth --skip-files
+build/bin/pnp_data render --dataroot data/synth --version v1.0-synth --scene synth-0009 --frame 60 --out "$run/synth_frame.png"
+echo
+echo "== evaluate on synth_val (every 10 Hz frame; nuScenes detection AP on the keyframes)"
+build/bin/pnp_eval --config configs/synthetic_det.json --checkpoint "$(ls "$run"/checkpoints/step_*.h5 | tail -1)" --out "$run/eval"
+echo
+echo "== outputs: $run/metrics.jsonl, $run/loss.png, $run/checkpoints/, $run/eval/metrics.json, $run/eval/results_nusc_det.json"
+echo "== not built yet: the tracker and the forecaster (PnPNet's tracking and prediction issues)"

@@ -36,8 +36,8 @@ DetectionTargets make_detection_targets(const std::vector<BoxLabel>& labels, con
                                         const TargetConfig& config = {});
 
 struct DetectionLossConfig {
-  double negative_ratio = 3.0;
-  int64_t min_negatives = 64;
+  double negative_ratio = 30.0;  // decision, measured: 3 (the SSD habit) stalls at the prior with ~1-2 positive cells a car
+  int64_t min_negatives = 2000;
   double regression_weight = 1.0;
   double smooth_l1_beta = 1.0 / 9.0;
 };

@@ -108,6 +108,7 @@ TEST(DetectionLoss, HardNegativesAndTerms) {
   Var<float> header = Var<float>::parameter(Tensor<float>::normal({1, 7, g.rows, g.columns}, rng, 0, 0.1f));
   DetectionLossConfig config;
   config.min_negatives = 10;
+  config.negative_ratio = 3.0;
   const DetectionLoss loss = detection_loss(header, t, config);
   EXPECT_EQ(loss.positives, 1);
   EXPECT_EQ(loss.negatives, 10);
