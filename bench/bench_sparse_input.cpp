@@ -38,13 +38,14 @@ void run(benchmark::State& state, bool sparse, bool backward) {
   Var<float> dense;
   if (!sparse) dense = Var<float>(v.dense().reshape({1, v.channels, v.rows, v.columns}));
   for (auto _ : state) {
-    Var<float> y = sparse ? sparse_conv2d(v, w, b, o) : conv2d(dense, w, b, o);
     if (backward) {
+      Var<float> y = sparse ? sparse_conv2d(v, w, b, o) : conv2d(dense, w, b, o);
       sum(y).backward();
       w.zero_grad();
       b.zero_grad();
     } else {
-      NoGradGuard no_grad;
+      NoGradGuard no_grad;  // before the call: a forward-only pass records nothing
+      Var<float> y = sparse ? sparse_conv2d(v, w, b, o) : conv2d(dense, w, b, o);
       benchmark::DoNotOptimize(y.value().data());
     }
   }

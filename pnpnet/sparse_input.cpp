@@ -55,6 +55,7 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
   PNP_CHECK(g.out_rows > 0 && g.out_columns > 0, "sparse_conv2d: the output would be empty");
   if (bias.defined()) PNP_CHECK(bias.shape() == Shape{g.filters}, "sparse_conv2d: bias must be [", g.filters, "]");
   const int64_t F = g.filters, taps = g.kh * g.kw, n_cells = input.cells.numel();
+  PNP_CHECK(std::is_sorted(input.cells.data(), input.cells.data() + n_cells), "sparse_conv2d: the cells must be sorted (as voxelize gives them)");
 
   // Weight as [C, KH, KW, F]: one tap's filter column is contiguous.
   Tensor<T> wt = Tensor<T>::empty({g.channels, g.kh, g.kw, F});

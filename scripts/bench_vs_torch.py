@@ -80,6 +80,77 @@ def mlp_case():
     return run, 3 * 2.0 * 2500 * (256 * 128 + 128 * 128 + 128)
 
 
+class _Block(torch.nn.Module):
+    """conv (no bias) -> GroupNorm -> optional ReLU, as pnpnet/backbone.h's ConvBlock."""
+    def __init__(self, cin, cout, k, stride, relu, groups=8):
+        super().__init__()
+        self.conv = torch.nn.Conv2d(cin, cout, k, stride, k // 2, bias=False)
+        self.norm = torch.nn.GroupNorm(groups, cout)
+        self.relu = relu
+
+    def forward(self, x):
+        y = self.norm(self.conv(x))
+        return F.relu(y) if self.relu else y
+
+
+class _Backbone(torch.nn.Module):
+    """The same network as pnpnet/backbone.h, on the dense occupancy grid."""
+    def __init__(self, cin, stem, scales, out, modules=3):
+        super().__init__()
+        self.stem1 = torch.nn.Conv2d(cin, stem[0], 3, 2, 1)
+        self.stem1_norm = torch.nn.GroupNorm(8, stem[0])
+        self.stem2 = _Block(stem[0], stem[1], 3, 1, True)
+        self.stem3 = _Block(stem[1], scales[0], 3, 2, True)
+        self.down1 = _Block(scales[0], scales[1], 3, 2, True)
+        self.down2 = _Block(scales[1], scales[2], 3, 2, True)
+        self.cross = torch.nn.ModuleList([torch.nn.ModuleList([torch.nn.ModuleList([
+            _Block(scales[j], scales[i], 1 if j > i else 3, 2 ** (i - j) if j < i else 1, False) for j in range(3)])
+            for i in range(3)]) for _ in range(modules)])
+        self.laterals = torch.nn.ModuleList([torch.nn.Conv2d(scales[i], out, 1) for i in range(3)])
+        self.fpn_out = _Block(out, out, 3, 1, True)
+
+    def forward(self, x):
+        x = self.stem2(F.relu(self.stem1_norm(self.stem1(x))))
+        s = [self.stem3(x)]
+        s.append(self.down1(s[0]))
+        s.append(self.down2(s[1]))
+        for m in self.cross:
+            new = []
+            for i in range(3):
+                acc = s[i]
+                for j in range(3):
+                    t = m[i][j](s[j])
+                    if j > i:
+                        t = F.interpolate(t, scale_factor=2 ** (j - i), mode="nearest")
+                    acc = acc + t
+                new.append(F.relu(acc))
+            s = new
+        p = self.laterals[2](s[2])
+        p = self.laterals[1](s[1]) + F.interpolate(p, scale_factor=2, mode="nearest")
+        p = self.laterals[0](s[0]) + F.interpolate(p, scale_factor=2, mode="nearest")
+        return self.fpn_out(p)
+
+
+def backbone_case(which, backward):
+    side, cin, cells = (320, 160, 116000) if which == 0 else (640, 320, 130000)
+    stem, scales, out = ((32, 32, 64), (64, 64, 64), 64) if which == 0 else ((32, 64, 128), (128, 128, 128), 128)
+    net = _Backbone(cin, stem, scales, out)
+    x = torch.zeros(1 * cin * side * side)
+    x[torch.randint(0, cin * side * side, (cells,))] = 1.0
+    x = x.view(1, cin, side, side)
+
+    def run():
+        if backward:
+            for p in net.parameters():
+                p.grad = None
+            net(x).sum().backward()
+        else:
+            with torch.no_grad():
+                net(x)
+
+    return run, 0.0
+
+
 def norm_case(group):
     norm = torch.nn.GroupNorm(32, 128) if group else torch.nn.BatchNorm2d(128)
     x = torch.randn(1, 128, 160, 160, requires_grad=True)
@@ -105,6 +176,10 @@ CASES = [
     ("MLP 256-128-128-1 x2500 fwd+bwd", "BM_MLPForwardBackward/real_time", mlp_case),
     ("GroupNorm(32) [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/1/real_time", lambda: norm_case(True)),
     ("BatchNorm2d [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/0/real_time", lambda: norm_case(False)),
+    ("backbone synthetic config fwd", "BM_BackboneForward/0/real_time", lambda: backbone_case(0, False)),
+    ("backbone synthetic config fwd+bwd", "BM_BackboneForwardBackward/0/real_time", lambda: backbone_case(0, True)),
+    ("backbone nuScenes config fwd", "BM_BackboneForward/1/real_time", lambda: backbone_case(1, False)),
+    ("backbone nuScenes config fwd+bwd", "BM_BackboneForwardBackward/1/real_time", lambda: backbone_case(1, True)),
 ]
 
 

@@ -11,7 +11,7 @@ namespace pnp {
 Json default_detection_config() {
   return Json::parse(R"({
   "data": {
-    "dataroot": "data/synth",
+    "dataroot": "datasets/synth",
     "version": "v1.0-synth",
     "train_split": "synth_train",
     "val_split": "synth_val",
@@ -22,7 +22,7 @@ Json default_detection_config() {
     "min_distance_m": 1.0,
     "cache": ""
   },
-  "voxels": {"x_range": [-40.0, 40.0], "y_range": [-40.0, 40.0], "z_range": [-3.0, 5.0], "size": [0.25, 0.25, 0.5]},
+  "voxels": {"x_range": [-50.0, 50.0], "y_range": [-50.0, 50.0], "z_range": [-3.0, 5.0], "size": [0.25, 0.25, 0.5]},
   "model": {
     "classes": ["car"],
     "backbone": {"stem_channels": [32, 32, 64], "scale_channels": [64, 64, 64], "cross_scale_modules": 3,
@@ -33,8 +33,8 @@ Json default_detection_config() {
   "loss": {"negative_ratio": 30.0, "min_negatives": 2000, "regression_weight": 1.0, "smooth_l1_beta": 0.1111111111111111},
   "decode": {"score_threshold": 0.05, "top_k": 500, "nms_iou": 0.1, "max_per_class": 50},
   "train": {
-    "steps": 3000, "clip_length": 1, "lr": 0.001, "lr_milestones": [0.7, 0.9], "lr_decay": 0.1, "warmup_steps": 50,
-    "grad_clip": 10.0, "seed": 0, "log_every": 10, "checkpoint_every": 500,
+    "steps": 3600, "clip_length": 1, "lr": 0.001, "lr_milestones": [0.7, 0.9], "lr_decay": 0.1, "warmup_steps": 50,
+    "grad_clip": 10.0, "seed": 0, "log_every": 10, "checkpoint_every": 600,
     "augment": {"enabled": true, "scale": [0.95, 1.05], "translate_xy_m": 1.0, "translate_z_m": 0.2, "rotate_deg": 45.0, "flip": true}
   }
 })");
@@ -173,6 +173,13 @@ DetectionRunConfig detection_run_config(const Json& c, const std::string& config
   r.log_every = tr["log_every"], r.checkpoint_every = tr["checkpoint_every"];
   PNP_CHECK(r.steps >= 1 && r.clip_length >= 1 && r.log_every >= 1 && r.checkpoint_every >= 1,
             "config: train.steps, clip_length, log_every and checkpoint_every must be >= 1");
+  PNP_CHECK(r.checkpoint_every % r.log_every == 0, "config: train.checkpoint_every (", r.checkpoint_every, ") must be a multiple of train.log_every (",
+            r.log_every, ") so that a resumed run logs the same windows");
+  for (double milestone : r.lr_milestones)
+    PNP_CHECK(milestone > 0 && milestone < 1, "config: train.lr_milestones are fractions of the run in (0, 1), got ", milestone);
+  PNP_CHECK(r.targets.negative_iou <= r.targets.positive_iou, "config: targets.negative_iou must not exceed targets.positive_iou");
+  PNP_CHECK(r.decode.top_k >= 1 && r.decode.max_per_class >= 1, "config: decode.top_k and decode.max_per_class must be >= 1");
+  PNP_CHECK(r.decode.score_threshold > 0 && r.decode.score_threshold < 1, "config: decode.score_threshold must be in (0, 1)");
   const Json& a = tr["augment"];
   r.augment.enabled = a["enabled"];
   const auto sc = pair(a["scale"], "train.augment.scale");

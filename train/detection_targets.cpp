@@ -122,6 +122,15 @@ DetectionLoss detection_loss(const Var<float>& header, const DetectionTargets& t
     for (size_t k = 0; k < positive_rows.size(); ++k)
       std::copy_n(&t.regression[size_t(positive_rows[k] * kBoxParams)], kBoxParams, target.data() + k * kBoxParams);
     out.regression = smooth_l1(pred, target, config.smooth_l1_beta, Reduction::Sum) / normaliser;
+    const double beta = config.smooth_l1_beta;
+    double terms[kBoxParams] = {0};
+    for (int64_t k = 0; k < pred.numel(); ++k) {
+      const double d = std::abs(double(pred.value().data()[k]) - double(target.data()[k]));
+      terms[k % kBoxParams] += d < beta ? 0.5 * d * d / beta : d - 0.5 * beta;
+    }
+    out.position = (terms[0] + terms[1]) / normaliser;
+    out.size = (terms[2] + terms[3]) / normaliser;
+    out.heading = (terms[4] + terms[5]) / normaliser;
   } else {
     out.regression = sum(reshape(slice(per_class, 1, 0, 1), {C * pixels})) * 0.0;  // keeps the graph shape; zero
   }

@@ -44,6 +44,8 @@ struct DetectionLossConfig {
 
 struct DetectionLoss {
   Var<float> total, classification, regression;  // scalars
+  // The regression split by box term (values only, for the log): centre (dx, dy), size (log w, log l), heading (sin, cos).
+  double position = 0, size = 0, heading = 0;
   int64_t positives = 0, negatives = 0;
 };
 

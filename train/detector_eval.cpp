@@ -24,6 +24,15 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   Detector<float> model(rc.backbone, rc.header, rng);
   CheckpointMeta meta;
   load_checkpoint<float>(options.checkpoint, model, nullptr, &meta, true);
+  // The checkpoint records the config it was trained with: the grid and model must be the same.
+  if (!meta.config_json.empty() && meta.config_json != "{}") {
+    const Json trained = Json::parse(meta.config_json);
+    for (const char* key : {"voxels", "model"})
+      PNP_CHECK(!trained.contains(key) || trained[key] == config[key], options.checkpoint, " was trained with another '", key, "' section than ",
+                options.config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
+    PNP_CHECK(!trained.contains("data") || trained["data"]["sweeps"] == config["data"]["sweeps"], options.checkpoint,
+              " was trained with data.sweeps = ", trained["data"]["sweeps"].dump(), ", the config says ", config["data"]["sweeps"].dump());
+  }
   model.eval();
 
   const NuScenes ns(rc.dataroot, rc.version);

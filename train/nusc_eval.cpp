@@ -124,29 +124,36 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
               ns.version());
 
   std::vector<ScoredBox> nusc_pred, nusc_gt, sys_pred, sys_gt;
+  struct FrameGeometry {
+    int64_t index;
+    RigidTransform ego, to_ego;
+  };
+  std::map<std::string, FrameGeometry> frames;
+  auto add = [&](const FrameGeometry& fg, const std::array<double, 3>& tr, const std::array<double, 3>& size, const std::array<double, 4>& rot,
+                 double score, bool nusc_keep, std::vector<ScoredBox>& nusc, std::vector<ScoredBox>& sys) {
+    const double dist = std::hypot(tr[0] - fg.ego.translation.x(), tr[1] - fg.ego.translation.y());
+    if (nusc_keep && dist < config.class_range_m) nusc.push_back({fg.index, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
+    const Eigen::Vector3d local = fg.to_ego.apply(Eigen::Vector3d(tr[0], tr[1], tr[2]));
+    if (std::abs(local.x()) < config.bev_range_m && std::abs(local.y()) < config.bev_range_m)
+      sys.push_back({fg.index, BevBox{local.x(), local.y(), size[0], size[1], quaternion_yaw(rot) - fg.ego.yaw()}, score});
+  };
+  // Ground truth in the dataset's order of annotations (the devkit's), frames in split order.
   for (int64_t f = 0; f < int64_t(samples.size()); ++f) {
     const Row sample = samples[size_t(f)];
     const Row lidar = ns.keyframe_of(sample, "LIDAR_TOP");
     PNP_CHECK(lidar != kNone, "sample ", ns.token("sample", sample), " has no LIDAR_TOP keyframe");
     const RigidTransform ego = ego_to_global(ns, lidar);
-    const RigidTransform to_ego = ego.inverse();
-    const double ego_yaw = ego.yaw();
-    auto add = [&](const std::array<double, 3>& tr, const std::array<double, 3>& size, const std::array<double, 4>& rot, double score,
-                   bool nusc_keep, std::vector<ScoredBox>& nusc, std::vector<ScoredBox>& sys) {
-      const double dist = std::hypot(tr[0] - ego.translation.x(), tr[1] - ego.translation.y());
-      if (nusc_keep && dist < config.class_range_m) nusc.push_back({f, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
-      const Eigen::Vector3d local = to_ego.apply(Eigen::Vector3d(tr[0], tr[1], tr[2]));
-      if (std::abs(local.x()) < config.bev_range_m && std::abs(local.y()) < config.bev_range_m)
-        sys.push_back({f, BevBox{local.x(), local.y(), size[0], size[1], quaternion_yaw(rot) - ego_yaw}, score});
-    };
+    const FrameGeometry& fg = frames.emplace(ns.token("sample", sample), FrameGeometry{f, ego, ego.inverse()}).first->second;
     for (Row a : ns.sample_annotations(sample)) {
       const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
       if (detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name) != config.class_name) continue;
-      add(ann.translation, ann.size, ann.rotation, 0, ann.num_lidar_pts + ann.num_radar_pts > 0, nusc_gt, sys_gt);
+      add(fg, ann.translation, ann.size, ann.rotation, 0, ann.num_lidar_pts + ann.num_radar_pts > 0, nusc_gt, sys_gt);
     }
-    for (const ResultBox& r : results.boxes.at(ns.token("sample", sample)))
-      if (r.detection_name == config.class_name) add(r.translation, r.size, r.rotation, r.detection_score, true, nusc_pred, sys_pred);
   }
+  // Predictions in the results file's order: the devkit breaks score ties by it.
+  for (const std::string& token : results.sample_order)
+    for (const ResultBox& r : results.boxes.at(token))
+      if (r.detection_name == config.class_name) add(frames.at(token), r.translation, r.size, r.rotation, r.detection_score, true, nusc_pred, sys_pred);
 
   nlohmann::ordered_json nusc, sys;
   double sum = 0;
@@ -187,14 +194,14 @@ std::string format_detection_table(const nlohmann::ordered_json& metrics, const 
     const auto& s = metrics["system"][it.key()];
     std::snprintf(line, sizeof line,
                   "Table 1 (nuScenes detection, %s, split %s; AP in %%)\n"
-                  "  %-18s %8s %8s %8s %8s %8s\n"
-                  "  %-18s %8.1f %8.1f %8.1f %8.1f %8.1f\n"
+                  "  %-24s %8s %8s %8s %8s %8s\n"
+                  "  %-24s %8.1f %8.1f %8.1f %8.1f %8.1f\n"
                   "System metrics (BEV IoU matching, %s)\n"
-                  "  %-18s %10s %10s %14s %14s\n"
-                  "  %-18s %10.1f %10.1f %14.1f %14.1f\n",
-                  it.key().c_str(), metrics["split"].get<std::string>().c_str(), "method", "0.5m", "1.0m", "2.0m", "4.0m", "mean",
-                  method.c_str(), 100 * d["AP@0.5"].get<double>(), 100 * d["AP@1.0"].get<double>(), 100 * d["AP@2.0"].get<double>(),
-                  100 * d["AP@4.0"].get<double>(), 100 * d["AP"].get<double>(), metrics["counts"]["frames_system"].get<std::string>().c_str(),
+                  "  %-24s %10s %10s %14s %14s\n"
+                  "  %-24s %10.1f %10.1f %14.1f %14.1f\n",
+                  it.key().c_str(), metrics["split"].get<std::string>().c_str(), "method", "AP", "0.5m", "1.0m", "2.0m", "4.0m",
+                  method.c_str(), 100 * d["AP"].get<double>(), 100 * d["AP@0.5"].get<double>(), 100 * d["AP@1.0"].get<double>(),
+                  100 * d["AP@2.0"].get<double>(), 100 * d["AP@4.0"].get<double>(), metrics["counts"]["frames_system"].get<std::string>().c_str(),
                   "method", "AP@0.1", "AP@0.5", "recall@0.1", "recall@0.5", method.c_str(), 100 * s["AP@IoU0.1"].get<double>(),
                   100 * s["AP@IoU0.5"].get<double>(), 100 * s["max_recall@IoU0.1"].get<double>(), 100 * s["max_recall@IoU0.5"].get<double>());
     out += line;

@@ -118,6 +118,8 @@ TrainResult run_training(const TrainOptions& options) {
     write_text_atomic(metrics_path, kept);
     std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", latest.c_str(), (long long)step);
   } else {
+    PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(), " already holds checkpoints of another run: continue it with --resume, "
+              "or give another --out (nothing is deleted)");
     write_text_atomic(metrics_path, "");
   }
   write_text_atomic(run / "config.json", config.dump(2) + "\n");
@@ -137,7 +139,8 @@ TrainResult run_training(const TrainOptions& options) {
     plot_run(metrics_path, run / "loss.png");
   };
 
-  double window_loss = 0, window_cls = 0, window_reg = 0, window_pos = 0, window_grad = 0;
+  double window_loss = 0, window_cls = 0, window_reg = 0, window_pos = 0, window_grad = 0, window_position = 0, window_size = 0,
+         window_heading = 0;
   int64_t window = 0;
   auto window_start = std::chrono::steady_clock::now();
   const int64_t first_step = step;  // by value: the worker must not see `step` move
@@ -149,6 +152,7 @@ TrainResult run_training(const TrainOptions& options) {
     adam.zero_grad();
     Var<float> total, cls, reg;
     int64_t positives = 0;
+    double position = 0, size = 0, heading = 0;
     for (const ClipFrame& frame : clip->frames) {
       const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.classes.size()), rc.targets);
       const DetectionLoss loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
@@ -156,6 +160,7 @@ TrainResult run_training(const TrainOptions& options) {
       cls = cls.defined() ? cls + loss.classification : loss.classification;
       reg = reg.defined() ? reg + loss.regression : loss.regression;
       positives += loss.positives;
+      position += loss.position, size += loss.size, heading += loss.heading;
     }
     const double frames = double(clip->frames.size());
     total = total / frames;
@@ -169,10 +174,14 @@ TrainResult run_training(const TrainOptions& options) {
     }
     total.backward();
     const double grad_norm = clip_grad_norm(params, rc.grad_clip);
+    PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step, " (loss ", loss_value,
+              "); stopping before the weights are touched. The last good checkpoint is ",
+              result.last_checkpoint.empty() ? std::string("(none yet)") : result.last_checkpoint, ". Lower train.lr or raise train.warmup_steps.");
     adam.step();
     ++step;
     window_loss += loss_value, window_cls += cls.value().data()[0] / frames, window_reg += reg.value().data()[0] / frames;
     window_pos += double(positives) / frames, window_grad += grad_norm;
+    window_position += position / frames, window_size += size / frames, window_heading += heading / frames;
     ++window;
     char status[160];
     std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss_value, cls.value().data()[0] / frames, reg.value().data()[0] / frames);
@@ -183,6 +192,9 @@ TrainResult run_training(const TrainOptions& options) {
                 {"loss", window_loss / double(window)},
                 {"classification", window_cls / double(window)},
                 {"regression", window_reg / double(window)},
+                {"regression_position", window_position / double(window)},
+                {"regression_size", window_size / double(window)},
+                {"regression_heading", window_heading / double(window)},
                 {"positives", window_pos / double(window)},
                 {"grad_norm", window_grad / double(window)},
                 {"lr", schedule.lr(step - 1)},
@@ -190,7 +202,7 @@ TrainResult run_training(const TrainOptions& options) {
                 {"loader_wait_s", background.wait_seconds()}};
       metrics << line.dump() << "\n";
       metrics.flush();
-      window_loss = window_cls = window_reg = window_pos = window_grad = 0;
+      window_loss = window_cls = window_reg = window_pos = window_grad = window_position = window_size = window_heading = 0;
       window = 0;
       window_start = std::chrono::steady_clock::now();
     }
