@@ -1,5 +1,5 @@
 // The detection backbone (Appendix A) forward, and forward + backward, at two configs:
-//   Arg 0: configs/synthetic_det.json  (320 x 320 grid, 160 channels, widths 32/32/64 and 64)
+//   Arg 0: configs/synthetic_det.json's widths (32/32/64 and 64) on a 320 x 320 x 160 grid (80 m at 0.25 m)
 //   Arg 1: configs/nuscenes_det.json   (640 x 640 grid, 320 channels, widths 32/64/128 and 128)
 // on random occupancy with the cell count of a real frame (116k cells in a synthetic frame at the
 // default grid; ~130k in a 10-sweep nuScenes frame). scripts/bench_vs_torch.py runs the same
