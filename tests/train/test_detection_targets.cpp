@@ -1,5 +1,5 @@
 // Detection targets (Appendix B's IoU rule with hand-worked IoUs), decoding the targets back into
-// the boxes, the hard-negative loss, and a tiny detector overfitting one synthetic frame.
+// the boxes, the hard-negative loss, and a tiny detector overfitting one synthetic clip.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -126,7 +126,7 @@ TEST(DetectionLoss, HardNegativesAndTerms) {
   EXPECT_EQ(box_grads, 6);
 }
 
-TEST(DetectionTraining, ATinyModelOverfitsOneFrame) {
+TEST(DetectionTraining, ATinyModelOverfitsOneClip) {
   const std::string root = (fs::temp_directory_path() / ("pnp_overfit_" + std::to_string(::getpid()))).string();
   fs::remove_all(root);
   synth::SynthOptions o;
@@ -140,10 +140,13 @@ TEST(DetectionTraining, ATinyModelOverfitsOneFrame) {
   lc.voxels.sweeps = lc.sweeps.sweeps = 2;
   lc.labels.x_min = lc.labels.y_min = -20, lc.labels.x_max = lc.labels.y_max = 20;
   const FrameLoader loader(ns, index, lc);
-  const ClipFrame frame = loader.load(0, 2, Augmentation{});
+  const Clip clip = loader.load(ClipSpec{0, 2, 3, {}});  // a clip of 3 consecutive frames, one backward over all of them
   const DetectionGrid grid = DetectionGrid::from_voxels(lc.voxels);
-  const DetectionTargets targets = make_detection_targets(frame.labels, grid, 1);
-  ASSERT_GT(targets.positives, 3);
+  std::vector<DetectionTargets> targets;
+  for (const ClipFrame& f : clip.frames) {
+    targets.push_back(make_detection_targets(f.labels, grid, 1));
+    ASSERT_GT(targets.back().positives, 3);
+  }
 
   Rng rng(4);
   BackboneConfig bc;
@@ -163,12 +166,17 @@ TEST(DetectionTraining, ATinyModelOverfitsOneFrame) {
   double first = 0, last = 0;
   for (int step = 0; step < 300; ++step) {
     adam.zero_grad();
-    const DetectionLoss loss = detection_loss(header.forward(backbone.forward(frame.voxels)), targets);
-    last = loss.total.value().data()[0];
+    Var<float> total;
+    for (size_t k = 0; k < clip.frames.size(); ++k) {
+      const DetectionLoss loss = detection_loss(header.forward(backbone.forward(clip.frames[k].voxels)), targets[k]);
+      total = total.defined() ? total + loss.total : loss.total;
+    }
+    last = total.value().data()[0] / double(clip.frames.size());
     if (step == 0) first = last;
-    loss.total.backward();
+    total.backward();
     adam.step();
   }
-  EXPECT_LT(last, 0.05 * first) << "loss " << first << " -> " << last;
+  // Measured: ~124 -> ~1.4 (1.1%) a frame; the remainder is the 2000 mined negatives' cross-entropy.
+  EXPECT_LT(last, 0.02 * first) << "loss " << first << " -> " << last;
   fs::remove_all(root);
 }
