@@ -1,7 +1,6 @@
 // Config defaults, checking and merging; see config.h.
 #include "train/config.h"
 
-#include <filesystem>
 #include <fstream>
 
 #include "autograd/error.h"
@@ -115,12 +114,10 @@ Json load_config(const std::string& path) {
   return merge_config(user, path);
 }
 
-DetectionRunConfig detection_run_config(const Json& c, const std::string& config_dir) {
+DetectionRunConfig detection_run_config(const Json& c) {
   DetectionRunConfig r;
   const Json& d = c["data"];
   r.dataroot = d["dataroot"].get<std::string>();
-  if (!r.dataroot.empty() && std::filesystem::path(r.dataroot).is_relative() && !config_dir.empty())
-    r.dataroot = (std::filesystem::path(config_dir) / r.dataroot).lexically_normal().string();
   r.version = d["version"];
   r.train_split = d["train_split"];
   r.val_split = d["val_split"];

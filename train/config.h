@@ -47,6 +47,7 @@ struct DetectionRunConfig {
   AugmentConfig augment;
 };
 
-DetectionRunConfig detection_run_config(const Json& config, const std::string& config_dir);
+// Relative dataroots are relative to the working directory (as PyTorch configs are).
+DetectionRunConfig detection_run_config(const Json& config);
 
 }  // namespace pnp

@@ -18,7 +18,7 @@ namespace pnp {
 
 Json evaluate_detector(const DetectorEvalOptions& options) {
   const Json config = load_config(options.config_path);
-  const DetectionRunConfig rc = detection_run_config(config, "");
+  const DetectionRunConfig rc = detection_run_config(config);
   const std::string split = options.split.empty() ? rc.val_split : options.split;
   Rng rng(0);
   Detector<float> model(rc.backbone, rc.header, rng);
@@ -93,16 +93,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   eval.bev_range_m = std::min({std::abs(rc.loader.voxels.x_min), rc.loader.voxels.x_max, std::abs(rc.loader.voxels.y_min), rc.loader.voxels.y_max});
   Json metrics = evaluate_detection_results(ns, split, scenes, results, eval);
   // The system metrics over every 10 Hz frame replace the keyframe-only ones.
-  Json sys;
-  for (double th : eval.iou_thresholds) {
-    const IouApResult r = iou_ap(sys_pred, sys_gt, th);
-    char ap_key[32], recall_key[40];
-    std::snprintf(ap_key, sizeof ap_key, "AP@IoU%.1f", th);
-    std::snprintf(recall_key, sizeof recall_key, "max_recall@IoU%.1f", th);
-    sys[ap_key] = r.ap;
-    sys[recall_key] = r.max_recall;
-  }
-  metrics["system"][eval.class_name] = sys;
+  metrics["system"][eval.class_name] = system_metrics(sys_pred, sys_gt, eval.iou_thresholds);
   metrics["counts"]["frames_system"] = "every 10 Hz frame";
   metrics["counts"]["frames"] = frame_id;
   metrics["counts"]["system_gt"] = sys_gt.size();

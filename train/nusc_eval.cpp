@@ -155,7 +155,7 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
     for (const ResultBox& r : results.boxes.at(token))
       if (r.detection_name == config.class_name) add(frames.at(token), r.translation, r.size, r.rotation, r.detection_score, true, nusc_pred, sys_pred);
 
-  nlohmann::ordered_json nusc, sys;
+  nlohmann::ordered_json nusc;
   double sum = 0;
   for (double th : config.distance_thresholds) {
     char key[32];
@@ -165,24 +165,30 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
     sum += ap;
   }
   nusc["AP"] = sum / double(config.distance_thresholds.size());
-  for (double th : config.iou_thresholds) {
-    const IouApResult r = iou_ap(sys_pred, sys_gt, th);
-    char ap_key[32], recall_key[40];
-    std::snprintf(ap_key, sizeof ap_key, "AP@IoU%.1f", th);
-    std::snprintf(recall_key, sizeof recall_key, "max_recall@IoU%.1f", th);
-    sys[ap_key] = r.ap;
-    sys[recall_key] = r.max_recall;
-  }
   nlohmann::ordered_json out;
   out["split"] = split;
   out["nusc_detection"][config.class_name] = nusc;
-  out["system"][config.class_name] = sys;
+  out["system"][config.class_name] = system_metrics(sys_pred, sys_gt, config.iou_thresholds);
   out["counts"] = {{"samples", samples.size()},
                    {"frames_system", "keyframes"},
                    {"nusc_gt", nusc_gt.size()},
                    {"nusc_predictions", nusc_pred.size()},
                    {"system_gt", sys_gt.size()},
                    {"system_predictions", sys_pred.size()}};
+  return out;
+}
+
+nlohmann::ordered_json system_metrics(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth,
+                                      const std::vector<double>& iou_thresholds) {
+  nlohmann::ordered_json out;
+  for (double th : iou_thresholds) {
+    const IouApResult r = iou_ap(predictions, ground_truth, th);
+    char ap_key[32], recall_key[40];
+    std::snprintf(ap_key, sizeof ap_key, "AP@IoU%.1f", th);
+    std::snprintf(recall_key, sizeof recall_key, "max_recall@IoU%.1f", th);
+    out[ap_key] = r.ap;
+    out[recall_key] = r.max_recall;
+  }
   return out;
 }
 

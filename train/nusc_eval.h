@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "data/nuscenes.h"
+#include "train/detection_metrics.h"
 
 namespace pnp {
 
@@ -50,6 +51,10 @@ void write_detection_results(const std::string& path, const DetectionResults& re
 // counts under "counts".
 nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
                                                   const DetectionResults& results, const DetectionEvalConfig& config = {});
+
+// {"AP@IoU0.1", "max_recall@IoU0.1", ...} of predictions against ground truth (BEV-IoU matching).
+nlohmann::ordered_json system_metrics(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth,
+                                      const std::vector<double>& iou_thresholds);
 
 // The paper's Table 1 (and the system columns of Table 3) as text.
 std::string format_detection_table(const nlohmann::ordered_json& metrics, const std::string& method);

@@ -69,7 +69,7 @@ void plot_run(const fs::path& metrics, const fs::path& png) {
 TrainResult run_training(const TrainOptions& options) {
   const auto t_start = std::chrono::steady_clock::now();
   const Json config = load_config(options.config_path);
-  DetectionRunConfig rc = detection_run_config(config, "");  // relative dataroots are relative to the working directory
+  DetectionRunConfig rc = detection_run_config(config);
   if (options.steps_override > 0) rc.steps = options.steps_override;
   TrainResult result;
   result.run_dir = options.out_dir.empty() ? "runs/" + fs::path(options.config_path).stem().string() : options.out_dir;
