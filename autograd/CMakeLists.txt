@@ -2,6 +2,7 @@
 # Depends on Eigen and OpenMP only; every other library builds on it. Also the progress bar.
 add_library(pnp_autograd
   allocator.cpp
+  atomic_file.cpp
   gemm_kernel.cpp
   gradcheck.cpp
   progress.cpp

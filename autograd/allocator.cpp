@@ -113,9 +113,7 @@ void CachingAllocator::set_cache_limit(size_t bytes) {
   cache_limit_ = bytes;
 }
 
-PoisonGuard::PoisonGuard() : previous_(CachingAllocator::instance().poison()) {
-  CachingAllocator::instance().set_poison(true);
-}
+PoisonGuard::PoisonGuard() : previous_(CachingAllocator::instance().poison()) { CachingAllocator::instance().set_poison(true); }
 PoisonGuard::~PoisonGuard() { CachingAllocator::instance().set_poison(previous_); }
 
 }  // namespace pnp

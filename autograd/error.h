@@ -25,7 +25,7 @@ std::string concat(const Args&... args) {
 }  // namespace pnp
 
 // PNP_CHECK(cond, parts...): throws pnp::Error with the streamed parts when cond is false.
-#define PNP_CHECK(cond, ...)                                       \
-  do {                                                             \
+#define PNP_CHECK(cond, ...)                                             \
+  do {                                                                   \
     if (!(cond)) throw ::pnp::Error(::pnp::detail::concat(__VA_ARGS__)); \
   } while (0)

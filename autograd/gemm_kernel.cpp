@@ -31,17 +31,14 @@ struct PackBuffers {
     if (b.size() < n + 16) b.resize(n + 16);
     return align(b.data());
   }
-  static float* align(float* p) {
-    return reinterpret_cast<float*>((reinterpret_cast<uintptr_t>(p) + 63) & ~uintptr_t(63));
-  }
+  static float* align(float* p) { return reinterpret_cast<float*>((reinterpret_cast<uintptr_t>(p) + 63) & ~uintptr_t(63)); }
 };
 thread_local PackBuffers pack_buffers;
 
 // C tile [MR x NR] (+)= alpha * Ap Bp over kc; only the first m_valid rows and n_valid
 // columns are written. beta == 0 never reads C.
-__attribute__((target("avx512f"))) void micro_kernel(int64_t kc, const float* __restrict ap,
-                                                     const float* __restrict bp, float* c, int64_t ldc, float alpha,
-                                                     float beta, int64_t m_valid, int64_t n_valid) {
+__attribute__((target("avx512f"))) void micro_kernel(int64_t kc, const float* __restrict ap, const float* __restrict bp, float* c,
+                                                     int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid) {
   __m512 acc[MR][2];
 #pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
@@ -78,8 +75,8 @@ bool cpu_has_avx512() {
 }
 
 // The whole blocked algorithm over rows [m_begin, m_end) and columns [n_begin, n_end).
-void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha,
-                  const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c, int64_t ldc) {
+void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmPackA& pack_a,
+                  const GemmPackB& pack_b, float beta, float* c, int64_t ldc) {
   PackBuffers& buffers = pack_buffers;
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
@@ -117,8 +114,8 @@ bool sgemm_kernel_available() {
   return available;
 }
 
-void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b,
-                  float beta, float* c, int64_t ldc) {
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
+                  int64_t ldc) {
   if (m <= 0 || n <= 0) return;
   const double flops = 2.0 * double(m) * double(n) * double(k);
   const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
@@ -151,15 +148,14 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
 namespace {
 // dst[p * 8 + r] = rows[r][p] for p in [0, 8): an 8 x 8 transpose in registers.
 __attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld, float* dst) {
-  __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld), r2 = _mm256_loadu_ps(src + 2 * ld),
-         r3 = _mm256_loadu_ps(src + 3 * ld), r4 = _mm256_loadu_ps(src + 4 * ld), r5 = _mm256_loadu_ps(src + 5 * ld),
-         r6 = _mm256_loadu_ps(src + 6 * ld), r7 = _mm256_loadu_ps(src + 7 * ld);
+  __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld), r2 = _mm256_loadu_ps(src + 2 * ld), r3 = _mm256_loadu_ps(src + 3 * ld),
+         r4 = _mm256_loadu_ps(src + 4 * ld), r5 = _mm256_loadu_ps(src + 5 * ld), r6 = _mm256_loadu_ps(src + 6 * ld),
+         r7 = _mm256_loadu_ps(src + 7 * ld);
   const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1), t2 = _mm256_unpacklo_ps(r2, r3),
                t3 = _mm256_unpackhi_ps(r2, r3), t4 = _mm256_unpacklo_ps(r4, r5), t5 = _mm256_unpackhi_ps(r4, r5),
                t6 = _mm256_unpacklo_ps(r6, r7), t7 = _mm256_unpackhi_ps(r6, r7);
-  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE),
-               u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE),
-               u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE), u2 = _mm256_shuffle_ps(t1, t3, 0x44),
+               u3 = _mm256_shuffle_ps(t1, t3, 0xEE), u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
                u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
   _mm256_storeu_ps(dst + 0, _mm256_permute2f128_ps(u0, u4, 0x20));
   _mm256_storeu_ps(dst + 8, _mm256_permute2f128_ps(u1, u5, 0x20));
@@ -172,8 +168,7 @@ __attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld,
 }
 }  // namespace
 
-void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc,
-                          float* dst) {
+void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
   static_assert(MR == 8, "the transposing packer assumes 8-row micro-panels");
   for (int64_t i = 0; i < mc; i += MR) {
     const int64_t rows = std::min(MR, mc - i);
@@ -202,8 +197,7 @@ void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, i
   }
 }
 
-void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
-                          float* dst) {
+void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
   for (int64_t j = 0; j < nc; j += NR) {
     const int64_t cols = std::min(NR, nc - j);
     if (!trans) {  // B[k, n]: each k gives NR contiguous values
@@ -224,17 +218,13 @@ void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, i
   }
 }
 
-void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a,
-                  int64_t lda, const float* b, int64_t ldb, float beta, float* c, int64_t ldc) {
+void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
+                  int64_t ldb, float beta, float* c, int64_t ldc) {
   sgemm_driver(
       m, n, k, alpha,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-        gemm_pack_a_rowmajor(a, lda, trans_a, m0, mc, k0, kc, dst);
-      },
-      [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-        gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst);
-      },
-      beta, c, ldc);
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, lda, trans_a, m0, mc, k0, kc, dst); },
+      [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst); }, beta,
+      c, ldc);
 }
 
 }  // namespace pnp

@@ -25,17 +25,15 @@ using GemmPackB = std::function<void(int64_t k0, int64_t kc, int64_t n0, int64_t
 
 // C[m, n] (row-major, ldc) = alpha * sum_k A[m, k] B[k, n] + beta * C. Runs on the OpenMP
 // pool, splitting the larger of M and N; the packers must be safe to call concurrently.
-void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b,
-                  float beta, float* c, int64_t ldc);
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
+                  int64_t ldc);
 
 // The usual row-major GEMM through the driver: C = alpha op(A) op(B) + beta C.
-void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a,
-                  int64_t lda, const float* b, int64_t ldb, float beta, float* c, int64_t ldc);
+void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
+                  int64_t ldb, float beta, float* c, int64_t ldc);
 
 // Standard packers for a row-major matrix X (leading dimension ld), optionally transposed.
-void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc,
-                          float* dst);
-void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
-                          float* dst);
+void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst);
+void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst);
 
 }  // namespace pnp

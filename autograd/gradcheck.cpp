@@ -101,9 +101,7 @@ struct Checker {
         const double numerical = (fp[o] - fm[o]) / (2 * opt.eps);
         const Tensor<double>& g = rows[size_t(o)][i];
         const double a = g.defined() ? g[e] : 0.0;
-        compare(input_name(i) + " element " + index_str(x.shape(), e) + ", output element " +
-                    index_str(out_shape, o),
-                a, numerical);
+        compare(input_name(i) + " element " + index_str(x.shape(), e) + ", output element " + index_str(out_shape, o), a, numerical);
       }
     }
   }
@@ -123,8 +121,7 @@ struct Checker {
       if (g.defined() && g.array().isNaN().any()) {
         int64_t e = 0;
         while (!std::isnan(g[e])) ++e;
-        fail(input_name(i) + " element " + index_str(x.shape(), e) +
-             ": analytic gradient is NaN (an entry the backward never wrote?)");
+        fail(input_name(i) + " element " + index_str(x.shape(), e) + ": analytic gradient is NaN (an entry the backward never wrote?)");
         return;
       }
       compare(input_name(i) + ", random projection " + std::to_string(r) + " v^T J u", a, numerical);
@@ -144,8 +141,7 @@ struct Checker {
       }
       for (int64_t e = 0; e < inputs[i].numel() && result.ok; ++e) {
         const double expected = preset[i][e] + (fresh[i].defined() ? fresh[i][e] : 0.0);
-        compare(input_name(i) + " element " + index_str(inputs[i].shape(), e) +
-                    ": accumulation (grad before backward + new gradient)",
+        compare(input_name(i) + " element " + index_str(inputs[i].shape(), e) + ": accumulation (grad before backward + new gradient)",
                 accumulated[i][e], expected);
       }
     }

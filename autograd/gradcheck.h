@@ -20,8 +20,8 @@ struct GradcheckOptions {
   double eps = 1e-6;
   double atol = 1e-5;
   double rtol = 1e-3;
-  int64_t max_full = 40000;     // numel_in * numel_out up to which the whole Jacobian is compared
-  int projections = 3;          // random v^T J u checks per input otherwise
+  int64_t max_full = 40000;  // numel_in * numel_out up to which the whole Jacobian is compared
+  int projections = 3;       // random v^T J u checks per input otherwise
   uint64_t seed = 7;
   std::vector<std::string> input_names;  // optional, for messages
   std::vector<bool> differentiable;      // optional: false skips an input (e.g. a constant)

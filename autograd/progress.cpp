@@ -68,10 +68,9 @@ void ProgressBar::draw(bool final) {
   const int filled = int(std::lround(std::min(1.0, fraction) * kWidth));
   std::string bar(size_t(filled), '#');
   bar.append(size_t(kWidth - filled), '.');
-  std::fprintf(stderr, "%s%s [%s] %lld/%lld %s  %.1f %s/s  %s elapsed  ETA %s%s%s%s", tty_ ? "\r\033[K" : "", label_.c_str(),
-               bar.c_str(), (long long)done_, (long long)total_, unit_.c_str(), rate, unit_.c_str(), format_duration(elapsed).c_str(),
-               format_duration(final ? 0 : eta).c_str(), status_.empty() ? "" : "  ", status_.c_str(),
-               (final || !tty_) ? "\n" : "");
+  std::fprintf(stderr, "%s%s [%s] %lld/%lld %s  %.1f %s/s  %s elapsed  ETA %s%s%s%s", tty_ ? "\r\033[K" : "", label_.c_str(), bar.c_str(),
+               (long long)done_, (long long)total_, unit_.c_str(), rate, unit_.c_str(), format_duration(elapsed).c_str(),
+               format_duration(final ? 0 : eta).c_str(), status_.empty() ? "" : "  ", status_.c_str(), (final || !tty_) ? "\n" : "");
   std::fflush(stderr);
 }
 

@@ -42,8 +42,8 @@ Shape broadcast_shapes(const Shape& a, const Shape& b, const char* op) {
   for (size_t i = 0; i < rank; ++i) {
     const int64_t ea = i < rank - a.size() ? 1 : a[i - (rank - a.size())];
     const int64_t eb = i < rank - b.size() ? 1 : b[i - (rank - b.size())];
-    PNP_CHECK(ea == eb || ea == 1 || eb == 1, op, ": shapes ", shape_str(a), " and ", shape_str(b),
-              " do not broadcast (axis ", i, ": ", ea, " vs ", eb, ")");
+    PNP_CHECK(ea == eb || ea == 1 || eb == 1, op, ": shapes ", shape_str(a), " and ", shape_str(b), " do not broadcast (axis ", i, ": ", ea,
+              " vs ", eb, ")");
     out[i] = ea == 1 ? eb : ea;
   }
   return out;

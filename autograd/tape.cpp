@@ -29,19 +29,15 @@ std::shared_ptr<Tape> Tape::current() {
   return current_tape;
 }
 
-const char* Tape::op_name(int64_t node) const {
-  return node >= 0 && node < size() ? nodes_[size_t(node)].op : "?";
-}
-
 int64_t Tape::push(const char* op, std::function<void()> backward) {
-  PNP_CHECK(!released(), "op '", op, "': recording onto tape #", id(),
-            " which has already run backward; see Note [Tape lifetime]");
+  PNP_CHECK(!released(), "op '", op, "': recording onto tape #", id(), " which has already run backward; see Note [Tape lifetime]");
   nodes_.push_back(Node{op, std::move(backward)});
   return int64_t(nodes_.size()) - 1;
 }
 
 void Tape::run_backward(int64_t from) {
-  PNP_CHECK(!released(), "backward: tape #", id(), " has already run backward and released its saved tensors; "
+  PNP_CHECK(!released(), "backward: tape #", id(),
+            " has already run backward and released its saved tensors; "
             "run the forward pass again (see Note [Tape lifetime])");
   try {
     for (int64_t i = from; i >= 0; --i) {

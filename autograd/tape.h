@@ -48,8 +48,8 @@ struct TapeState {
 class Tape : public std::enable_shared_from_this<Tape> {
  public:
   struct Node {
-    const char* op;                 // the op's name, for error messages
-    std::function<void()> backward; // reads the output gradient, accumulates into the inputs
+    const char* op;                  // the op's name, for error messages
+    std::function<void()> backward;  // reads the output gradient, accumulates into the inputs
   };
 
   // The calling thread's current tape (created on first use).
@@ -59,7 +59,6 @@ class Tape : public std::enable_shared_from_this<Tape> {
   bool released() const { return state_->released; }
   uint64_t id() const { return state_->id; }
   const std::shared_ptr<TapeState>& state() const { return state_; }
-  const char* op_name(int64_t node) const;
 
   int64_t push(const char* op, std::function<void()> backward);
   // Runs nodes[from], nodes[from-1], ..., nodes[0], releasing each closure after it runs,

@@ -73,8 +73,8 @@ Tensor<T> Tensor<T>::from_data(const Shape& shape, const T* values) {
 
 template <class T>
 Tensor<T> Tensor<T>::from_data(const Shape& shape, const std::vector<T>& values) {
-  PNP_CHECK(int64_t(values.size()) == shape_numel(shape), "Tensor::from_data: ", values.size(),
-            " values for shape ", shape_str(shape), " (", shape_numel(shape), " elements)");
+  PNP_CHECK(int64_t(values.size()) == shape_numel(shape), "Tensor::from_data: ", values.size(), " values for shape ", shape_str(shape),
+            " (", shape_numel(shape), " elements)");
   return from_data(shape, values.data());
 }
 
@@ -117,13 +117,11 @@ T& Tensor<T>::at(std::initializer_list<int64_t> index) {
 
 template <class T>
 const T& Tensor<T>::at(std::initializer_list<int64_t> index) const {
-  PNP_CHECK(int64_t(index.size()) == dim(), "Tensor::at: ", index.size(), " indices for a tensor of shape ",
-            shape_str(shape_));
+  PNP_CHECK(int64_t(index.size()) == dim(), "Tensor::at: ", index.size(), " indices for a tensor of shape ", shape_str(shape_));
   int64_t flat = 0;
   size_t axis = 0;
   for (int64_t i : index) {
-    PNP_CHECK(i >= 0 && i < shape_[axis], "Tensor::at: index ", i, " out of range on axis ", axis, " of shape ",
-              shape_str(shape_));
+    PNP_CHECK(i >= 0 && i < shape_[axis], "Tensor::at: index ", i, " out of range on axis ", axis, " of shape ", shape_str(shape_));
     flat = flat * shape_[axis] + i;
     ++axis;
   }
@@ -149,12 +147,11 @@ Tensor<T> Tensor<T>::reshape(const Shape& shape) const {
     }
   }
   if (infer >= 0) {
-    PNP_CHECK(known > 0 && numel_ % known == 0, "reshape: cannot infer -1 in ", shape_str(shape), " for ",
-              numel_, " elements");
+    PNP_CHECK(known > 0 && numel_ % known == 0, "reshape: cannot infer -1 in ", shape_str(shape), " for ", numel_, " elements");
     resolved[size_t(infer)] = numel_ / known;
   }
-  PNP_CHECK(shape_numel(resolved) == numel_, "reshape: shape ", shape_str(shape_), " (", numel_,
-            " elements) cannot become ", shape_str(shape));
+  PNP_CHECK(shape_numel(resolved) == numel_, "reshape: shape ", shape_str(shape_), " (", numel_, " elements) cannot become ",
+            shape_str(shape));
   Tensor t = *this;
   t.shape_ = resolved;
   return t;

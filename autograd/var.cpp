@@ -19,8 +19,7 @@ Tensor<T>& Var<T>::mutable_value() {
 
 template <class T>
 void Var<T>::set_requires_grad(bool requires_grad) {
-  PNP_CHECK(is_leaf(), "Var::set_requires_grad: only leaves can change; this value comes from op '", op_name(),
-            "' (use detach())");
+  PNP_CHECK(is_leaf(), "Var::set_requires_grad: only leaves can change; this value comes from op '", op_name(), "' (use detach())");
   if (requires_grad && !slot_) {
     slot_ = std::make_shared<GradSlot<T>>();
     slot_->shape = value_.shape();
@@ -64,14 +63,15 @@ void Var<T>::retain_grad() {
 
 template <class T>
 void Var<T>::backward() const {
-  PNP_CHECK(defined() && numel() == 1, "backward(): called without an output gradient on a value of shape ",
-            shape_str(shape()), "; only a scalar seeds itself with 1, otherwise pass backward(grad_output)");
+  PNP_CHECK(defined() && numel() == 1, "backward(): called without an output gradient on a value of shape ", shape_str(shape()),
+            "; only a scalar seeds itself with 1, otherwise pass backward(grad_output)");
   backward(Tensor<T>::ones(shape()));
 }
 
 template <class T>
 void Var<T>::backward(const Tensor<T>& grad_output) const {
-  PNP_CHECK(slot_, "backward(): this value does not require a gradient (no input required one, or it was "
+  PNP_CHECK(slot_,
+            "backward(): this value does not require a gradient (no input required one, or it was "
             "computed under NoGradGuard)");
   check_same_shape(grad_output.shape(), shape(), "backward", "output gradient and output");
   if (slot_->is_leaf()) {
@@ -79,9 +79,11 @@ void Var<T>::backward(const Tensor<T>& grad_output) const {
     return;
   }
   const TapeState& state = *slot_->tape;
-  PNP_CHECK(!state.released, "backward(): the tape that recorded op '", slot_->op, "' has already run "
+  PNP_CHECK(!state.released, "backward(): the tape that recorded op '", slot_->op,
+            "' has already run "
             "backward and released its saved tensors; run the forward pass again (see Note [Tape lifetime])");
-  PNP_CHECK(state.tape, "backward(): the tape that recorded op '", slot_->op, "' no longer exists (its TapeScope "
+  PNP_CHECK(state.tape, "backward(): the tape that recorded op '", slot_->op,
+            "' no longer exists (its TapeScope "
             "ended); see Note [Tape lifetime]");
   const std::shared_ptr<Tape> tape = state.tape->shared_from_this();  // alive while it runs
   // The seed is only read (by this value's node), never accumulated into: nothing recorded
@@ -98,12 +100,12 @@ template <class T>
 Tensor<T> reduce_to_shape(const Tensor<T>& grad, const Shape& shape, const char* op, int input) {
   const Shape& from = grad.shape();
   if (from == shape) return grad;
-  PNP_CHECK(shape.size() <= from.size() && shape_numel(shape) <= grad.numel(), "op '", op, "': gradient for input ",
-            input, " has shape ", shape_str(from), " but the input has shape ", shape_str(shape));
+  PNP_CHECK(shape.size() <= from.size() && shape_numel(shape) <= grad.numel(), "op '", op, "': gradient for input ", input, " has shape ",
+            shape_str(from), " but the input has shape ", shape_str(shape));
   const size_t offset = from.size() - shape.size();
   for (size_t i = 0; i < shape.size(); ++i) {
-    PNP_CHECK(shape[i] == from[offset + i] || shape[i] == 1, "op '", op, "': gradient for input ", input,
-              " has shape ", shape_str(from), ", which input shape ", shape_str(shape), " does not broadcast to");
+    PNP_CHECK(shape[i] == from[offset + i] || shape[i] == 1, "op '", op, "': gradient for input ", input, " has shape ", shape_str(from),
+              ", which input shape ", shape_str(shape), " does not broadcast to");
   }
   Tensor<T> out = Tensor<T>::zeros(shape);
   const std::vector<int64_t> dst_strides = broadcast_strides(shape, from);
@@ -171,14 +173,12 @@ static void check_input_tape(const GradSlot<T>& slot, const char* op, size_t ind
             "the forward pass again (see Note [Tape lifetime])");
   PNP_CHECK(producer.tape, "op '", op, "': input ", index, " was produced by op '", slot.op,
             "' on a tape that no longer exists (its TapeScope ended); detach() it to use it as a constant");
-  PNP_CHECK(producer.tape == tape, "op '", op, "': input ", index, " was produced by op '", slot.op,
-            "' on tape #", producer.id, " but the current tape is #", tape->id(),
-            "; one backward cannot span two tapes (detach() it)");
+  PNP_CHECK(producer.tape == tape, "op '", op, "': input ", index, " was produced by op '", slot.op, "' on tape #", producer.id,
+            " but the current tape is #", tape->id(), "; one backward cannot span two tapes (detach() it)");
 }
 
 template <class T>
-static Var<T> record_impl(const char* op, Tensor<T> value, std::vector<std::shared_ptr<GradSlot<T>>> slots,
-                          BackwardFn<T> backward) {
+static Var<T> record_impl(const char* op, Tensor<T> value, std::vector<std::shared_ptr<GradSlot<T>>> slots, BackwardFn<T> backward) {
   bool any = false;
   for (const auto& s : slots) any = any || s != nullptr;
   if (!any || !GradMode::enabled()) return Var<T>(std::move(value), false);
@@ -192,8 +192,7 @@ static Var<T> record_impl(const char* op, Tensor<T> value, std::vector<std::shar
   // The node owns its output's slot (the slot points back to the tape only weakly, so there
   // is no cycle): consumers' closures are freed before this node runs, but the gradient they
   // accumulated must survive until it does.
-  out->node = tape->push(op, [slot = out, sink = GradSink<T>(op, std::move(slots)),
-                              fn = std::move(backward)]() mutable {
+  out->node = tape->push(op, [slot = out, sink = GradSink<T>(op, std::move(slots)), fn = std::move(backward)]() mutable {
     if (!slot->grad.defined()) return;  // nothing downstream needed this output
     fn(slot->grad, sink);
     if (!slot->retain_grad) slot->grad = Tensor<T>();
@@ -202,8 +201,7 @@ static Var<T> record_impl(const char* op, Tensor<T> value, std::vector<std::shar
 }
 
 template <class T>
-Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Var<T>*> inputs,
-                 BackwardFn<T> backward) {
+Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Var<T>*> inputs, BackwardFn<T> backward) {
   std::vector<std::shared_ptr<GradSlot<T>>> slots;
   slots.reserve(inputs.size());
   for (const Var<T>* v : inputs) slots.push_back(v ? v->slot() : nullptr);
@@ -244,8 +242,7 @@ std::vector<Var<T>> record_multi_op(const char* op, std::vector<Tensor<T>> value
     out_slots.push_back(out);
   }
   // As in record_impl, the node owns its outputs' slots.
-  const int64_t node = tape->push(op, [out_slots, sink = GradSink<T>(op, std::move(slots)),
-                                       fn = std::move(backward)]() mutable {
+  const int64_t node = tape->push(op, [out_slots, sink = GradSink<T>(op, std::move(slots)), fn = std::move(backward)]() mutable {
     bool any_grad = false;
     std::vector<Tensor<T>> grads;
     for (const auto& s : out_slots) {
@@ -272,15 +269,14 @@ bool any_requires_grad(std::initializer_list<const Var<T>*> inputs) {
   return false;
 }
 
-#define PNP_INSTANTIATE_VAR(T)                                                                                 \
-  template class Var<T>;                                                                                       \
-  template class GradSink<T>;                                                                                  \
-  template Tensor<T> reduce_to_shape(const Tensor<T>&, const Shape&, const char*, int);                       \
-  template Var<T> record_op(const char*, Tensor<T>, std::initializer_list<const Var<T>*>, BackwardFn<T>);     \
-  template Var<T> record_op(const char*, Tensor<T>, const std::vector<Var<T>>&, BackwardFn<T>);               \
-  template bool any_requires_grad(std::initializer_list<const Var<T>*>);                                      \
-  template std::vector<Var<T>> record_multi_op(const char*, std::vector<Tensor<T>>, const std::vector<Var<T>>&, \
-                                               MultiBackwardFn<T>);
+#define PNP_INSTANTIATE_VAR(T)                                                                            \
+  template class Var<T>;                                                                                  \
+  template class GradSink<T>;                                                                             \
+  template Tensor<T> reduce_to_shape(const Tensor<T>&, const Shape&, const char*, int);                   \
+  template Var<T> record_op(const char*, Tensor<T>, std::initializer_list<const Var<T>*>, BackwardFn<T>); \
+  template Var<T> record_op(const char*, Tensor<T>, const std::vector<Var<T>>&, BackwardFn<T>);           \
+  template bool any_requires_grad(std::initializer_list<const Var<T>*>);                                  \
+  template std::vector<Var<T>> record_multi_op(const char*, std::vector<Tensor<T>>, const std::vector<Var<T>>&, MultiBackwardFn<T>);
 PNP_INSTANTIATE_VAR(float)
 PNP_INSTANTIATE_VAR(double)
 

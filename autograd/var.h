@@ -19,12 +19,12 @@ namespace pnp {
 
 template <class T>
 struct GradSlot {
-  Shape shape;                // the value's shape: every gradient must have it
-  Tensor<T> grad;             // undefined until something accumulates into it
-  bool retain_grad = false;   // keep a non-leaf's gradient after its node ran
+  Shape shape;                      // the value's shape: every gradient must have it
+  Tensor<T> grad;                   // undefined until something accumulates into it
+  bool retain_grad = false;         // keep a non-leaf's gradient after its node ran
   std::shared_ptr<TapeState> tape;  // null for leaves
-  int64_t node = -1;          // index on `tape` of the node that produced the value
-  const char* op = "leaf";    // that node's op
+  int64_t node = -1;                // index on `tape` of the node that produced the value
+  const char* op = "leaf";          // that node's op
   bool is_leaf() const { return node < 0; }
 };
 
@@ -98,8 +98,7 @@ Tensor<T> reduce_to_shape(const Tensor<T>& grad, const Shape& shape, const char*
 template <class T>
 class GradSink {
  public:
-  GradSink(const char* op, std::vector<std::shared_ptr<GradSlot<T>>> inputs)
-      : op_(op), inputs_(std::move(inputs)) {}
+  GradSink(const char* op, std::vector<std::shared_ptr<GradSlot<T>>> inputs) : op_(op), inputs_(std::move(inputs)) {}
   // Does input i need a gradient? Closures skip the work when it does not.
   bool needs(size_t i) const { return i < inputs_.size() && inputs_[i] != nullptr; }
   // Accumulate g into input i (g may have the broadcast shape). An rvalue whose storage is
@@ -120,8 +119,7 @@ using BackwardFn = std::function<void(const Tensor<T>& grad_output, GradSink<T>&
 // a gradient, a tape node running `backward`. The closure must capture only what it reads.
 // `op` must be a string literal (it is kept by pointer for error messages).
 template <class T>
-Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Var<T>*> inputs,
-                 BackwardFn<T> backward);
+Var<T> record_op(const char* op, Tensor<T> value, std::initializer_list<const Var<T>*> inputs, BackwardFn<T> backward);
 template <class T>
 Var<T> record_op(const char* op, Tensor<T> value, const std::vector<Var<T>>& inputs, BackwardFn<T> backward);
 

@@ -28,7 +28,7 @@ const Setup& setup(int which) {
     const int64_t side = which == 0 ? 320 : 640, channels = which == 0 ? 160 : 320, cells = which == 0 ? 116000 : 130000;
     s.config.input_channels = channels;
     if (which == 0) {
-      s.config.stem_channels = {32, 32, 64};
+      s.config.stem_channels = {32, 32};
       s.config.scale_channels = {64, 64, 64};
       s.config.output_channels = 64;
     }

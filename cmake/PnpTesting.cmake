@@ -14,6 +14,7 @@ function(pnp_add_test)
   target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_include_directories(${T_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${T_NAME} PRIVATE
+    PNP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     PNP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
     PNP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   pnp_apply_options(${T_NAME})

@@ -19,7 +19,12 @@ namespace fs = std::filesystem;
 
 // What a field must be. Ref fields name a target table; "" is accepted where nullable.
 enum class Type { String, Integer, Number, Bool, Vec3, Quat, Numbers, Strings, Ref, NullableRef, Refs };
-struct FieldSpec { const char* name; Type type; const char* target = ""; int slot = -1; };
+struct FieldSpec {
+  const char* name;
+  Type type;
+  const char* target = "";
+  int slot = -1;
+};
 
 struct Record {
   std::array<Row, 5> ref{kNone, kNone, kNone, kNone, kNone};
@@ -29,35 +34,67 @@ struct Record {
   std::vector<Row> list;
 };
 
-struct TableSpec { std::string name; std::vector<FieldSpec> fields; };
+struct TableSpec {
+  std::string name;
+  std::vector<FieldSpec> fields;
+};
 
 // Slots: the ref[] entries a table's checks use below.
 const std::vector<TableSpec>& specs() {
   static const std::vector<TableSpec> s = {
       {"sensor", {{"channel", Type::String}, {"modality", Type::String}}},
-      {"calibrated_sensor", {{"sensor_token", Type::Ref, "sensor", 0}, {"translation", Type::Vec3}, {"rotation", Type::Quat},
-                             {"camera_intrinsic", Type::Numbers}}},
+      {"calibrated_sensor",
+       {{"sensor_token", Type::Ref, "sensor", 0},
+        {"translation", Type::Vec3},
+        {"rotation", Type::Quat},
+        {"camera_intrinsic", Type::Numbers}}},
       {"ego_pose", {{"translation", Type::Vec3}, {"rotation", Type::Quat}, {"timestamp", Type::Integer}}},
       {"log", {{"logfile", Type::String}, {"vehicle", Type::String}, {"date_captured", Type::String}, {"location", Type::String}}},
       {"map", {{"log_tokens", Type::Refs, "log"}, {"category", Type::String}, {"filename", Type::String}}},
       {"category", {{"name", Type::String}, {"description", Type::String}}},
       {"attribute", {{"name", Type::String}, {"description", Type::String}}},
       {"visibility", {{"level", Type::String}, {"description", Type::String}}},
-      {"instance", {{"category_token", Type::Ref, "category", 0}, {"nbr_annotations", Type::Integer},
-                    {"first_annotation_token", Type::Ref, "sample_annotation", 1}, {"last_annotation_token", Type::Ref, "sample_annotation", 2}}},
-      {"scene", {{"name", Type::String}, {"description", Type::String}, {"log_token", Type::Ref, "log", 0}, {"nbr_samples", Type::Integer},
-                 {"first_sample_token", Type::Ref, "sample", 1}, {"last_sample_token", Type::Ref, "sample", 2}}},
-      {"sample", {{"timestamp", Type::Integer}, {"scene_token", Type::Ref, "scene", 0}, {"prev", Type::NullableRef, "sample", 1},
-                  {"next", Type::NullableRef, "sample", 2}}},
-      {"sample_data", {{"sample_token", Type::Ref, "sample", 0}, {"ego_pose_token", Type::Ref, "ego_pose", 3},
-                       {"calibrated_sensor_token", Type::Ref, "calibrated_sensor", 4}, {"timestamp", Type::Integer},
-                       {"fileformat", Type::String}, {"is_key_frame", Type::Bool}, {"height", Type::Integer}, {"width", Type::Integer},
-                       {"filename", Type::String}, {"prev", Type::NullableRef, "sample_data", 1}, {"next", Type::NullableRef, "sample_data", 2}}},
-      {"sample_annotation", {{"sample_token", Type::Ref, "sample", 0}, {"instance_token", Type::Ref, "instance", 3},
-                             {"visibility_token", Type::Ref, "visibility", 4}, {"attribute_tokens", Type::Refs, "attribute"},
-                             {"translation", Type::Vec3}, {"size", Type::Vec3}, {"rotation", Type::Quat}, {"num_lidar_pts", Type::Integer},
-                             {"num_radar_pts", Type::Integer}, {"prev", Type::NullableRef, "sample_annotation", 1},
-                             {"next", Type::NullableRef, "sample_annotation", 2}}},
+      {"instance",
+       {{"category_token", Type::Ref, "category", 0},
+        {"nbr_annotations", Type::Integer},
+        {"first_annotation_token", Type::Ref, "sample_annotation", 1},
+        {"last_annotation_token", Type::Ref, "sample_annotation", 2}}},
+      {"scene",
+       {{"name", Type::String},
+        {"description", Type::String},
+        {"log_token", Type::Ref, "log", 0},
+        {"nbr_samples", Type::Integer},
+        {"first_sample_token", Type::Ref, "sample", 1},
+        {"last_sample_token", Type::Ref, "sample", 2}}},
+      {"sample",
+       {{"timestamp", Type::Integer},
+        {"scene_token", Type::Ref, "scene", 0},
+        {"prev", Type::NullableRef, "sample", 1},
+        {"next", Type::NullableRef, "sample", 2}}},
+      {"sample_data",
+       {{"sample_token", Type::Ref, "sample", 0},
+        {"ego_pose_token", Type::Ref, "ego_pose", 3},
+        {"calibrated_sensor_token", Type::Ref, "calibrated_sensor", 4},
+        {"timestamp", Type::Integer},
+        {"fileformat", Type::String},
+        {"is_key_frame", Type::Bool},
+        {"height", Type::Integer},
+        {"width", Type::Integer},
+        {"filename", Type::String},
+        {"prev", Type::NullableRef, "sample_data", 1},
+        {"next", Type::NullableRef, "sample_data", 2}}},
+      {"sample_annotation",
+       {{"sample_token", Type::Ref, "sample", 0},
+        {"instance_token", Type::Ref, "instance", 3},
+        {"visibility_token", Type::Ref, "visibility", 4},
+        {"attribute_tokens", Type::Refs, "attribute"},
+        {"translation", Type::Vec3},
+        {"size", Type::Vec3},
+        {"rotation", Type::Quat},
+        {"num_lidar_pts", Type::Integer},
+        {"num_radar_pts", Type::Integer},
+        {"prev", Type::NullableRef, "sample_annotation", 1},
+        {"next", Type::NullableRef, "sample_annotation", 2}}},
   };
   return s;
 }
@@ -82,8 +119,10 @@ class Checker {
  private:
   std::string path(const std::string& table) const { return folder_ + "/" + table + ".json"; }
   void problem(const std::string& p) {
-    if (report_.problems.size() < options_.max_problems) report_.problems.push_back(p);
-    else if (report_.problems.size() == options_.max_problems) report_.problems.push_back("... more problems not listed");
+    if (report_.problems.size() < options_.max_problems)
+      report_.problems.push_back(p);
+    else if (report_.problems.size() == options_.max_problems)
+      report_.problems.push_back("... more problems not listed");
   }
   bool usable(const std::string& table) const { return usable_.count(table) && usable_.at(table); }
 
@@ -141,24 +180,39 @@ class Checker {
             }
             case Type::Integer: {
               const int64_t v = row.integer(f.name);
-              if (std::string(f.name) == "timestamp") rec.timestamp = v;
-              else rec.count = v;
+              if (std::string(f.name) == "timestamp")
+                rec.timestamp = v;
+              else
+                rec.count = v;
               break;
             }
-            case Type::Number: row.number(f.name); break;
-            case Type::Bool: rec.flag = row.boolean(f.name); break;
-            case Type::Vec3: check_finite(row, f.name, row.numbers(f.name, 3)); break;
+            case Type::Number:
+              row.number(f.name);
+              break;
+            case Type::Bool:
+              rec.flag = row.boolean(f.name);
+              break;
+            case Type::Vec3:
+              check_finite(row, f.name, row.numbers(f.name, 3));
+              break;
             case Type::Quat: {
               const auto& q = row.numbers(f.name, 4);
               check_finite(row, f.name, q);
               const double n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-              if (std::abs(n - 1) > 1e-3) problem(row.where() + ": field '" + f.name + "' is not a unit quaternion (norm " + std::to_string(n) + ")");
+              if (std::abs(n - 1) > 1e-3)
+                problem(row.where() + ": field '" + f.name + "' is not a unit quaternion (norm " + std::to_string(n) + ")");
               break;
             }
-            case Type::Numbers: row.numbers(f.name); break;
-            case Type::Strings: row.strings(f.name); break;
+            case Type::Numbers:
+              row.numbers(f.name);
+              break;
+            case Type::Strings:
+              row.strings(f.name);
+              break;
             case Type::Ref:
-            case Type::NullableRef: rec.ref[size_t(f.slot)] = resolve(row, f, row.string(f.name)); break;
+            case Type::NullableRef:
+              rec.ref[size_t(f.slot)] = resolve(row, f, row.string(f.name));
+              break;
             case Type::Refs:
               for (const std::string& tok : row.strings(f.name)) rec.list.push_back(resolve(row, f, tok));
               break;
@@ -196,7 +250,8 @@ class Checker {
         if (group(next) != group(r)) problem(where(table, r) + ": its next row belongs to another scene / sensor / instance");
         if (time && time(next) <= time(r)) problem(where(table, r) + ": timestamps do not increase along next");
       }
-      if (prev != kNone && rec[size_t(prev)].ref[2] != r) problem(where(table, r) + ": its prev row does not name it as next (broken chain)");
+      if (prev != kNone && rec[size_t(prev)].ref[2] != r)
+        problem(where(table, r) + ": its prev row does not name it as next (broken chain)");
     }
   }
 
@@ -215,8 +270,8 @@ class Checker {
   }
 
   void check_chains() {
-    const bool have = usable("sample") && usable("sample_data") && usable("sample_annotation") && usable("scene") &&
-                      usable("instance") && usable("calibrated_sensor") && usable("sensor");
+    const bool have = usable("sample") && usable("sample_data") && usable("sample_annotation") && usable("scene") && usable("instance") &&
+                      usable("calibrated_sensor") && usable("sensor");
     if (!have) return;
     auto& sample = records_["sample"];
     auto& sd = records_["sample_data"];
@@ -227,10 +282,13 @@ class Checker {
       const Row c = sd[size_t(r)].ref[4];
       return c == kNone ? int64_t(-1) : int64_t(calib[size_t(c)].ref[0]);
     };
-    check_links("sample", [&](Row r) { return scene_of_sample(r); }, [&](Row r) { return sample[size_t(r)].timestamp; });
-    check_links("sample_data", [&](Row r) { return sensor_of(r) * 1000003 + scene_of_sample(sd[size_t(r)].ref[0]); },
-                [&](Row r) { return sd[size_t(r)].timestamp; });
-    check_links("sample_annotation", [&](Row r) { return int64_t(ann[size_t(r)].ref[3]); }, nullptr);
+    check_links(
+        "sample", [&](Row r) { return scene_of_sample(r); }, [&](Row r) { return sample[size_t(r)].timestamp; });
+    check_links(
+        "sample_data", [&](Row r) { return sensor_of(r) * 1000003 + scene_of_sample(sd[size_t(r)].ref[0]); },
+        [&](Row r) { return sd[size_t(r)].timestamp; });
+    check_links(
+        "sample_annotation", [&](Row r) { return int64_t(ann[size_t(r)].ref[3]); }, nullptr);
 
     for (Row s = 0; s < Row(records_["scene"].size()); ++s) {
       const Record& sc = records_["scene"][size_t(s)];
@@ -271,7 +329,8 @@ class Checker {
         const Record& mp = records_["map"][size_t(m)];
         for (Row l : mp.list)
           if (l != kNone) mapped[size_t(l)] = true;
-        if (!mp.text.empty() && !fs::exists(root_ + "/" + mp.text)) problem(where("map", m) + ": map file missing: " + root_ + "/" + mp.text);
+        if (!mp.text.empty() && !fs::exists(root_ + "/" + mp.text))
+          problem(where("map", m) + ": map file missing: " + root_ + "/" + mp.text);
       }
       for (Row l = 0; l < Row(mapped.size()); ++l)
         if (!mapped[size_t(l)]) problem(where("log", l) + ": is in no map's log_tokens (the devkit needs every log in a map)");

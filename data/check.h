@@ -14,7 +14,7 @@
 namespace pnp {
 
 struct CheckOptions {
-  bool check_files = true;  // read every LiDAR file (the slow part)
+  bool check_files = true;     // read every LiDAR file (the slow part)
   size_t max_problems = 1000;  // stop listing after this many
 };
 

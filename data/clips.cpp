@@ -4,10 +4,11 @@
 #include <hdf5.h>
 
 #include <chrono>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
 #include "autograd/progress.h"
 
@@ -67,7 +68,7 @@ std::string read_string_attribute(hid_t obj, const char* name) {
 Augmentation Augmentation::sample(Rng& rng, const AugmentConfig& c) {
   Augmentation a;
   if (!c.enabled) return a;
-  a.scale = rng.uniform(c.scale_min, c.scale_max);
+  a.scale = rng.uniform(c.scale[0], c.scale[1]);
   a.rotation = rng.uniform(-c.rotate_deg, c.rotate_deg) * kPi / 180;
   a.tx = rng.uniform(-c.translate_xy_m, c.translate_xy_m);
   a.ty = rng.uniform(-c.translate_xy_m, c.translate_xy_m);
@@ -141,24 +142,25 @@ class FrameCache {
  public:
   FrameCache(const std::string& path, const SweepConfig& sweeps) : path_(path), file_(-1, H5Fclose) {
     quiet_hdf5();
-    PNP_CHECK(std::filesystem::exists(path), "frame cache not found: ", path, " (build it with pnp_data prepare, or set cache_path to \"\")");
+    PNP_CHECK(std::filesystem::exists(path), "frame cache not found: ", path,
+              " (build it with pnp_data prepare, or set cache_path to \"\")");
     file_.id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
     PNP_CHECK(file_.id >= 0, "cannot open the frame cache ", path, " as HDF5 (rebuild it with pnp_data prepare)");
     int stored[1] = {0};
     double stored_distance[1] = {0};
     PNP_CHECK(read_int_attribute(file_, "sweeps", stored) && read_double_attribute(file_, "min_distance_m", stored_distance),
               "frame cache ", path, " has no sweeps/min_distance_m attributes (rebuild it with pnp_data prepare)");
-    PNP_CHECK(stored[0] == sweeps.sweeps && stored_distance[0] == sweeps.min_distance_m, "frame cache ", path, " was built with sweeps = ",
-              stored[0], ", min_distance_m = ", stored_distance[0], " but the loader wants ", sweeps.sweeps, ", ", sweeps.min_distance_m,
-              ": rebuild it with pnp_data prepare");
+    PNP_CHECK(stored[0] == sweeps.sweeps && stored_distance[0] == sweeps.min_distance_m, "frame cache ", path,
+              " was built with sweeps = ", stored[0], ", min_distance_m = ", stored_distance[0], " but the loader wants ", sweeps.sweeps,
+              ", ", sweeps.min_distance_m, ": rebuild it with pnp_data prepare");
   }
 
   // Reads one frame; `sample_data` is the frame's own sweep token, checked against the cache's.
   void read(const std::string& scene, int32_t frame, const std::string& sample_data, Tensor<float>& points, IndexTensor& sweep) const {
     quiet_hdf5();
     const std::string key = frame_key(scene, frame);
-    PNP_CHECK(H5Lexists(file_, ("/" + scene).c_str(), H5P_DEFAULT) > 0 && H5Lexists(file_, key.c_str(), H5P_DEFAULT) > 0,
-              "frame cache ", path_, " has no frame ", key, " (built for another split? rebuild with pnp_data prepare)");
+    PNP_CHECK(H5Lexists(file_, ("/" + scene).c_str(), H5P_DEFAULT) > 0 && H5Lexists(file_, key.c_str(), H5P_DEFAULT) > 0, "frame cache ",
+              path_, " has no frame ", key, " (built for another split? rebuild with pnp_data prepare)");
     H5 group(H5Gopen2(file_, key.c_str(), H5P_DEFAULT), H5Gclose);
     PNP_CHECK(read_string_attribute(group, "sample_data") == sample_data, "frame cache ", path_, ": frame ", key,
               " was built from another dataset (its sample_data token differs): rebuild it with pnp_data prepare");
@@ -220,8 +222,8 @@ void FrameLoader::points(int32_t scene, int32_t frame, Tensor<float>& points, In
 
 ClipFrame FrameLoader::load(int32_t scene, int32_t frame, const Augmentation& augmentation) const {
   const SceneFrames& s = index_.scenes[size_t(scene)];
-  PNP_CHECK(frame >= 0 && frame < int32_t(s.frames.size()), "FrameLoader: frame ", frame, " outside scene '", s.name, "' (", s.frames.size(),
-            " frames)");
+  PNP_CHECK(frame >= 0 && frame < int32_t(s.frames.size()), "FrameLoader: frame ", frame, " outside scene '", s.name, "' (",
+            s.frames.size(), " frames)");
   ClipFrame out;
   out.scene = scene;
   out.frame_index = frame;
@@ -251,7 +253,8 @@ Clip FrameLoader::load(const ClipSpec& spec) const {
 void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const SweepConfig& sweeps, const std::string& path, bool quiet) {
   PNP_CHECK(sweeps.sweeps >= 1 && sweeps.sweeps <= 256, "pnp_data prepare: the cache stores sweep indices as uint8; sweeps must be 1..256");
   quiet_hdf5();
-  const std::string tmp = path + ".tmp";
+  AtomicFile atomic(path);
+  const std::string& tmp = atomic.temp_path();
   H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
   PNP_CHECK(file.id >= 0, "pnp_data prepare: cannot create ", tmp);
   {
@@ -281,16 +284,18 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
       H5 space(H5Screate_simple(2, dims, nullptr), H5Sclose), space1(H5Screate_simple(1, dims, nullptr), H5Sclose);
       H5 d(H5Dcreate2(group, "points", H5T_NATIVE_FLOAT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
       H5 e(H5Dcreate2(group, "sweep", H5T_NATIVE_UINT8, space1, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
-      PNP_CHECK(d.id >= 0 && e.id >= 0 && (n == 0 || (H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, pts.data()) >= 0 &&
-                                                      H5Dwrite(e, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sw.data()) >= 0)),
+      PNP_CHECK(d.id >= 0 && e.id >= 0 &&
+                    (n == 0 || (H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, pts.data()) >= 0 &&
+                                H5Dwrite(e, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sw.data()) >= 0)),
                 "pnp_data prepare: writing ", frame_key(s.name, f), " to ", tmp, " failed (disk full?)");
       progress.tick();
     }
   }
   PNP_CHECK(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "pnp_data prepare: flushing ", tmp, " failed");
-  H5Fclose(file.id);
+  const hid_t id = file.id;
   file.id = -1;
-  std::filesystem::rename(tmp, path);
+  PNP_CHECK(H5Fclose(id) >= 0, "pnp_data prepare: closing ", tmp, " failed (disk full?)");
+  atomic.commit();
 }
 
 BackgroundLoader::BackgroundLoader(const FrameLoader& loader, std::function<ClipSpec(int64_t)> specs, int64_t count, int depth)

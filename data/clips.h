@@ -10,6 +10,7 @@
 //   * BackgroundLoader: builds the next clips on a worker thread so training never waits.
 #pragma once
 
+#include <array>
 #include <condition_variable>
 #include <deque>
 #include <functional>
@@ -26,7 +27,7 @@ namespace pnp {
 
 struct AugmentConfig {
   bool enabled = true;
-  double scale_min = 0.95, scale_max = 1.05;
+  std::array<double, 2> scale{0.95, 1.05};  // [0.95 - 1.05], all three axes
   double translate_xy_m = 1.0, translate_z_m = 0.2;
   double rotate_deg = 45;
   bool flip = true;  // mirror y with probability 1/2
@@ -50,8 +51,8 @@ struct DatasetIndex {
 };
 
 struct ClipSpec {
-  int32_t scene = 0;   // into DatasetIndex::scenes
-  int32_t start = 0;   // first frame
+  int32_t scene = 0;  // into DatasetIndex::scenes
+  int32_t start = 0;  // first frame
   int32_t length = 1;
   Augmentation augmentation;
 };
@@ -76,8 +77,8 @@ struct ClipFrame {
   int32_t scene = 0, frame_index = 0;
   Frame frame;
   OccupiedVoxels voxels;
-  std::vector<BoxLabel> labels;     // augmented like the points
-  RigidTransform ego_to_global;     // of the frame (not augmented)
+  std::vector<BoxLabel> labels;  // augmented like the points
+  RigidTransform ego_to_global;  // of the frame (not augmented)
   int64_t points = 0;
 };
 
@@ -122,7 +123,7 @@ class BackgroundLoader {
  public:
   BackgroundLoader(const FrameLoader& loader, std::function<ClipSpec(int64_t)> specs, int64_t count, int depth = 2);
   ~BackgroundLoader();
-  std::optional<Clip> next();  // nullopt after the last clip; rethrows a worker's error
+  std::optional<Clip> next();                            // nullopt after the last clip; rethrows a worker's error
   double wait_seconds() const { return wait_seconds_; }  // time next() spent waiting
 
  private:

@@ -18,9 +18,7 @@ double wrap_angle(double a) {
   return a <= -kPi ? a + 2 * kPi : a;
 }
 
-double quaternion_yaw(const std::array<double, 4>& q) {
-  return RigidTransform::from_pose({0, 0, 0}, q).yaw();
-}
+double quaternion_yaw(const std::array<double, 4>& q) { return RigidTransform::from_pose({0, 0, 0}, q).yaw(); }
 
 }  // namespace
 
@@ -95,22 +93,6 @@ SceneFrames scene_frames(const NuScenes& ns, Row scene, const FrameConfig& confi
   return out;
 }
 
-std::string detection_name(const std::string& c) {
-  if (c == "vehicle.car") return "car";
-  if (c == "vehicle.truck") return "truck";
-  if (c == "vehicle.bus.bendy" || c == "vehicle.bus.rigid") return "bus";
-  if (c == "vehicle.trailer") return "trailer";
-  if (c == "vehicle.construction") return "construction_vehicle";
-  if (c == "human.pedestrian.adult" || c == "human.pedestrian.child" || c == "human.pedestrian.construction_worker" ||
-      c == "human.pedestrian.police_officer")
-    return "pedestrian";
-  if (c == "vehicle.motorcycle") return "motorcycle";
-  if (c == "vehicle.bicycle") return "bicycle";
-  if (c == "movable_object.trafficcone") return "traffic_cone";
-  if (c == "movable_object.barrier") return "barrier";
-  return "";
-}
-
 Eigen::Vector3d annotation_velocity(const NuScenes& ns, Row annotation, double max_time_diff_s) {
   const auto& anns = ns.tables().sample_annotation;
   const SampleAnnotationRow& cur = anns[size_t(annotation)];
@@ -123,7 +105,8 @@ Eigen::Vector3d annotation_velocity(const NuScenes& ns, Row annotation, double m
   if (has_prev && has_next) max_time_diff_s *= 2;
   if (dt > max_time_diff_s || dt <= 0) return {nan, nan, nan};
   return Eigen::Vector3d(last.translation[0] - first.translation[0], last.translation[1] - first.translation[1],
-                         last.translation[2] - first.translation[2]) / dt;
+                         last.translation[2] - first.translation[2]) /
+         dt;
 }
 
 std::vector<BoxLabel> frame_labels(const NuScenes& ns, const Frame& frame, const LabelConfig& config) {

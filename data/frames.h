@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "autograd/tensor.h"
+#include "data/devkit_names.h"
 #include "data/nuscenes.h"
 #include "data/pointcloud.h"
 
@@ -23,48 +24,44 @@ struct FrameConfig {
 };
 
 struct Frame {
-  int32_t sweep = 0;         // index into SceneFrames::sweeps
-  Row sample_data = kNone;   // the frame's own sweep
-  int64_t timestamp = 0;     // microseconds
+  int32_t sweep = 0;        // index into SceneFrames::sweeps
+  Row sample_data = kNone;  // the frame's own sweep
+  int64_t timestamp = 0;    // microseconds
   bool is_keyframe = false;
-  Row sample = kNone;        // the keyframe's sample (kNone between keyframes)
+  Row sample = kNone;                            // the keyframe's sample (kNone between keyframes)
   Row prev_sample = kNone, next_sample = kNone;  // the keyframes around the frame (both = sample at a keyframe)
-  double alpha = 0;          // (t - t_prev) / (t_next - t_prev): where the frame lies between them
+  double alpha = 0;                              // (t - t_prev) / (t_next - t_prev): where the frame lies between them
 };
 
 struct SceneFrames {
   Row scene = kNone;
   std::string name;
-  std::vector<Row> sweeps;   // the scene's sample_data chain of the channel, in time order
-  std::vector<Frame> frames; // from the first keyframe to the last
-  double lidar_rate_hz = 0;  // measured from the chain (median interval)
+  std::vector<Row> sweeps;    // the scene's sample_data chain of the channel, in time order
+  std::vector<Frame> frames;  // from the first keyframe to the last
+  double lidar_rate_hz = 0;   // measured from the chain (median interval)
 };
 
 SceneFrames scene_frames(const NuScenes& ns, Row scene, const FrameConfig& config = {});
 
-// Detection / tracking class of a nuScenes category, as the devkit maps them ("vehicle.car" ->
-// "car", "human.pedestrian.adult" -> "pedestrian", ...); "" for categories it ignores.
-std::string detection_name(const std::string& category);
-
 struct LabelConfig {
-  std::vector<std::string> classes = {"car"};  // class index = position here; others get class -1
+  std::vector<std::string> classes = {"car"};               // class index = position here; others get class -1
   double x_min = -50, x_max = 50, y_min = -50, y_max = 50;  // the in_range flag
 };
 
 struct BoxLabel {
-  double x = 0, y = 0, z = 0;            // centre in the frame's ego coordinates, metres
+  double x = 0, y = 0, z = 0;  // centre in the frame's ego coordinates, metres
   double width = 0, length = 0, height = 0;
-  double yaw = 0;                        // heading in the ego frame, radians, in (-pi, pi]
-  double vx = 0, vy = 0;                 // velocity in the ego frame's axes, m/s (NaN when has_velocity is false)
+  double yaw = 0;         // heading in the ego frame, radians, in (-pi, pi]
+  double vx = 0, vy = 0;  // velocity in the ego frame's axes, m/s (NaN when has_velocity is false)
   bool has_velocity = false;
-  int32_t class_index = -1;              // into LabelConfig::classes, -1 = not a configured class
+  int32_t class_index = -1;  // into LabelConfig::classes, -1 = not a configured class
   Row category = kNone, instance = kNone;
-  Row annotation = kNone;                // the annotation at a keyframe; the earlier one of the pair between keyframes
-  int32_t num_lidar_pts = 0;             // at keyframes; between them, the nearer keyframe's
-  int32_t visibility = 0;                // 1..4 (the visibility token's level index), 0 when unknown
+  Row annotation = kNone;     // the annotation at a keyframe; the earlier one of the pair between keyframes
+  int32_t num_lidar_pts = 0;  // at keyframes; between them, the nearer keyframe's
+  int32_t visibility = 0;     // 1..4 (the visibility token's level index), 0 when unknown
   bool interpolated = false;
-  bool in_range = false;                 // centre inside the LabelConfig range
-  bool has_points = false;               // num_lidar_pts > 0
+  bool in_range = false;    // centre inside the LabelConfig range
+  bool has_points = false;  // num_lidar_pts > 0
 };
 
 // The labels of one frame, sorted by instance row. Between keyframes only instances annotated
@@ -86,9 +83,9 @@ struct SweepConfig {
 };
 
 struct SweepCloud {
-  Tensor<float> points;         // [N, 5] x, y, z in ego(t_frame), intensity, ring
-  IndexTensor sweep;            // [N] 0 = the frame's own sweep, 1 = the one before, ...
-  std::vector<double> lag_s;    // [sweeps found] t_frame - t_sweep
+  Tensor<float> points;       // [N, 5] x, y, z in ego(t_frame), intensity, ring
+  IndexTensor sweep;          // [N] 0 = the frame's own sweep, 1 = the one before, ...
+  std::vector<double> lag_s;  // [sweeps found] t_frame - t_sweep
 };
 
 // Aggregates the sweeps ending at `sweeps[index]` of a chain. A missing or corrupt file throws

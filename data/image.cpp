@@ -6,8 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
 
 namespace pnp {
@@ -60,17 +60,18 @@ void Image::text(double x, double y, const std::string& s, Rgb c, int scale) {
 }
 
 void Image::save_png(const std::string& path) const {
-  const std::string tmp = path + ".tmp";
-  PNP_CHECK(stbi_write_png(tmp.c_str(), width_, height_, 3, pixels_.data(), width_ * 3) != 0, "cannot write PNG ", path,
+  AtomicFile file(path);
+  PNP_CHECK(stbi_write_png(file.temp_path().c_str(), width_, height_, 3, pixels_.data(), width_ * 3) != 0, "cannot write PNG ", path,
             " (does the folder exist and is it writable?)");
-  std::filesystem::rename(tmp, path);
+  file.commit();
 }
 
 void write_gray_png(const std::string& path, const std::vector<uint8_t>& pixels, int rows, int cols) {
   PNP_CHECK(pixels.size() == size_t(rows) * size_t(cols), "write_gray_png: ", pixels.size(), " pixels for ", rows, "x", cols);
-  const std::string tmp = path + ".tmp";
-  PNP_CHECK(stbi_write_png(tmp.c_str(), cols, rows, 1, pixels.data(), cols) != 0, "cannot write PNG ", path);
-  std::filesystem::rename(tmp, path);
+  AtomicFile file(path);
+  PNP_CHECK(stbi_write_png(file.temp_path().c_str(), cols, rows, 1, pixels.data(), cols) != 0, "cannot write PNG ", path,
+            " (does the folder exist and is it writable?)");
+  file.commit();
 }
 
 }  // namespace pnp

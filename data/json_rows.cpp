@@ -2,8 +2,8 @@
 #include "data/json_rows.h"
 
 #include <fstream>
-#include <vector>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "autograd/error.h"
 
@@ -30,13 +30,20 @@ const JsonField& JsonRow::require(std::string_view key) const {
 
 static const char* kind_name(JsonField::Kind kind) {
   switch (kind) {
-    case JsonField::Kind::Null: return "null";
-    case JsonField::Kind::Bool: return "a boolean";
-    case JsonField::Kind::Integer: return "an integer";
-    case JsonField::Kind::Float: return "a float";
-    case JsonField::Kind::String: return "a string";
-    case JsonField::Kind::Numbers: return "a list of numbers";
-    case JsonField::Kind::Strings: return "a list of strings";
+    case JsonField::Kind::Null:
+      return "null";
+    case JsonField::Kind::Bool:
+      return "a boolean";
+    case JsonField::Kind::Integer:
+      return "an integer";
+    case JsonField::Kind::Float:
+      return "a float";
+    case JsonField::Kind::String:
+      return "a string";
+    case JsonField::Kind::Numbers:
+      return "a list of numbers";
+    case JsonField::Kind::Strings:
+      return "a list of strings";
   }
   return "?";
 }
@@ -97,15 +104,23 @@ class RowHandler : public nlohmann::json_sax<json> {
  public:
   RowHandler(const std::string& file, const std::function<void(const JsonRow&)>& on_row) : on_row_(on_row) { row_.file_ = &file; }
 
-  bool null() override { return scalar([](JsonField& f) { f.kind = JsonField::Kind::Null; }); }
+  bool null() override {
+    return scalar([](JsonField& f) { f.kind = JsonField::Kind::Null; });
+  }
   bool boolean(bool v) override {
-    return scalar([v](JsonField& f) { f.kind = JsonField::Kind::Bool; f.boolean = v; });
+    return scalar([v](JsonField& f) {
+      f.kind = JsonField::Kind::Bool;
+      f.boolean = v;
+    });
   }
   bool number_integer(number_integer_t v) override { return integer(v); }
   bool number_unsigned(number_unsigned_t v) override { return integer(int64_t(v)); }
   bool number_float(number_float_t v, const string_t&) override {
     if (depth_ >= 3) return list_number(v);
-    return scalar([v](JsonField& f) { f.kind = JsonField::Kind::Float; f.number = v; });
+    return scalar([v](JsonField& f) {
+      f.kind = JsonField::Kind::Float;
+      f.number = v;
+    });
   }
   bool string(string_t& v) override {
     if (depth_ >= 3) {
@@ -115,7 +130,10 @@ class RowHandler : public nlohmann::json_sax<json> {
       f.strings.push_back(std::move(v));
       return true;
     }
-    return scalar([&v](JsonField& f) { f.kind = JsonField::Kind::String; f.text = std::move(v); });
+    return scalar([&v](JsonField& f) {
+      f.kind = JsonField::Kind::String;
+      f.text = std::move(v);
+    });
   }
   bool binary(binary_t&) override { return fail("binary data"); }
   bool start_object(std::size_t) override {
@@ -140,7 +158,10 @@ class RowHandler : public nlohmann::json_sax<json> {
     return true;
   }
   bool start_array(std::size_t) override {
-    if (depth_ == 0) { depth_ = 1; return true; }
+    if (depth_ == 0) {
+      depth_ = 1;
+      return true;
+    }
     if (depth_ == 1) return fail("a list inside the top-level list (rows must be objects)");
     if (depth_ == 2) {
       JsonField& f = current();
@@ -150,13 +171,16 @@ class RowHandler : public nlohmann::json_sax<json> {
     return true;
   }
   bool end_array() override {
-    if (depth_ == 1) { depth_ = 0; return true; }
+    if (depth_ == 1) {
+      depth_ = 0;
+      return true;
+    }
     --depth_;
     return true;
   }
   bool parse_error(std::size_t position, const std::string& last_token, const nlohmann::detail::exception& ex) override {
-    throw Error(detail::concat(*row_.file_, ": malformed JSON at byte ", position, " (near '", last_token.substr(0, 40), "'): ",
-                               ex.what(), ". The file is truncated or corrupt; restore it from the dataset archive."));
+    throw Error(detail::concat(*row_.file_, ": malformed JSON at byte ", position, " (near '", last_token.substr(0, 40), "'): ", ex.what(),
+                               ". The file is truncated or corrupt; restore it from the dataset archive."));
   }
 
  private:
@@ -168,7 +192,10 @@ class RowHandler : public nlohmann::json_sax<json> {
   }
   bool integer(int64_t v) {
     if (depth_ >= 3) return list_number(double(v));
-    return scalar([v](JsonField& f) { f.kind = JsonField::Kind::Integer; f.integer = v; });
+    return scalar([v](JsonField& f) {
+      f.kind = JsonField::Kind::Integer;
+      f.integer = v;
+    });
   }
   bool list_number(double v) {
     JsonField& f = current();
@@ -179,8 +206,8 @@ class RowHandler : public nlohmann::json_sax<json> {
   }
   JsonField& current() { return row_.fields[row_.used - 1]; }
   bool fail(const char* what) {
-    throw Error(detail::concat(*row_.file_, " row ", row_.index_, ": unexpected ", what,
-                               "; a nuScenes table is a JSON list of flat objects"));
+    throw Error(
+        detail::concat(*row_.file_, " row ", row_.index_, ": unexpected ", what, "; a nuScenes table is a JSON list of flat objects"));
   }
 
   const std::function<void(const JsonRow&)>& on_row_;

@@ -8,11 +8,11 @@
 
 #include <algorithm>
 #include <atomic>
+#include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
-#include <filesystem>
-#include <functional>
 #include <thread>
 
 #include "autograd/error.h"
@@ -26,9 +26,12 @@ bool TokenColumn::parse_hex(std::string_view token, TokenKey& key) {
   for (size_t i = 0; i < 32; ++i) {
     const char c = token[i];
     uint64_t v;
-    if (c >= '0' && c <= '9') v = uint64_t(c - '0');
-    else if (c >= 'a' && c <= 'f') v = uint64_t(c - 'a' + 10);
-    else return false;
+    if (c >= '0' && c <= '9')
+      v = uint64_t(c - '0');
+    else if (c >= 'a' && c <= 'f')
+      v = uint64_t(c - 'a' + 10);
+    else
+      return false;
     words[i / 16] = (words[i / 16] << 4) | v;
   }
   key = {words[0], words[1]};
@@ -78,8 +81,7 @@ std::string TokenColumn::finalize() {
         break;
       }
       if (hex_[size_t(slots_[slot])] == key) {
-        if (duplicate_.empty())
-          duplicate_ = detail::concat("duplicate token '", token(r), "' (rows ", slots_[slot], " and ", r, ")");
+        if (duplicate_.empty()) duplicate_ = detail::concat("duplicate token '", token(r), "' (rows ", slots_[slot], " and ", r, ")");
         break;
       }
     }
@@ -105,9 +107,9 @@ Row TokenColumn::find(std::string_view token) const {
 }
 
 const std::vector<std::string>& nuscenes_table_names() {
-  static const std::vector<std::string> names = {"sensor", "calibrated_sensor", "ego_pose", "log", "map", "category",
-                                                 "attribute", "visibility", "instance", "scene", "sample", "sample_data",
-                                                 "sample_annotation"};
+  static const std::vector<std::string> names = {"sensor",   "calibrated_sensor", "ego_pose",         "log",      "map",
+                                                 "category", "attribute",         "visibility",       "instance", "scene",
+                                                 "sample",   "sample_data",       "sample_annotation"};
   return names;
 }
 
@@ -116,9 +118,9 @@ namespace {
 // The tokens one reference field of a table names, row by row, until they can be resolved.
 struct RefColumn {
   struct Entry {
-    TokenKey key;     // the token when it is hex
-    Row row;          // the referring row
-    int32_t plain;    // index into `plain` for other tokens, -1 for hex
+    TokenKey key;   // the token when it is hex
+    Row row;        // the referring row
+    int32_t plain;  // index into `plain` for other tokens, -1 for hex
   };
   std::string table, field, target;
   std::function<void(Row row, Row target)> assign;
@@ -179,11 +181,14 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
     return &r;
   };
   auto at = [](auto& vec, Row r) -> auto& { return vec[size_t(r)]; };
-  RefColumn* calib_sensor = ref_column("calibrated_sensor", "sensor_token", "sensor", [&](Row i, Row r) { at(t.calibrated_sensor, i).sensor = r; });
+  RefColumn* calib_sensor =
+      ref_column("calibrated_sensor", "sensor_token", "sensor", [&](Row i, Row r) { at(t.calibrated_sensor, i).sensor = r; });
   RefColumn* map_logs = ref_column("map", "log_tokens", "log", [&](Row i, Row r) { at(t.map, i).logs.push_back(r); });
   RefColumn* inst_category = ref_column("instance", "category_token", "category", [&](Row i, Row r) { at(t.instance, i).category = r; });
-  RefColumn* inst_first = ref_column("instance", "first_annotation_token", "sample_annotation", [&](Row i, Row r) { at(t.instance, i).first_annotation = r; });
-  RefColumn* inst_last = ref_column("instance", "last_annotation_token", "sample_annotation", [&](Row i, Row r) { at(t.instance, i).last_annotation = r; });
+  RefColumn* inst_first =
+      ref_column("instance", "first_annotation_token", "sample_annotation", [&](Row i, Row r) { at(t.instance, i).first_annotation = r; });
+  RefColumn* inst_last =
+      ref_column("instance", "last_annotation_token", "sample_annotation", [&](Row i, Row r) { at(t.instance, i).last_annotation = r; });
   RefColumn* scene_log = ref_column("scene", "log_token", "log", [&](Row i, Row r) { at(t.scene, i).log = r; });
   RefColumn* scene_first = ref_column("scene", "first_sample_token", "sample", [&](Row i, Row r) { at(t.scene, i).first_sample = r; });
   RefColumn* scene_last = ref_column("scene", "last_sample_token", "sample", [&](Row i, Row r) { at(t.scene, i).last_sample = r; });
@@ -192,19 +197,25 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
   RefColumn* sample_next = ref_column("sample", "next", "sample", [&](Row i, Row r) { at(t.sample, i).next = r; });
   RefColumn* sd_sample = ref_column("sample_data", "sample_token", "sample", [&](Row i, Row r) { at(t.sample_data, i).sample = r; });
   RefColumn* sd_ego = ref_column("sample_data", "ego_pose_token", "ego_pose", [&](Row i, Row r) { at(t.sample_data, i).ego_pose = r; });
-  RefColumn* sd_calib = ref_column("sample_data", "calibrated_sensor_token", "calibrated_sensor", [&](Row i, Row r) { at(t.sample_data, i).calibrated_sensor = r; });
+  RefColumn* sd_calib = ref_column("sample_data", "calibrated_sensor_token", "calibrated_sensor",
+                                   [&](Row i, Row r) { at(t.sample_data, i).calibrated_sensor = r; });
   RefColumn* sd_prev = ref_column("sample_data", "prev", "sample_data", [&](Row i, Row r) { at(t.sample_data, i).prev = r; });
   RefColumn* sd_next = ref_column("sample_data", "next", "sample_data", [&](Row i, Row r) { at(t.sample_data, i).next = r; });
-  RefColumn* ann_sample = ref_column("sample_annotation", "sample_token", "sample", [&](Row i, Row r) { at(t.sample_annotation, i).sample = r; });
-  RefColumn* ann_instance = ref_column("sample_annotation", "instance_token", "instance", [&](Row i, Row r) { at(t.sample_annotation, i).instance = r; });
-  RefColumn* ann_visibility = ref_column("sample_annotation", "visibility_token", "visibility", [&](Row i, Row r) { at(t.sample_annotation, i).visibility = r; });
+  RefColumn* ann_sample =
+      ref_column("sample_annotation", "sample_token", "sample", [&](Row i, Row r) { at(t.sample_annotation, i).sample = r; });
+  RefColumn* ann_instance =
+      ref_column("sample_annotation", "instance_token", "instance", [&](Row i, Row r) { at(t.sample_annotation, i).instance = r; });
+  RefColumn* ann_visibility =
+      ref_column("sample_annotation", "visibility_token", "visibility", [&](Row i, Row r) { at(t.sample_annotation, i).visibility = r; });
   RefColumn* ann_attributes = ref_column("sample_annotation", "attribute_tokens", "attribute", [&](Row i, Row r) {
     SampleAnnotationRow& a = at(t.sample_annotation, i);
     if (a.attribute_count < 2) a.attributes[size_t(a.attribute_count)] = r;
     ++a.attribute_count;
   });
-  RefColumn* ann_prev = ref_column("sample_annotation", "prev", "sample_annotation", [&](Row i, Row r) { at(t.sample_annotation, i).prev = r; });
-  RefColumn* ann_next = ref_column("sample_annotation", "next", "sample_annotation", [&](Row i, Row r) { at(t.sample_annotation, i).next = r; });
+  RefColumn* ann_prev =
+      ref_column("sample_annotation", "prev", "sample_annotation", [&](Row i, Row r) { at(t.sample_annotation, i).prev = r; });
+  RefColumn* ann_next =
+      ref_column("sample_annotation", "next", "sample_annotation", [&](Row i, Row r) { at(t.sample_annotation, i).next = r; });
 
   // Phase 1: one parser per table; each touches only its own vectors and RefColumns.
   std::map<std::string, std::function<void(const JsonRow&, Row)>> parsers;
@@ -310,8 +321,9 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
   };
 
   // Largest tables first, handed out to two workers; the first error (in table order) is thrown.
-  const std::vector<std::string> order = {"sample_data", "sample_annotation", "ego_pose", "instance", "sample", "calibrated_sensor",
-                                          "scene", "log", "map", "category", "attribute", "visibility", "sensor"};
+  const std::vector<std::string> order = {
+      "sample_data", "sample_annotation", "ego_pose",  "instance",   "sample", "calibrated_sensor", "scene", "log",
+      "map",         "category",          "attribute", "visibility", "sensor"};
   std::map<std::string, std::string> errors;
   std::mutex errors_mutex;
   std::atomic<size_t> next_table{0};
@@ -345,7 +357,7 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
     const TokenColumn& target = tokens_.at(ref->target);
     const int64_t n = int64_t(ref->entries.size());
     std::vector<Row> resolved(static_cast<size_t>(n));
-    #pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static)
     for (int64_t i = 0; i < n; ++i) {
       const RefColumn::Entry& e = ref->entries[size_t(i)];
       resolved[size_t(i)] = e.plain < 0 ? target.find_key(e.key) : target.find(ref->plain[size_t(e.plain)]);
@@ -354,8 +366,8 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
       const RefColumn::Entry& e = ref->entries[size_t(i)];
       if (resolved[size_t(i)] == kNone) {
         const std::string token = e.plain >= 0 ? ref->plain[size_t(e.plain)] : TokenColumn::hex_string(e.key);
-        throw Error(detail::concat(path(ref->table), " row ", e.row, " (token ", tokens_.at(ref->table).token(e.row), "): field '", ref->field,
-                                   "' = '", token, "' refers to no row of ", path(ref->target)));
+        throw Error(detail::concat(path(ref->table), " row ", e.row, " (token ", tokens_.at(ref->table).token(e.row), "): field '",
+                                   ref->field, "' = '", token, "' refers to no row of ", path(ref->target)));
       }
       ref->assign(e.row, resolved[size_t(i)]);
     }
@@ -368,8 +380,7 @@ NuScenes::NuScenes(std::string dataroot, std::string version) : dataroot_(std::m
   sample_annotations_.assign(t.sample.size(), {});
   for (Row i = 0; i < Row(t.sample_data.size()); ++i)
     if (t.sample_data[size_t(i)].is_key_frame) sample_keyframes_[size_t(t.sample_data[size_t(i)].sample)].push_back(i);
-  for (Row i = 0; i < Row(t.sample_annotation.size()); ++i)
-    sample_annotations_[size_t(t.sample_annotation[size_t(i)].sample)].push_back(i);
+  for (Row i = 0; i < Row(t.sample_annotation.size()); ++i) sample_annotations_[size_t(t.sample_annotation[size_t(i)].sample)].push_back(i);
   for (Row i = 0; i < Row(t.scene.size()); ++i) {
     const bool fresh = scene_by_name_.emplace(t.scene[size_t(i)].name, i).second;
     PNP_CHECK(fresh, path("scene"), " row ", i, ": scene name '", t.scene[size_t(i)].name, "' appears twice");

@@ -8,8 +8,8 @@
 #pragma once
 
 #include <array>
-#include <cstdint>
 #include <compare>
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -25,15 +25,23 @@ struct Pose {
   std::array<double, 4> rotation{1, 0, 0, 0};  // unit quaternion [w, x, y, z]
 };
 
-struct SceneRow { std::string name, description; Row log = kNone; int32_t nbr_samples = 0; Row first_sample = kNone, last_sample = kNone; };
-struct SampleRow { int64_t timestamp = 0; Row scene = kNone, prev = kNone, next = kNone; };
+struct SceneRow {
+  std::string name, description;
+  Row log = kNone;
+  int32_t nbr_samples = 0;
+  Row first_sample = kNone, last_sample = kNone;
+};
+struct SampleRow {
+  int64_t timestamp = 0;
+  Row scene = kNone, prev = kNone, next = kNone;
+};
 struct SampleDataRow {  // 2.6 M rows in trainval: kept small; filename and fileformat live in NuScenes
   Row sample = kNone, ego_pose = kNone, calibrated_sensor = kNone, prev = kNone, next = kNone;
   int32_t width = 0, height = 0;
   int64_t timestamp = 0;
   uint64_t filename_offset = 0;  // into NuScenes' filename arena
   uint32_t filename_length = 0;
-  uint8_t fileformat = 0;        // index into NuScenes' fileformat names
+  uint8_t fileformat = 0;  // index into NuScenes' fileformat names
   bool is_key_frame = false;
 };
 struct SampleAnnotationRow {
@@ -44,15 +52,39 @@ struct SampleAnnotationRow {
   std::array<double, 4> rotation{1, 0, 0, 0};
   int32_t num_lidar_pts = 0, num_radar_pts = 0;
 };
-struct EgoPoseRow { Pose pose; int64_t timestamp = 0; };
-struct CalibratedSensorRow { Row sensor = kNone; Pose pose; std::vector<double> camera_intrinsic; };
-struct SensorRow { std::string channel, modality; };
-struct InstanceRow { Row category = kNone; int32_t nbr_annotations = 0; Row first_annotation = kNone, last_annotation = kNone; };
-struct CategoryRow { std::string name, description; };
-struct AttributeRow { std::string name, description; };
-struct VisibilityRow { std::string level, description; };
-struct LogRow { std::string logfile, vehicle, date_captured, location; };
-struct MapRow { std::vector<Row> logs; std::string category, filename; };
+struct EgoPoseRow {
+  Pose pose;
+  int64_t timestamp = 0;
+};
+struct CalibratedSensorRow {
+  Row sensor = kNone;
+  Pose pose;
+  std::vector<double> camera_intrinsic;
+};
+struct SensorRow {
+  std::string channel, modality;
+};
+struct InstanceRow {
+  Row category = kNone;
+  int32_t nbr_annotations = 0;
+  Row first_annotation = kNone, last_annotation = kNone;
+};
+struct CategoryRow {
+  std::string name, description;
+};
+struct AttributeRow {
+  std::string name, description;
+};
+struct VisibilityRow {
+  std::string level, description;
+};
+struct LogRow {
+  std::string logfile, vehicle, date_captured, location;
+};
+struct MapRow {
+  std::vector<Row> logs;
+  std::string category, filename;
+};
 
 // The tokens of one table, in row order, with a lookup from token to row. nuScenes tokens are 32
 // lowercase hex digits; those are kept as 128-bit keys in an open-addressing index (24 bytes a row instead
@@ -76,9 +108,9 @@ class TokenColumn {
   Row find_key(const TokenKey& key) const;  // the row of a hex token, kNone when absent
 
  private:
-  std::vector<TokenKey> hex_;                       // per row (unused for plain rows)
-  std::vector<Row> slots_;                          // open-addressing hash of the hex rows (power-of-two size)
-  std::unordered_map<std::string, Row> plain_;      // tokens that are not 32 lowercase hex digits
+  std::vector<TokenKey> hex_;                   // per row (unused for plain rows)
+  std::vector<Row> slots_;                      // open-addressing hash of the hex rows (power-of-two size)
+  std::unordered_map<std::string, Row> plain_;  // tokens that are not 32 lowercase hex digits
   std::unordered_map<Row, std::string> plain_token_;
   std::string duplicate_;
 };
@@ -126,7 +158,7 @@ class NuScenes {
   Row keyframe_of(Row sample, std::string_view channel) const;
   // The samples of a scene in time order (first_sample_token through next).
   std::vector<Row> scene_samples(Row scene) const;
-  std::string_view filename(Row sample_data) const;    // relative to the dataroot, e.g. samples/LIDAR_TOP/x.pcd.bin
+  std::string_view filename(Row sample_data) const;      // relative to the dataroot, e.g. samples/LIDAR_TOP/x.pcd.bin
   const std::string& fileformat(Row sample_data) const;  // "pcd", "jpg"
   std::string path_of(Row sample_data) const { return dataroot_ + "/" + std::string(filename(sample_data)); }
 
@@ -136,7 +168,7 @@ class NuScenes {
   std::string dataroot_, version_;
   NuScenesTables tables_;
   std::unordered_map<std::string, TokenColumn> tokens_;  // table name -> tokens
-  std::string filenames_;                                 // every sample_data filename, back to back
+  std::string filenames_;                                // every sample_data filename, back to back
   std::vector<std::string> fileformats_;
   std::vector<std::vector<Row>> sample_keyframes_, sample_annotations_;
   std::unordered_map<std::string, Row> scene_by_name_;

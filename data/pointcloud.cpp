@@ -46,8 +46,8 @@ PointCloud remove_close(const PointCloud& cloud, double radius) {
 
 RigidTransform RigidTransform::from_pose(const std::array<double, 3>& translation, const std::array<double, 4>& q) {
   const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  PNP_CHECK(norm > 0.5 && norm < 1.5, "RigidTransform: rotation quaternion [w, x, y, z] = [", q[0], ", ", q[1], ", ", q[2],
-            ", ", q[3], "] is far from unit length");
+  PNP_CHECK(norm > 0.5 && norm < 1.5, "RigidTransform: rotation quaternion [w, x, y, z] = [", q[0], ", ", q[1], ", ", q[2], ", ", q[3],
+            "] is far from unit length");
   RigidTransform t;
   t.rotation = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
   t.translation = Eigen::Vector3d(translation[0], translation[1], translation[2]);

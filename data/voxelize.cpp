@@ -9,11 +9,10 @@
 namespace pnp {
 
 static int64_t bins(double lo, double hi, double size, const char* axis) {
-  PNP_CHECK(hi > lo && size > 0, "VoxelGridConfig: ", axis, " range [", lo, ", ", hi, ") with voxel size ", size,
-            " is empty");
+  PNP_CHECK(hi > lo && size > 0, "VoxelGridConfig: ", axis, " range [", lo, ", ", hi, ") with voxel size ", size, " is empty");
   const double n = (hi - lo) / size;
-  PNP_CHECK(std::abs(n - std::round(n)) < 1e-6, "VoxelGridConfig: ", axis, " range ", hi - lo,
-            " m is not a whole number of ", size, " m voxels");
+  PNP_CHECK(std::abs(n - std::round(n)) < 1e-6, "VoxelGridConfig: ", axis, " range ", hi - lo, " m is not a whole number of ", size,
+            " m voxels");
   return int64_t(std::llround(n));
 }
 

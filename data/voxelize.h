@@ -18,11 +18,11 @@ struct VoxelGridConfig {
   double x_min = -50, x_max = 50, y_min = -50, y_max = 50, z_min = -3, z_max = 5;
   double voxel_x = 0.15625, voxel_y = 0.15625, voxel_z = 0.25;
   int64_t sweeps = 10;
-  int64_t columns() const;      // 640 for the defaults
-  int64_t rows() const;         // 640
-  int64_t height_bins() const;  // 32
+  int64_t columns() const;                                     // 640 for the defaults
+  int64_t rows() const;                                        // 640
+  int64_t height_bins() const;                                 // 32
   int64_t channels() const { return height_bins() * sweeps; }  // 320
-  void validate() const;        // throws naming the bad field
+  void validate() const;                                       // throws naming the bad field
 };
 
 struct OccupiedVoxels {

@@ -1,17 +1,16 @@
 // HDF5 checkpoints; layout and guarantees in checkpoint.h.
 #include "layers/checkpoint.h"
 
-#include <fcntl.h>
 #include <hdf5.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <cstdio>
 #include <map>
 #include <optional>
 #include <sstream>
 #include <type_traits>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
 
 namespace pnp {
@@ -33,9 +32,7 @@ struct Handle {
 
 void quiet_hdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
-void check(bool ok, const std::string& path, const std::string& what) {
-  PNP_CHECK(ok, "checkpoint ", path, ": ", what);
-}
+void check(bool ok, const std::string& path, const std::string& what) { PNP_CHECK(ok, "checkpoint ", path, ": ", what); }
 
 template <class T>
 hid_t native_type() {
@@ -89,20 +86,34 @@ V read_scalar_attr(hid_t obj, const char* name, hid_t type, const std::string& p
   return value;
 }
 
+// A tensor as a dataset with HDF5's Fletcher32 checksum, which needs chunked storage: one chunk
+// of whole rows up to ~1 MiB (a rank-0 tensor is stored as shape [1] with attribute "scalar",
+// since HDF5 cannot chunk a scalar). An empty tensor has no bytes to check and stays contiguous.
 template <class T>
 void write_tensor(hid_t group, const std::string& name, const Tensor<T>& t, const std::string& path) {
-  std::vector<hsize_t> dims(t.shape().begin(), t.shape().end());
-  Handle space(dims.empty() ? H5Screate(H5S_SCALAR) : H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose);
+  const bool scalar = t.dim() == 0;
+  std::vector<hsize_t> dims = scalar ? std::vector<hsize_t>{1} : std::vector<hsize_t>(t.shape().begin(), t.shape().end());
+  Handle space(H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose);
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
   H5Pset_create_intermediate_group(lcpl, 1);
-  Handle ds(H5Dcreate2(group, name.c_str(), native_type<T>(), space, lcpl, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  if (t.numel() > 0) {
+    std::vector<hsize_t> chunk = dims;
+    const hsize_t row_bytes = hsize_t(sizeof(T)) * (hsize_t(t.numel()) / dims[0]);
+    chunk[0] = std::max<hsize_t>(1, std::min<hsize_t>(dims[0], (hsize_t(1) << 20) / std::max<hsize_t>(1, row_bytes)));
+    check(H5Pset_chunk(dcpl, int(chunk.size()), chunk.data()) >= 0 && H5Pset_fletcher32(dcpl) >= 0, path,
+          "cannot set the checksum filter of dataset " + name);
+  }
+  Handle ds(H5Dcreate2(group, name.c_str(), native_type<T>(), space, lcpl, dcpl, H5P_DEFAULT), H5Dclose);
   check(ds >= 0, path, "cannot create dataset " + name);
+  if (scalar) write_scalar_attr<int32_t>(ds, "scalar", H5T_NATIVE_INT32, 1, path);
   if (t.numel() > 0)
     check(H5Dwrite(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path, "cannot write dataset " + name);
 }
 
 Shape dataset_shape(hid_t group, const std::string& name) {
   Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
+  if (H5Aexists(ds, "scalar") > 0) return Shape{};
   Handle space(H5Dget_space(ds), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space);
   std::vector<hsize_t> dims(size_t(std::max(rank, 0)));
@@ -110,13 +121,26 @@ Shape dataset_shape(hid_t group, const std::string& name) {
   return Shape(dims.begin(), dims.end());
 }
 
+bool has_checksum(hid_t ds) {
+  Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
+  const int filters = H5Pget_nfilters(dcpl);
+  for (int i = 0; i < filters; ++i) {
+    unsigned flags = 0;
+    size_t values = 0;
+    if (H5Pget_filter2(dcpl, unsigned(i), &flags, &values, nullptr, 0, nullptr, nullptr) == H5Z_FILTER_FLETCHER32) return true;
+  }
+  return false;
+}
+
 template <class T>
 Tensor<T> read_tensor(hid_t group, const std::string& name, const std::string& path) {
   Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
   check(ds >= 0, path, "cannot open dataset " + name);
   Tensor<T> t = Tensor<T>::empty(dataset_shape(group, name));
-  if (t.numel() > 0)
-    check(H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path, "cannot read dataset " + name);
+  if (t.numel() == 0) return t;
+  check(has_checksum(ds), path, "dataset " + name + " has no checksum (written by an older version; re-save it with this one)");
+  check(H5Dread(ds, native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) >= 0, path,
+        "dataset " + name + " fails its checksum: the file is corrupt (copy it again, or use an earlier checkpoint)");
   return t;
 }
 
@@ -143,16 +167,6 @@ std::vector<std::string> dataset_names(hid_t group) {
   return names;
 }
 
-bool fsync_path(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) return false;
-  const bool ok = ::fsync(fd) == 0;
-  ::close(fd);
-  return ok;
-}
-
-std::atomic<uint64_t> temp_counter{0};
-
 }  // namespace
 
 std::string CheckpointLoadReport::summary() const {
@@ -167,51 +181,43 @@ std::string CheckpointLoadReport::summary() const {
 template <class T>
 void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, const CheckpointMeta& meta) {
   quiet_hdf5();
-  // Unique per process and call, so concurrent saves never share a temporary file.
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(temp_counter++);
-  try {
+  AtomicFile atomic(path);
+  const std::string& tmp = atomic.temp_path();
+  {
+    Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    // (closed explicitly below, so a failing close is an error and not a silent bad file)
+    check(file >= 0, tmp, "cannot create the file (does the directory exist and is it writable?)");
+    write_string_attr(file, "format", "pnpnet-cpp checkpoint", tmp);
+    write_scalar_attr<int64_t>(file, "format_version", H5T_NATIVE_INT64, kCheckpointFormatVersion, tmp);
+    write_scalar_attr<int64_t>(file, "step", H5T_NATIVE_INT64, meta.step, tmp);
     {
-      Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
-      // (closed explicitly below, so a failing close is an error and not a silent bad file)
-      check(file >= 0, tmp, "cannot create the file (does the directory exist and is it writable?)");
-      write_string_attr(file, "format", "pnpnet-cpp checkpoint", tmp);
-      write_scalar_attr<int64_t>(file, "format_version", H5T_NATIVE_INT64, kCheckpointFormatVersion, tmp);
-      write_scalar_attr<int64_t>(file, "step", H5T_NATIVE_INT64, meta.step, tmp);
-      {
-        const hsize_t four = 4;
-        Handle space(H5Screate_simple(1, &four, nullptr), H5Sclose);
-        Handle attr(H5Acreate2(file, "rng_state", H5T_NATIVE_UINT64, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-        check(attr >= 0 && H5Awrite(attr, H5T_NATIVE_UINT64, meta.rng_state.data()) >= 0, tmp, "cannot write rng_state");
-      }
-      write_string_attr(file, "config", meta.config_json, tmp);
-      Handle model_group(H5Gcreate2(file, "model", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-      for (auto& [name, p] : model.named_parameters()) write_tensor(model_group, name, p->value(), tmp);
-      for (auto& [name, b] : model.named_buffers()) write_tensor(model_group, name, *b, tmp);
-      if (optimizer) {
-        Handle opt_group(H5Gcreate2(file, "optimizer", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-        write_string_attr(opt_group, "type", optimizer->type(), tmp);
-        write_scalar_attr<double>(opt_group, "lr", H5T_NATIVE_DOUBLE, optimizer->lr(), tmp);
-        write_scalar_attr<int64_t>(opt_group, "step_count", H5T_NATIVE_INT64, optimizer->step_count(), tmp);
-        for (auto& [key, t] : optimizer->named_state()) write_tensor(opt_group, key, *t, tmp);
-      }
-      check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, tmp, "cannot flush");
-      const hid_t id = file.id;
-      file.id = -1;
-      check(H5Fclose(id) >= 0, tmp, "cannot close (disk full?)");
+      const hsize_t four = 4;
+      Handle space(H5Screate_simple(1, &four, nullptr), H5Sclose);
+      Handle attr(H5Acreate2(file, "rng_state", H5T_NATIVE_UINT64, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+      check(attr >= 0 && H5Awrite(attr, H5T_NATIVE_UINT64, meta.rng_state.data()) >= 0, tmp, "cannot write rng_state");
     }
-    check(fsync_path(tmp), tmp, "cannot fsync");
-    check(std::rename(tmp.c_str(), path.c_str()) == 0, path, "cannot rename the temporary file " + tmp + " over it");
-    const size_t slash = path.find_last_of('/');
-    fsync_path(slash == std::string::npos ? "." : path.substr(0, slash));
-  } catch (...) {
-    std::remove(tmp.c_str());
-    throw;
+    write_string_attr(file, "config", meta.config_json, tmp);
+    Handle model_group(H5Gcreate2(file, "model", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    for (auto& [name, p] : model.named_parameters()) write_tensor(model_group, name, p->value(), tmp);
+    for (auto& [name, b] : model.named_buffers()) write_tensor(model_group, name, *b, tmp);
+    if (optimizer) {
+      Handle opt_group(H5Gcreate2(file, "optimizer", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      write_string_attr(opt_group, "type", optimizer->type(), tmp);
+      write_scalar_attr<double>(opt_group, "lr", H5T_NATIVE_DOUBLE, optimizer->lr(), tmp);
+      write_scalar_attr<int64_t>(opt_group, "step_count", H5T_NATIVE_INT64, optimizer->step_count(), tmp);
+      for (auto& [key, t] : optimizer->named_state()) write_tensor(opt_group, key, *t, tmp);
+    }
+    check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, tmp, "cannot flush");
+    const hid_t id = file.id;
+    file.id = -1;
+    check(H5Fclose(id) >= 0, tmp, "cannot close (disk full?)");
   }
+  atomic.commit();
 }
 
 template <class T>
-CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer,
-                                     CheckpointMeta* meta, bool strict) {
+CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta,
+                                     bool strict) {
   quiet_hdf5();
   check(::access(path.c_str(), R_OK) == 0, path, "not found or not readable");
   check(H5Fis_hdf5(path.c_str()) > 0, path, "is not an HDF5 file (truncated, or not a checkpoint)");
@@ -275,19 +281,22 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
       }
     }
   }
-  if (strict && (!report.missing.empty() || !report.unexpected.empty() || !report.shape_mismatches.empty() ||
-                 !report.optimizer_skipped.empty()))
-    throw Error("checkpoint " + path + " does not match the model (load with strict = false to skip these):\n" +
-                report.summary());
-  for (auto& [tensor, name] : to_load) {
-    tensor->copy_from(read_tensor<T>(model_group, name, path));
-    report.loaded.push_back(name);
+  if (strict &&
+      (!report.missing.empty() || !report.unexpected.empty() || !report.shape_mismatches.empty() || !report.optimizer_skipped.empty()))
+    throw Error("checkpoint " + path + " does not match the model (load with strict = false to skip these):\n" + report.summary());
+  // Read (and checksum) everything first, so a corrupt dataset leaves the model untouched.
+  std::vector<Tensor<T>> values, optimizer_values;
+  for (auto& [tensor, name] : to_load) values.push_back(read_tensor<T>(model_group, name, path));
+  for (const auto& key : optimizer_keys) optimizer_values.push_back(read_tensor<T>(*opt_group, key, path));
+  for (size_t i = 0; i < to_load.size(); ++i) {
+    to_load[i].first->copy_from(values[i]);
+    report.loaded.push_back(to_load[i].second);
   }
   if (opt_group && report.optimizer_skipped.empty()) {
     optimizer->set_lr(read_scalar_attr<double>(*opt_group, "lr", H5T_NATIVE_DOUBLE, path));
     optimizer->set_step_count(read_scalar_attr<int64_t>(*opt_group, "step_count", H5T_NATIVE_INT64, path));
   }
-  for (const auto& key : optimizer_keys) optimizer->load_state(key, read_tensor<T>(*opt_group, key, path));
+  for (size_t i = 0; i < optimizer_keys.size(); ++i) optimizer->load_state(optimizer_keys[i], optimizer_values[i]);
   report.optimizer_loaded = opt_group.has_value() && !optimizer_keys.empty();
   return report;
 }

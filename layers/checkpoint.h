@@ -3,11 +3,13 @@
 // HDF5, so h5py reads one with no project code:
 //   /                 attrs: format = "pnpnet-cpp checkpoint", format_version = 1, step,
 //                            rng_state (uint64 x 4), config (the run's JSON)
-//   /model/<name>     one dataset per parameter and buffer (float32 for a float model)
+//   /model/<name>     one dataset per parameter and buffer (float32 for a float model), each
+//                     with HDF5's Fletcher32 checksum (chunked storage; h5py reads it as any
+//                     dataset), so a corrupt file is an error at load naming the dataset
 //   /optimizer        attrs: type ("adam" | "sgd"), lr, step_count
 //   /optimizer/<kind>/<name>   state tensors, e.g. exp_avg/fc0.weight
-// Written atomically: to a temporary file beside the target, flushed to disk, then renamed over
-// it, so a crash mid-write leaves the previous checkpoint intact.
+// Written atomically (autograd/atomic_file.h), so a crash mid-write leaves the previous
+// checkpoint intact.
 #pragma once
 
 #include <array>
@@ -19,7 +21,7 @@
 
 namespace pnp {
 
-constexpr int64_t kCheckpointFormatVersion = 1;
+constexpr int64_t kCheckpointFormatVersion = 2;  // 2: every dataset checksummed
 
 struct CheckpointMeta {
   int64_t step = 0;
@@ -34,7 +36,7 @@ struct CheckpointLoadReport {
   std::vector<std::string> shape_mismatches;  // "name: file [..] vs model [..]"
   bool optimizer_loaded = false;
   std::vector<std::string> optimizer_skipped;  // optimizer state entries that did not fit
-  std::string summary() const;  // one line per skipped entry
+  std::string summary() const;                 // one line per skipped entry
 };
 
 template <class T>
@@ -47,7 +49,7 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 // its entries are checked like the model's (skipped and reported when not strict). Everything is
 // checked before anything is loaded, so a load that throws leaves the model untouched.
 template <class T>
-CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer,
-                                     CheckpointMeta* meta, bool strict = true);
+CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta,
+                                     bool strict = true);
 
 }  // namespace pnp

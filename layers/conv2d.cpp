@@ -11,9 +11,8 @@ namespace pnp {
 template <class T>
 Conv2d<T>::Conv2d(const Conv2dLayerOptions& o, Rng* rng) : options_(o) {
   const int64_t g = o.conv_.groups;
-  PNP_CHECK(o.in_ > 0 && o.out_ > 0 && o.kernel_ > 0 && o.in_ % g == 0 && o.out_ % g == 0,
-            "Conv2d: in ", o.in_, ", out ", o.out_, ", kernel ", o.kernel_, ", groups ", g,
-            " (sizes positive, channels divisible by groups)");
+  PNP_CHECK(o.in_ > 0 && o.out_ > 0 && o.kernel_ > 0 && o.in_ % g == 0 && o.out_ % g == 0, "Conv2d: in ", o.in_, ", out ", o.out_,
+            ", kernel ", o.kernel_, ", groups ", g, " (sizes positive, channels divisible by groups)");
   Rng& r = rng ? *rng : init::default_rng();
   const int64_t fan_in = o.in_ / g * o.kernel_ * o.kernel_;
   Tensor<T> w = Tensor<T>::empty({o.out_, o.in_ / g, o.kernel_, o.kernel_});

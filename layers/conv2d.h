@@ -9,11 +9,26 @@ namespace pnp {
 
 struct Conv2dLayerOptions {
   Conv2dLayerOptions(int64_t in, int64_t out, int64_t kernel) : in_(in), out_(out), kernel_(kernel) {}
-  Conv2dLayerOptions& stride(int64_t s) { conv_.set_stride(s); return *this; }
-  Conv2dLayerOptions& padding(int64_t p) { conv_.set_padding(p); return *this; }
-  Conv2dLayerOptions& dilation(int64_t d) { conv_.set_dilation(d); return *this; }
-  Conv2dLayerOptions& groups(int64_t g) { conv_.set_groups(g); return *this; }
-  Conv2dLayerOptions& bias(bool b) { bias_ = b; return *this; }
+  Conv2dLayerOptions& stride(int64_t s) {
+    conv_.set_stride(s);
+    return *this;
+  }
+  Conv2dLayerOptions& padding(int64_t p) {
+    conv_.set_padding(p);
+    return *this;
+  }
+  Conv2dLayerOptions& dilation(int64_t d) {
+    conv_.set_dilation(d);
+    return *this;
+  }
+  Conv2dLayerOptions& groups(int64_t g) {
+    conv_.set_groups(g);
+    return *this;
+  }
+  Conv2dLayerOptions& bias(bool b) {
+    bias_ = b;
+    return *this;
+  }
   int64_t in_, out_, kernel_;
   Conv2dOptions conv_;
   bool bias_ = true;

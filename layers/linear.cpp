@@ -34,11 +34,16 @@ Var<T> Linear<T>::forward(const Var<T>& x) {
 template <class T>
 Var<T> activate(const Var<T>& x, Activation a, double negative_slope) {
   switch (a) {
-    case Activation::None: return x;
-    case Activation::ReLU: return relu(x);
-    case Activation::LeakyReLU: return leaky_relu(x, negative_slope);
-    case Activation::Tanh: return tanh(x);
-    case Activation::Sigmoid: return sigmoid(x);
+    case Activation::None:
+      return x;
+    case Activation::ReLU:
+      return relu(x);
+    case Activation::LeakyReLU:
+      return leaky_relu(x, negative_slope);
+    case Activation::Tanh:
+      return tanh(x);
+    case Activation::Sigmoid:
+      return sigmoid(x);
   }
   return x;
 }
@@ -48,8 +53,8 @@ MLP<T>::MLP(const MLPOptions& o, Rng* rng) : options_(o) {
   PNP_CHECK(o.widths_.size() >= 2, "MLP: need at least two widths (input and output), got ", o.widths_.size());
   const size_t layers = o.widths_.size() - 1;
   for (size_t i = 0; i < layers; ++i) {
-    layers_.push_back(this->register_module(
-        "fc" + std::to_string(i), std::make_shared<Linear<T>>(LinearOptions(o.widths_[i], o.widths_[i + 1]), rng)));
+    layers_.push_back(
+        this->register_module("fc" + std::to_string(i), std::make_shared<Linear<T>>(LinearOptions(o.widths_[i], o.widths_[i + 1]), rng)));
     if (i + 1 < layers && o.norm_ != Norm::None) {
       std::shared_ptr<Layer<T>> norm;
       if (o.norm_ == Norm::Batch)

@@ -11,7 +11,10 @@ namespace pnp {
 
 struct LinearOptions {
   LinearOptions(int64_t in, int64_t out) : in_(in), out_(out) {}
-  LinearOptions& bias(bool b) { bias_ = b; return *this; }
+  LinearOptions& bias(bool b) {
+    bias_ = b;
+    return *this;
+  }
   int64_t in_, out_;
   bool bias_ = true;
 };
@@ -34,10 +37,22 @@ enum class Norm { None, Batch, Group };
 
 struct MLPOptions {
   explicit MLPOptions(std::vector<int64_t> widths) : widths_(std::move(widths)) {}
-  MLPOptions& activation(Activation a) { activation_ = a; return *this; }
-  MLPOptions& negative_slope(double s) { negative_slope_ = s; return *this; }
-  MLPOptions& norm(Norm n) { norm_ = n; return *this; }
-  MLPOptions& norm_groups(int64_t g) { norm_groups_ = g; return *this; }
+  MLPOptions& activation(Activation a) {
+    activation_ = a;
+    return *this;
+  }
+  MLPOptions& negative_slope(double s) {
+    negative_slope_ = s;
+    return *this;
+  }
+  MLPOptions& norm(Norm n) {
+    norm_ = n;
+    return *this;
+  }
+  MLPOptions& norm_groups(int64_t g) {
+    norm_groups_ = g;
+    return *this;
+  }
   std::vector<int64_t> widths_;
   Activation activation_ = Activation::ReLU;
   double negative_slope_ = 0.01;

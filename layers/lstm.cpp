@@ -28,14 +28,13 @@ LSTM<T>::LSTM(const LSTMOptions& o, Rng* rng) : options_(o) {
 
 template <class T>
 LSTMOutput<T> LSTM<T>::forward(const Var<T>& x, const IndexTensor& lengths) {
-  PNP_CHECK(x.dim() == 3 && x.size(2) == options_.input_, "LSTM(", options_.input_, ", ", options_.hidden_,
-            "): input must be [B, T, ", options_.input_, "], got ", shape_str(x.shape()));
+  PNP_CHECK(x.dim() == 3 && x.size(2) == options_.input_, "LSTM(", options_.input_, ", ", options_.hidden_, "): input must be [B, T, ",
+            options_.input_, "], got ", shape_str(x.shape()));
   const int64_t b = x.size(0), steps = x.size(1);
   if (lengths.defined()) {
     PNP_CHECK(lengths.shape() == Shape{b}, "LSTM: lengths must be [", b, "], got ", shape_str(lengths.shape()));
     for (int64_t i = 0; i < b; ++i)
-      PNP_CHECK(lengths[i] >= 0 && lengths[i] <= steps, "LSTM: length ", lengths[i], " of sequence ", i,
-                " is outside [0, ", steps, "]");
+      PNP_CHECK(lengths[i] >= 0 && lengths[i] <= steps, "LSTM: length ", lengths[i], " of sequence ", i, " is outside [0, ", steps, "]");
   }
   PNP_CHECK(steps > 0, "LSTM: the input has no time steps (", shape_str(x.shape()), ")");
   // All steps' input projections in one GEMM, then the recurrence as one fused op.

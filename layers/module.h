@@ -50,7 +50,7 @@ class Module {
   void collect(const std::string& prefix, std::vector<std::pair<std::string, Var<T>*>>* params,
                std::vector<std::pair<std::string, Tensor<T>*>>* buffers);
 
-  std::deque<std::pair<std::string, Var<T>>> params_;      // deque: references stay valid
+  std::deque<std::pair<std::string, Var<T>>> params_;  // deque: references stay valid
   std::deque<std::pair<std::string, Tensor<T>>> buffers_;
   std::vector<std::pair<std::string, std::shared_ptr<Module<T>>>> children_;
   bool training_ = true;

@@ -21,13 +21,12 @@ BatchNorm2d<T>::BatchNorm2d(const BatchNormOptions& options) : options_(options)
 
 template <class T>
 Var<T> BatchNorm2d<T>::forward(const Var<T>& x) {
-  PNP_CHECK((x.dim() == 4 || x.dim() == 2) && x.size(1) == options_.channels_, "BatchNorm2d(",
-            options_.channels_, "): input must be [N, ", options_.channels_, ", H, W] or [N, ", options_.channels_,
-            "], got ", shape_str(x.shape()));
+  PNP_CHECK((x.dim() == 4 || x.dim() == 2) && x.size(1) == options_.channels_, "BatchNorm2d(", options_.channels_, "): input must be [N, ",
+            options_.channels_, ", H, W] or [N, ", options_.channels_, "], got ", shape_str(x.shape()));
   const bool flat = x.dim() == 2;
   const Var<T> x4 = flat ? reshape(x, {x.size(0), x.size(1), 1, 1}) : x;
-  Var<T> y = batch_norm2d(x4, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), *running_mean_, *running_var_,
-                          this->is_training(), options_.momentum_, options_.eps_);
+  Var<T> y = batch_norm2d(x4, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), *running_mean_, *running_var_, this->is_training(),
+                          options_.momentum_, options_.eps_);
   if (this->is_training()) (*num_batches_tracked_)[0] += T(1);
   return flat ? reshape(y, x.shape()) : y;
 }

@@ -11,9 +11,18 @@ namespace pnp {
 
 struct BatchNormOptions {
   explicit BatchNormOptions(int64_t channels) : channels_(channels) {}
-  BatchNormOptions& eps(double e) { eps_ = e; return *this; }
-  BatchNormOptions& momentum(double m) { momentum_ = m; return *this; }
-  BatchNormOptions& affine(bool a) { affine_ = a; return *this; }
+  BatchNormOptions& eps(double e) {
+    eps_ = e;
+    return *this;
+  }
+  BatchNormOptions& momentum(double m) {
+    momentum_ = m;
+    return *this;
+  }
+  BatchNormOptions& affine(bool a) {
+    affine_ = a;
+    return *this;
+  }
   int64_t channels_;
   double eps_ = 1e-5, momentum_ = 0.1;
   bool affine_ = true;
@@ -38,8 +47,14 @@ class BatchNorm2d : public Layer<T> {
 
 struct GroupNormOptions {
   GroupNormOptions(int64_t groups, int64_t channels) : groups_(groups), channels_(channels) {}
-  GroupNormOptions& eps(double e) { eps_ = e; return *this; }
-  GroupNormOptions& affine(bool a) { affine_ = a; return *this; }
+  GroupNormOptions& eps(double e) {
+    eps_ = e;
+    return *this;
+  }
+  GroupNormOptions& affine(bool a) {
+    affine_ = a;
+    return *this;
+  }
   int64_t groups_, channels_;
   double eps_ = 1e-5;
   bool affine_ = true;

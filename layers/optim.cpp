@@ -63,8 +63,7 @@ void Optimizer<T>::load_state(const std::string& key, Tensor<T> value) {
 }
 
 template <class T>
-SGD<T>::SGD(typename Optimizer<T>::NamedParams params, const SGDOptions& o)
-    : Optimizer<T>(std::move(params), o.lr_), options_(o) {
+SGD<T>::SGD(typename Optimizer<T>::NamedParams params, const SGDOptions& o) : Optimizer<T>(std::move(params), o.lr_), options_(o) {
   PNP_CHECK(!o.nesterov_ || (o.momentum_ > 0 && o.dampening_ == 0), "SGD: nesterov needs momentum > 0 and dampening 0");
 }
 
@@ -96,10 +95,8 @@ void SGD<T>::step() {
 }
 
 template <class T>
-Adam<T>::Adam(typename Optimizer<T>::NamedParams params, const AdamOptions& o)
-    : Optimizer<T>(std::move(params), o.lr_), options_(o) {
-  PNP_CHECK(o.beta1_ >= 0 && o.beta1_ < 1 && o.beta2_ >= 0 && o.beta2_ < 1 && o.eps_ >= 0,
-            "Adam: betas must be in [0, 1) and eps >= 0");
+Adam<T>::Adam(typename Optimizer<T>::NamedParams params, const AdamOptions& o) : Optimizer<T>(std::move(params), o.lr_), options_(o) {
+  PNP_CHECK(o.beta1_ >= 0 && o.beta1_ < 1 && o.beta2_ >= 0 && o.beta2_ < 1 && o.eps_ >= 0, "Adam: betas must be in [0, 1) and eps >= 0");
 }
 
 template <class T>

@@ -51,10 +51,22 @@ class Optimizer {
 
 struct SGDOptions {
   explicit SGDOptions(double lr) : lr_(lr) {}
-  SGDOptions& momentum(double m) { momentum_ = m; return *this; }
-  SGDOptions& dampening(double d) { dampening_ = d; return *this; }
-  SGDOptions& weight_decay(double w) { weight_decay_ = w; return *this; }
-  SGDOptions& nesterov(bool n) { nesterov_ = n; return *this; }
+  SGDOptions& momentum(double m) {
+    momentum_ = m;
+    return *this;
+  }
+  SGDOptions& dampening(double d) {
+    dampening_ = d;
+    return *this;
+  }
+  SGDOptions& weight_decay(double w) {
+    weight_decay_ = w;
+    return *this;
+  }
+  SGDOptions& nesterov(bool n) {
+    nesterov_ = n;
+    return *this;
+  }
   double lr_, momentum_ = 0, dampening_ = 0, weight_decay_ = 0;
   bool nesterov_ = false;
 };
@@ -72,9 +84,18 @@ class SGD : public Optimizer<T> {
 
 struct AdamOptions {
   explicit AdamOptions(double lr = 1e-3) : lr_(lr) {}
-  AdamOptions& betas(double b1, double b2) { beta1_ = b1, beta2_ = b2; return *this; }
-  AdamOptions& eps(double e) { eps_ = e; return *this; }
-  AdamOptions& weight_decay(double w) { weight_decay_ = w; return *this; }
+  AdamOptions& betas(double b1, double b2) {
+    beta1_ = b1, beta2_ = b2;
+    return *this;
+  }
+  AdamOptions& eps(double e) {
+    eps_ = e;
+    return *this;
+  }
+  AdamOptions& weight_decay(double w) {
+    weight_decay_ = w;
+    return *this;
+  }
   double lr_, beta1_ = 0.9, beta2_ = 0.999, eps_ = 1e-8, weight_decay_ = 0;
 };
 

@@ -1,5 +1,6 @@
 # pnpnet: the model (backbone, detection header, tracker, forecaster, baselines) and its geometry.
-# May include autograd/, layers/ and data/. So far: rotated-box BEV geometry and NMS, the sparse input layer.
+# May include autograd/, layers/ and data/. So far: rotated-box BEV geometry and NMS, exact assignment, the sparse
+# input layer, the backbone and detection header.
 add_library(pnp_pnpnet box_geometry.cpp sparse_input.cpp backbone.cpp detection.cpp)
 target_include_directories(pnp_pnpnet PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pnp_pnpnet PUBLIC pnp_layers pnp_data)

@@ -36,10 +36,10 @@ void HeaderConfig::validate() const {
 }
 
 template <class T>
-ConvBlock<T>::ConvBlock(int64_t in, int64_t out, int64_t kernel, int64_t stride, int64_t norm_groups, bool relu, Rng& rng)
-    : relu_(relu) {
+ConvBlock<T>::ConvBlock(int64_t in, int64_t out, int64_t kernel, int64_t stride, int64_t norm_groups, bool relu, Rng& rng) : relu_(relu) {
   conv_ = this->register_module(
-      "conv", std::make_shared<Conv2d<T>>(Conv2dLayerOptions(in, out, kernel).stride(stride).padding(kernel / 2).bias(norm_groups == 0), &rng));
+      "conv",
+      std::make_shared<Conv2d<T>>(Conv2dLayerOptions(in, out, kernel).stride(stride).padding(kernel / 2).bias(norm_groups == 0), &rng));
   if (norm_groups > 0) norm_ = this->register_module("norm", std::make_shared<GroupNorm<T>>(GroupNormOptions(norm_groups, out)));
 }
 
@@ -54,10 +54,18 @@ template <class T>
 CrossScaleModule<T>::CrossScaleModule(const std::array<int64_t, 3>& c, int64_t norm_groups, Rng& rng) {
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) {
-      const int64_t kernel = j > i ? 1 : 3, stride = j < i ? (int64_t(1) << (i - j)) : 1;
       const std::string name = {'t', char('0' + i), char('0' + j)};  // "t01": to scale 0 from scale 1
-      transforms_[size_t(i)][size_t(j)] = this->register_module(
-          name, std::make_shared<ConvBlock<T>>(c[size_t(j)], c[size_t(i)], kernel, stride, norm_groups, false, rng));
+      const int64_t from = c[size_t(j)], to = c[size_t(i)];
+      std::shared_ptr<Layer<T>> t;
+      if (j >= i) {
+        t = std::make_shared<ConvBlock<T>>(from, to, j > i ? 1 : 3, 1, norm_groups, false, rng);
+      } else {  // i - j stride-2 convs: "t20.0" (c_j -> c_j, ReLU), "t20.1" (c_j -> c_i)
+        auto steps = std::make_shared<Sequential<T>>();
+        for (int k = j; k < i; ++k)
+          steps->push_back(std::make_shared<ConvBlock<T>>(from, k + 1 == i ? to : from, 3, 2, norm_groups, k + 1 < i, rng));
+        t = steps;
+      }
+      transforms_[size_t(i)][size_t(j)] = this->register_module(name, t);
     }
 }
 
@@ -67,8 +75,8 @@ std::array<Var<T>, 3> CrossScaleModule<T>::forward(const std::array<Var<T>, 3>& 
   for (int i = 0; i < 3; ++i) {
     Var<T> sum_i = x[size_t(i)];  // the residual
     for (int j = 0; j < 3; ++j) {
-      Var<T> t = transforms_[size_t(i)][size_t(j)]->forward(x[size_t(j)]);  // [1, c_i, H_j / s, W_j / s]
-      if (j > i) t = upsample_nearest(t, int64_t(1) << (j - i));             // [1, c_i, H_i, W_i]
+      Var<T> t = transforms_[size_t(i)][size_t(j)]->forward(x[size_t(j)]);  // [1, c_i, H_i, W_i] (j <= i) or [1, c_i, H_j, W_j]
+      if (j > i) t = upsample_nearest(t, int64_t(1) << (j - i));            // [1, c_i, H_i, W_i]
       sum_i = sum_i + t;
     }
     out[size_t(i)] = relu(sum_i);
@@ -85,31 +93,32 @@ Backbone<T>::Backbone(const BackboneConfig& config, Rng& rng) : config_(config) 
   if (config.norm_groups > 0)
     first_norm_ = this->register_module("stem1_norm", std::make_shared<GroupNorm<T>>(GroupNormOptions(config.norm_groups, s[0])));
   stem2_ = this->register_module("stem2", std::make_shared<ConvBlock<T>>(s[0], s[1], 3, 1, config.norm_groups, true, rng));
-  stem3_ = this->register_module("stem3", std::make_shared<ConvBlock<T>>(s[1], c[0], 3, 2, config.norm_groups, true, rng));
+  stem3_ = this->register_module("stem3", std::make_shared<ConvBlock<T>>(s[1], c[0], 3, 2, config.norm_groups, true, rng));  // the 1/4 map
   down1_ = this->register_module("down1", std::make_shared<ConvBlock<T>>(c[0], c[1], 3, 2, config.norm_groups, true, rng));
   down2_ = this->register_module("down2", std::make_shared<ConvBlock<T>>(c[1], c[2], 3, 2, config.norm_groups, true, rng));
   for (int64_t m = 0; m < config.cross_scale_modules; ++m)
-    modules_.push_back(this->register_module("cross" + std::to_string(m), std::make_shared<CrossScaleModule<T>>(c, config.norm_groups, rng)));
+    modules_.push_back(
+        this->register_module("cross" + std::to_string(m), std::make_shared<CrossScaleModule<T>>(c, config.norm_groups, rng)));
   for (int i = 0; i < 3; ++i)
     laterals_[size_t(i)] = this->register_module(
         "lateral" + std::to_string(i), std::make_shared<Conv2d<T>>(Conv2dLayerOptions(c[size_t(i)], config.output_channels, 1), &rng));
-  fpn_out_ = this->register_module("fpn_out", std::make_shared<ConvBlock<T>>(config.output_channels, config.output_channels, 3, 1,
-                                                                             config.norm_groups, true, rng));
+  fpn_out_ = this->register_module(
+      "fpn_out", std::make_shared<ConvBlock<T>>(config.output_channels, config.output_channels, 3, 1, config.norm_groups, true, rng));
 }
 
 template <class T>
 Var<T> Backbone<T>::after_first(const Var<T>& first) {
   Var<T> x = first_norm_ ? first_norm_->forward(first) : first;  // [1, s0, H/2, W/2]
   x = relu(x);
-  x = stem2_->forward(x);                                          // [1, s1, H/2, W/2]
+  x = stem2_->forward(x);  // [1, s1, H/2, W/2]
   std::array<Var<T>, 3> scales;
-  scales[0] = stem3_->forward(x);                                  // [1, c0, H/4, W/4]
-  scales[1] = down1_->forward(scales[0]);                          // [1, c1, H/8, W/8]
-  scales[2] = down2_->forward(scales[1]);                          // [1, c2, H/16, W/16]
+  scales[0] = stem3_->forward(x);          // [1, c0, H/4, W/4]
+  scales[1] = down1_->forward(scales[0]);  // [1, c1, H/8, W/8]
+  scales[2] = down2_->forward(scales[1]);  // [1, c2, H/16, W/16]
   for (auto& m : modules_) scales = m->forward(scales);
-  Var<T> p = laterals_[2]->forward(scales[2]);                     // [1, out, H/16, W/16]
-  p = laterals_[1]->forward(scales[1]) + upsample_nearest(p, 2);   // [1, out, H/8, W/8]
-  p = laterals_[0]->forward(scales[0]) + upsample_nearest(p, 2);   // [1, out, H/4, W/4]
+  Var<T> p = laterals_[2]->forward(scales[2]);                    // [1, out, H/16, W/16]
+  p = laterals_[1]->forward(scales[1]) + upsample_nearest(p, 2);  // [1, out, H/8, W/8]
+  p = laterals_[0]->forward(scales[0]) + upsample_nearest(p, 2);  // [1, out, H/4, W/4]
   return fpn_out_->forward(p);
 }
 

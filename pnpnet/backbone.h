@@ -1,16 +1,21 @@
 // The detection backbone CNN_bev of PnPNet's Appendix A and the detection header, widths from the
 // config:
-//   stem: three 3x3 convolutions, strides 2, 1, 2 (down by 4); the first is the sparse input layer
+//   stem: three 3x3 convolutions, strides 2, 1, 2 (down by 4), of stem_channels[0],
+//         stem_channels[1] and scale_channels[0] filters; the first is the sparse input layer
 //         (pnpnet/sparse_input.h) computed from the occupied voxels;
 //   scales: the 1/4 map, and 1/8 and 1/16 maps from stride-2 convolutions;
 //   cross-scale modules (x3): every scale receives every scale, x_i <- relu(x_i + sum_j T_ij(x_j)),
-//         T_ii a 3x3 conv, T_ij for a finer j a 3x3 conv of stride 2^(i-j), for a coarser j a 1x1
-//         conv then nearest upsampling by 2^(j-i) (Inception-like branches with a residual);
+//         T_ii a 3x3 conv; T_ij for a finer j is 3x3 stride-2 convs, (i - j) of them (conv,
+//         norm, ReLU between; so 1/4 -> 1/16 is two, and every cell of the finer map reaches the
+//         coarser one: one 3x3 conv at stride 4 would never read rows and columns 2 mod 4); for a
+//         coarser j a 1x1 conv then nearest upsampling by 2^(j-i) (Inception-like branches with
+//         a residual; HRNet's exchange units);
 //   FPN: 1x1 laterals, top-down nearest upsampling and sums, a 3x3 conv: one 1/4 map of
 //         output_channels [128].
 //   header: [4] 3x3 convs of [128] filters, then a 1x1 conv to (6 + 1) x C outputs per cell:
 //         (dx, dy, log w, log l, sin yaw, cos yaw, score logit) per class (see detection.h).
 // Every conv but the last is followed by GroupNorm (norm_groups, 0 = none) and ReLU.
+// Defaults: the paper's widths (config keys: Note [One home for config defaults], train/config.h).
 #pragma once
 
 #include <array>
@@ -20,14 +25,15 @@
 #include "data/voxelize.h"
 #include "layers/conv2d.h"
 #include "layers/norm.h"
+#include "layers/sequential.h"
 #include "pnpnet/sparse_input.h"
 
 namespace pnp {
 
 struct BackboneConfig {
-  int64_t input_channels = 320;                            // height bins x sweeps (+ map rasters)
-  std::array<int64_t, 3> stem_channels = {32, 64, 128};
-  std::array<int64_t, 3> scale_channels = {128, 128, 128};  // at 1/4, 1/8, 1/16
+  int64_t input_channels = 320;                             // height bins x sweeps (+ map rasters); derived, not a key
+  std::array<int64_t, 2> stem_channels = {32, 64};          // the first two stem convs (the third gives scale_channels[0])
+  std::array<int64_t, 3> scale_channels = {128, 128, 128};  // at 1/4, 1/8, 1/16 [128]
   int64_t cross_scale_modules = 3;
   int64_t output_channels = 128;
   int64_t norm_groups = 8;
@@ -35,7 +41,8 @@ struct BackboneConfig {
 };
 
 struct HeaderConfig {
-  int64_t layers = 4, channels = 128, classes = 1;
+  int64_t layers = 4, channels = 128;  // [4 conv layers of 128 filters]
+  int64_t classes = 1;                 // derived from model.classes, not a key
   int64_t norm_groups = 8;
   void validate() const;
 };
@@ -60,7 +67,7 @@ class CrossScaleModule : public Module<T> {
   std::array<Var<T>, 3> forward(const std::array<Var<T>, 3>& x);
 
  private:
-  std::array<std::array<std::shared_ptr<ConvBlock<T>>, 3>, 3> transforms_;  // [to][from]
+  std::array<std::array<std::shared_ptr<Layer<T>>, 3>, 3> transforms_;  // [to][from]
 };
 
 template <class T>

@@ -15,8 +15,7 @@ std::array<Point, 4> box_corners(const BevBox& b) {
   const double c = std::cos(b.yaw), s = std::sin(b.yaw), hl = b.length / 2, hw = b.width / 2;
   const double local[4][2] = {{hl, hw}, {-hl, hw}, {-hl, -hw}, {hl, -hw}};  // counter-clockwise
   std::array<Point, 4> out;
-  for (int k = 0; k < 4; ++k)
-    out[size_t(k)] = {b.x + c * local[k][0] - s * local[k][1], b.y + s * local[k][0] + c * local[k][1]};
+  for (int k = 0; k < 4; ++k) out[size_t(k)] = {b.x + c * local[k][0] - s * local[k][1], b.y + s * local[k][0] + c * local[k][1]};
   return out;
 }
 

@@ -11,9 +11,9 @@
 namespace pnp {
 
 struct BevBox {
-  double x = 0, y = 0;             // centre, metres
-  double width = 0, length = 0;    // across and along the heading
-  double yaw = 0;                  // heading of the length axis, radians from +x
+  double x = 0, y = 0;           // centre, metres
+  double width = 0, length = 0;  // across and along the heading
+  double yaw = 0;                // heading of the length axis, radians from +x
 };
 
 // Corners counter-clockwise, starting front-left.

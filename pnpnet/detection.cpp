@@ -20,21 +20,23 @@ DetectionGrid DetectionGrid::from_voxels(const VoxelGridConfig& v, int64_t downs
   return g;
 }
 
-std::vector<Detection> decode_detections(const Tensor<float>& header, const DetectionGrid& grid, const DecodeConfig& config) {
-  PNP_CHECK(header.dim() == 4 && header.size(0) == 1 && header.size(1) % (kBoxParams + 1) == 0, "decode_detections: header must be [1, 7 C, H, W], got ",
-            shape_str(header.shape()));
+template <class T>
+std::vector<Detection> decode_detections(const Tensor<T>& header, const DetectionGrid& grid, const DecodeConfig& config) {
+  PNP_CHECK(header.dim() == 4 && header.size(0) == 1 && header.size(1) % (kBoxParams + 1) == 0,
+            "decode_detections: header must be [1, 7 C, H, W], got ", shape_str(header.shape()));
   PNP_CHECK(header.size(2) == grid.rows && header.size(3) == grid.columns, "decode_detections: header ", shape_str(header.shape()),
             " does not match the grid ", grid.rows, " x ", grid.columns);
   const int64_t classes = header.size(1) / (kBoxParams + 1), pixels = grid.rows * grid.columns;
-  const float* h = header.data();
+  const T* h = header.data();
   std::vector<Detection> out;
   for (int64_t c = 0; c < classes; ++c) {
-    const float* ch = h + c * (kBoxParams + 1) * pixels;
+    const T* ch = h + c * (kBoxParams + 1) * pixels;
     const double logit_threshold = std::log(config.score_threshold / (1 - config.score_threshold));
     std::vector<int64_t> cells;
     for (int64_t p = 0; p < pixels; ++p)
       if (ch[kBoxParams * pixels + p] > logit_threshold) cells.push_back(p);
-    std::stable_sort(cells.begin(), cells.end(), [&](int64_t a, int64_t b) { return ch[kBoxParams * pixels + a] > ch[kBoxParams * pixels + b]; });
+    std::stable_sort(cells.begin(), cells.end(),
+                     [&](int64_t a, int64_t b) { return ch[kBoxParams * pixels + a] > ch[kBoxParams * pixels + b]; });
     if (int64_t(cells.size()) > config.top_k) cells.resize(size_t(config.top_k));
     std::vector<Detection> candidates;
     std::vector<BevBox> boxes;
@@ -58,5 +60,8 @@ std::vector<Detection> decode_detections(const Tensor<float>& header, const Dete
   }
   return out;
 }
+
+template std::vector<Detection> decode_detections(const Tensor<float>&, const DetectionGrid&, const DecodeConfig&);
+template std::vector<Detection> decode_detections(const Tensor<double>&, const DetectionGrid&, const DecodeConfig&);
 
 }  // namespace pnp

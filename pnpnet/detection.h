@@ -29,20 +29,22 @@ struct DetectionGrid {
 constexpr int64_t kBoxParams = 6;  // dx, dy, lw, ll, sin, cos (+ 1 logit per class)
 
 struct DecodeConfig {
-  double score_threshold = 0.05;
-  int64_t top_k = 500;           // per class, before NMS
-  double nms_iou = 0.1;
-  int64_t max_per_class = 50;
+  double score_threshold = 0.05;  // decision
+  int64_t top_k = 500;            // per class, before NMS (decision)
+  double nms_iou = 0.1;           // [0.1]
+  int64_t max_per_class = 50;     // [N = 50]
 };
 
 struct Detection {
   int32_t class_index = 0;
   BevBox box;
   double score = 0;
-  int64_t row = 0, column = 0;   // the cell it came from
+  int64_t row = 0, column = 0;  // the cell it came from
 };
 
-// header [1, 7 C, rows, columns] -> detections of every class, best first within each class.
-std::vector<Detection> decode_detections(const Tensor<float>& header, const DetectionGrid& grid, const DecodeConfig& config);
+// header [1, 7 C, rows, columns] -> detections of every class, best first within each class
+// (float in training and evaluation, double in gradient checks of the whole loop).
+template <class T>
+std::vector<Detection> decode_detections(const Tensor<T>& header, const DetectionGrid& grid, const DecodeConfig& config);
 
 }  // namespace pnp

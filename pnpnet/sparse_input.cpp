@@ -48,14 +48,25 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
   PNP_CHECK(weight.dim() == 4, "sparse_conv2d: weight must be [F, C, KH, KW], got ", shape_str(weight.shape()));
   PNP_CHECK(o.groups == 1 && o.dilation[0] == 1 && o.dilation[1] == 1, "sparse_conv2d: groups and dilation must be 1");
   PNP_CHECK(weight.size(1) == input.channels, "sparse_conv2d: weight has ", weight.size(1), " input channels, the voxels ", input.channels);
-  Geometry g{input.channels, input.rows, input.columns, weight.size(0), weight.size(2), weight.size(3),
-             o.stride[0], o.stride[1], o.padding[0], o.padding[1], 0, 0};
+  Geometry g{input.channels,
+             input.rows,
+             input.columns,
+             weight.size(0),
+             weight.size(2),
+             weight.size(3),
+             o.stride[0],
+             o.stride[1],
+             o.padding[0],
+             o.padding[1],
+             0,
+             0};
   g.out_rows = (g.rows + 2 * g.ph - g.kh) / g.sh + 1;
   g.out_columns = (g.columns + 2 * g.pw - g.kw) / g.sw + 1;
   PNP_CHECK(g.out_rows > 0 && g.out_columns > 0, "sparse_conv2d: the output would be empty");
   if (bias.defined()) PNP_CHECK(bias.shape() == Shape{g.filters}, "sparse_conv2d: bias must be [", g.filters, "]");
   const int64_t F = g.filters, taps = g.kh * g.kw, n_cells = input.cells.numel();
-  PNP_CHECK(std::is_sorted(input.cells.data(), input.cells.data() + n_cells), "sparse_conv2d: the cells must be sorted (as voxelize gives them)");
+  PNP_CHECK(std::is_sorted(input.cells.data(), input.cells.data() + n_cells),
+            "sparse_conv2d: the cells must be sorted (as voxelize gives them)");
 
   // Weight as [C, KH, KW, F]: one tap's filter column is contiguous.
   Tensor<T> wt = Tensor<T>::empty({g.channels, g.kh, g.kw, F});
@@ -71,13 +82,13 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
     T* out = hwc.data();
     const T* w = wt.data();
     const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(g.out_rows, 4 * omp_get_max_threads()));
-    #pragma omp parallel for schedule(dynamic, 1)
+#pragma omp parallel for schedule(dynamic, 1)
     for (int64_t band = 0; band < bands; ++band) {
       const int64_t y0 = band * g.out_rows / bands, y1 = (band + 1) * g.out_rows / bands;
       for_each_tap(input, g, 0, n_cells, y0, y1, [&](int64_t c, int64_t y, int64_t x, int64_t a, int64_t b) {
         T* dst = out + (y * g.out_columns + x) * F;
         const T* src = w + (c * taps + a * g.kw + b) * F;
-        #pragma omp simd
+#pragma omp simd
         for (int64_t f = 0; f < F; ++f) dst[f] += src[f];
       });
     }
@@ -88,7 +99,7 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
     const T* src = hwc.data();
     const T* b = bias.defined() ? bias.value().data() : nullptr;
     T* dst = y.data();
-    #pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static)
     for (int64_t f = 0; f < F; ++f)
       for (int64_t p = 0; p < pixels; ++p) dst[f * pixels + p] = src[p * F + f] + (b ? b[f] : T(0));
   }
@@ -111,7 +122,7 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
                         if (!sink.needs(0)) return;
                         Tensor<T> g_hwc = Tensor<T>::empty({g.out_rows, g.out_columns, nf});
                         T* gh = g_hwc.data();
-                        #pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static)
                         for (int64_t p = 0; p < pixels; ++p)
                           for (int64_t f = 0; f < nf; ++f) gh[p * nf + f] = gy[f * pixels + p];
                         // Cells are sorted by channel: the cells of channel c are one range.
@@ -124,13 +135,13 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
                         }
                         Tensor<T> dwt = Tensor<T>::zeros({g.channels, g.kh, g.kw, nf});
                         T* dw = dwt.data();
-                        #pragma omp parallel for schedule(dynamic, 1)
+#pragma omp parallel for schedule(dynamic, 1)
                         for (int64_t c = 0; c < g.channels; ++c)
                           for_each_tap(cells, g, start[size_t(c)], start[size_t(c + 1)], 0, g.out_rows,
                                        [&](int64_t cc, int64_t oy, int64_t ox, int64_t a, int64_t b) {
                                          T* dst = dw + (cc * ntaps + a * g.kw + b) * nf;
                                          const T* src = gh + (oy * g.out_columns + ox) * nf;
-                                         #pragma omp simd
+#pragma omp simd
                                          for (int64_t f = 0; f < nf; ++f) dst[f] += src[f];
                                        });
                         Tensor<T> dweight = Tensor<T>::empty(w_shape);

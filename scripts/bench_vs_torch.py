@@ -93,6 +93,14 @@ class _Block(torch.nn.Module):
         return F.relu(y) if self.relu else y
 
 
+def _transform(scales, i, j):
+    """T_ij of a cross-scale module: 3x3 (i == j), 1x1 (coarser j, upsampled after), or i - j
+    stride-2 3x3 convs (finer j; ReLU between), as pnpnet/backbone.h's CrossScaleModule."""
+    if j >= i:
+        return _Block(scales[j], scales[i], 1 if j > i else 3, 1, False)
+    return torch.nn.Sequential(*[_Block(scales[j], scales[i] if k + 1 == i else scales[j], 3, 2, k + 1 < i) for k in range(j, i)])
+
+
 class _Backbone(torch.nn.Module):
     """The same network as pnpnet/backbone.h, on the dense occupancy grid."""
     def __init__(self, cin, stem, scales, out, modules=3):
@@ -104,8 +112,7 @@ class _Backbone(torch.nn.Module):
         self.down1 = _Block(scales[0], scales[1], 3, 2, True)
         self.down2 = _Block(scales[1], scales[2], 3, 2, True)
         self.cross = torch.nn.ModuleList([torch.nn.ModuleList([torch.nn.ModuleList([
-            _Block(scales[j], scales[i], 1 if j > i else 3, 2 ** (i - j) if j < i else 1, False) for j in range(3)])
-            for i in range(3)]) for _ in range(modules)])
+            _transform(scales, i, j) for j in range(3)]) for i in range(3)]) for _ in range(modules)])
         self.laterals = torch.nn.ModuleList([torch.nn.Conv2d(scales[i], out, 1) for i in range(3)])
         self.fpn_out = _Block(out, out, 3, 1, True)
 
@@ -133,7 +140,7 @@ class _Backbone(torch.nn.Module):
 
 def backbone_case(which, backward):
     side, cin, cells = (320, 160, 116000) if which == 0 else (640, 320, 130000)
-    stem, scales, out = ((32, 32, 64), (64, 64, 64), 64) if which == 0 else ((32, 64, 128), (128, 128, 128), 128)
+    stem, scales, out = ((32, 32), (64, 64, 64), 64) if which == 0 else ((32, 64), (128, 128, 128), 128)
     net = _Backbone(cin, stem, scales, out)
     x = torch.zeros(1 * cin * side * side)
     x[torch.randint(0, cin * side * side, (cells,))] = 1.0

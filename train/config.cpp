@@ -1,45 +1,50 @@
-// Config defaults, checking and merging; see config.h.
+// Config defaults, checking and merging; see Note [One home for config defaults] in config.h.
 #include "train/config.h"
 
 #include <fstream>
+#include <set>
 
 #include "autograd/error.h"
+#include "data/devkit_names.h"
+
+// to_json / from_json of a struct over the members listed (its config keys, in file order), for
+// the ordered JSON the configs use (nlohmann's own macros only serve nlohmann::json).
+#define PNP_CONFIG_KEYS(Type, ...)                                             \
+  void to_json(Json& nlohmann_json_j, const Type& nlohmann_json_t) {           \
+    NLOHMANN_JSON_EXPAND(NLOHMANN_JSON_PASTE(NLOHMANN_JSON_TO, __VA_ARGS__))   \
+  }                                                                            \
+  void from_json(const Json& nlohmann_json_j, Type& nlohmann_json_t) {         \
+    NLOHMANN_JSON_EXPAND(NLOHMANN_JSON_PASTE(NLOHMANN_JSON_FROM, __VA_ARGS__)) \
+  }
 
 namespace pnp {
 
-Json default_detection_config() {
-  return Json::parse(R"({
-  "data": {
-    "dataroot": "datasets/synth",
-    "version": "v1.0-synth",
-    "train_split": "synth_train",
-    "val_split": "synth_val",
-    "synth_scenes": 10,
-    "synth_seed": 0,
-    "frame_rate_hz": 10.0,
-    "sweeps": 10,
-    "min_distance_m": 1.0,
-    "cache": ""
-  },
-  "voxels": {"x_range": [-50.0, 50.0], "y_range": [-50.0, 50.0], "z_range": [-3.0, 5.0], "size": [0.25, 0.25, 0.5]},
-  "model": {
-    "classes": ["car"],
-    "backbone": {"stem_channels": [32, 32, 64], "scale_channels": [64, 64, 64], "cross_scale_modules": 3,
-                 "output_channels": 64, "norm_groups": 8},
-    "header": {"layers": 4, "channels": 64, "norm_groups": 8}
-  },
-  "targets": {"positive_iou": 0.9, "negative_iou": 0.4, "best_cell_positive": true},
-  "loss": {"negative_ratio": 30.0, "min_negatives": 2000, "regression_weight": 1.0, "smooth_l1_beta": 0.1111111111111111},
-  "decode": {"score_threshold": 0.05, "top_k": 500, "nms_iou": 0.1, "max_per_class": 50},
-  "train": {
-    "steps": 3600, "clip_length": 1, "lr": 0.001, "lr_milestones": [0.7, 0.9], "lr_decay": 0.1, "warmup_steps": 50,
-    "grad_clip": 10.0, "seed": 0, "log_every": 10, "checkpoint_every": 600,
-    "augment": {"enabled": true, "scale": [0.95, 1.05], "translate_xy_m": 1.0, "translate_z_m": 0.2, "rotate_deg": 45.0, "flip": true}
-  }
-})");
-}
+// The JSON layout of every section. BackboneConfig::input_channels and HeaderConfig::classes are
+// derived (RunConfig::backbone(), header()), not keys.
+PNP_CONFIG_KEYS(DataConfig, dataroot, version, train_split, val_split, synth_scenes, synth_seed, frame_rate_hz, sweeps, min_distance_m,
+                cache)
+PNP_CONFIG_KEYS(VoxelsConfig, x_range, y_range, z_range, size)
+PNP_CONFIG_KEYS(BackboneConfig, stem_channels, scale_channels, cross_scale_modules, output_channels, norm_groups)
+PNP_CONFIG_KEYS(HeaderConfig, layers, channels, norm_groups)
+PNP_CONFIG_KEYS(ModelConfig, classes, backbone, header)
+PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)
+PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_weight, smooth_l1_beta)
+PNP_CONFIG_KEYS(DecodeConfig, score_threshold, top_k, nms_iou, max_per_class)
+PNP_CONFIG_KEYS(AugmentConfig, enabled, scale, translate_xy_m, translate_z_m, rotate_deg, flip)
+PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
+                augment)
+PNP_CONFIG_KEYS(ResultsConfig, box_height_m, moving_speed_mps)
+PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, train, results)
+
+Json default_config() { return Json(RunConfig{}); }
 
 namespace {
+
+// Lists whose length a config may change; every other list keeps its default's length.
+const std::set<std::string>& variable_length_lists() {
+  static const std::set<std::string> keys = {"model.classes", "train.lr_milestones"};
+  return keys;
+}
 
 std::string kind(const Json& v) {
   if (v.is_boolean()) return "a boolean";
@@ -51,12 +56,30 @@ std::string kind(const Json& v) {
   return "null";
 }
 
+bool same_kind(const Json& d, const Json& v) {
+  if (d.is_boolean()) return v.is_boolean();
+  if (d.is_number_integer()) return v.is_number_integer();
+  if (d.is_number()) return v.is_number();  // an integer is a number too
+  if (d.is_string()) return v.is_string();
+  if (d.is_array()) return v.is_array();
+  return false;
+}
+
+void check_list(const Json& d, const Json& v, const std::string& key, const std::string& where) {
+  PNP_CHECK(v.size() == d.size() || variable_length_lists().count(key), where, ": '", key, "' must have ", d.size(), " entries, got ",
+            v.size(), " (", v.dump(), ")");
+  if (d.empty()) return;
+  for (const Json& e : v)
+    PNP_CHECK(same_kind(d[0], e), where, ": '", key, "' must be a list of ", kind(d[0]), "s, got an element ", e.dump());
+}
+
 // Checks `user` against `schema` (the defaults) and writes the merged value into `out`.
 void merge(const Json& schema, const Json& user, Json& out, const std::string& path, const std::string& where) {
   for (auto it = user.begin(); it != user.end(); ++it) {
-    const std::string key = path.empty() ? it.key() : path + "." + it.key();
     if (!it.key().empty() && it.key()[0] == '_') continue;  // comments
-    PNP_CHECK(schema.contains(it.key()), where, ": unknown key '", key, "' (check its spelling; the keys and their defaults are in train/config.cpp)");
+    const std::string key = path.empty() ? it.key() : path + "." + it.key();
+    PNP_CHECK(schema.contains(it.key()), where, ": unknown key '", key,
+              "' (check its spelling; `pnp_train --print-config` lists every key with its default)");
     const Json& d = schema[it.key()];
     const Json& v = it.value();
     if (d.is_object()) {
@@ -64,41 +87,46 @@ void merge(const Json& schema, const Json& user, Json& out, const std::string& p
       merge(d, v, out[it.key()], key, where);
       continue;
     }
-    const bool ok = d.is_boolean() ? v.is_boolean()
-                    : d.is_number_integer() ? v.is_number_integer()
-                    : d.is_number() ? v.is_number()
-                    : d.is_string() ? v.is_string()
-                    : d.is_array() ? v.is_array()
-                    : false;
-    PNP_CHECK(ok, where, ": '", key, "' must be ", kind(d), ", got ", kind(v), " (", v.dump(), ")");
-    if (d.is_array() && !d.empty())
-      for (const Json& e : v) {
-        const bool element_ok = d[0].is_number_integer() ? e.is_number_integer() : d[0].is_number() ? e.is_number() : d[0].is_string() ? e.is_string() : true;
-        PNP_CHECK(element_ok, where, ": '", key, "' must be a list of ", kind(d[0]), "s, got an element ", e.dump());
-      }
+    PNP_CHECK(same_kind(d, v), where, ": '", key, "' must be ", kind(d), ", got ", kind(v), " (", v.dump(), ")");
+    if (d.is_array()) check_list(d, v, key, where);
     out[it.key()] = v;
   }
 }
 
-template <size_t N>
-std::array<int64_t, N> ints(const Json& v, const char* key) {
-  PNP_CHECK(v.size() == N, "config: '", key, "' must have ", N, " entries");
-  std::array<int64_t, N> out{};
-  for (size_t i = 0; i < N; ++i) out[i] = v[i].get<int64_t>();
-  return out;
-}
-
-std::array<double, 2> pair(const Json& v, const char* key) {
-  PNP_CHECK(v.size() == 2, "config: '", key, "' must be [low, high]");
-  return {v[0].get<double>(), v[1].get<double>()};
+void validate(const RunConfig& c) {
+  const TrainConfig& t = c.train;
+  PNP_CHECK(t.steps >= 1 && t.clip_length >= 1 && t.log_every >= 1 && t.checkpoint_every >= 1,
+            "config: train.steps, clip_length, log_every and checkpoint_every must be >= 1");
+  PNP_CHECK(t.checkpoint_every % t.log_every == 0, "config: train.checkpoint_every (", t.checkpoint_every,
+            ") must be a multiple of train.log_every (", t.log_every, ") so that a resumed run logs the same windows");
+  for (double milestone : t.lr_milestones)
+    PNP_CHECK(milestone > 0 && milestone < 1, "config: train.lr_milestones are fractions of the run in (0, 1), got ", milestone);
+  PNP_CHECK(t.augment.scale[0] > 0 && t.augment.scale[0] <= t.augment.scale[1],
+            "config: train.augment.scale must be [low, high] with 0 < low <= high");
+  PNP_CHECK(c.data.sweeps >= 1, "config: data.sweeps must be >= 1");
+  PNP_CHECK(!c.model.classes.empty(), "config: 'model.classes' must name at least one class");
+  for (const std::string& name : c.model.classes)
+    PNP_CHECK(is_detection_name(name), "config: model.classes names '", name, "', which the nuScenes devkit does not know (it knows ",
+              joined(detection_names()), ")");
+  PNP_CHECK(c.targets.negative_iou <= c.targets.positive_iou, "config: targets.negative_iou must not exceed targets.positive_iou");
+  PNP_CHECK(c.decode.top_k >= 1 && c.decode.max_per_class >= 1, "config: decode.top_k and decode.max_per_class must be >= 1");
+  PNP_CHECK(c.decode.score_threshold > 0 && c.decode.score_threshold < 1, "config: decode.score_threshold must be in (0, 1)");
+  for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, "config: results.box_height_m.", name, " must be > 0");
+  const VoxelGridConfig g = c.voxel_grid();
+  g.validate();
+  PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, "config: the voxel grid (", g.rows(), " x ", g.columns(),
+            ") must be divisible by 16; adjust voxels.x_range / y_range / size");
+  c.backbone().validate();
+  c.header().validate();
 }
 
 }  // namespace
 
 Json merge_config(const Json& user, const std::string& where) {
   PNP_CHECK(user.is_object(), where, ": a config is a JSON object");
-  Json out = default_detection_config();
-  merge(default_detection_config(), user, out, "", where);
+  const Json defaults = default_config();
+  Json out = defaults;
+  merge(defaults, user, out, "", where);
   return out;
 }
 
@@ -114,76 +142,52 @@ Json load_config(const std::string& path) {
   return merge_config(user, path);
 }
 
-DetectionRunConfig detection_run_config(const Json& c) {
-  DetectionRunConfig r;
-  const Json& d = c["data"];
-  r.dataroot = d["dataroot"].get<std::string>();
-  r.version = d["version"];
-  r.train_split = d["train_split"];
-  r.val_split = d["val_split"];
-  r.cache = d["cache"];
-  r.synth_scenes = d["synth_scenes"];
-  r.synth_seed = d["synth_seed"].get<uint64_t>();
-  r.frames.frame_rate_hz = d["frame_rate_hz"];
-  r.loader.sweeps.sweeps = d["sweeps"].get<int>();
-  r.loader.sweeps.min_distance_m = d["min_distance_m"];
-  r.loader.cache_path = r.cache;
-  const Json& v = c["voxels"];
-  const auto xr = pair(v["x_range"], "voxels.x_range"), yr = pair(v["y_range"], "voxels.y_range"), zr = pair(v["z_range"], "voxels.z_range");
-  PNP_CHECK(v["size"].size() == 3, "config: 'voxels.size' must be [x, y, z]");
-  VoxelGridConfig& g = r.loader.voxels;
-  g.x_min = xr[0], g.x_max = xr[1], g.y_min = yr[0], g.y_max = yr[1], g.z_min = zr[0], g.z_max = zr[1];
-  g.voxel_x = v["size"][0], g.voxel_y = v["size"][1], g.voxel_z = v["size"][2];
-  g.sweeps = r.loader.sweeps.sweeps;
-  g.validate();
-  r.loader.labels.x_min = g.x_min, r.loader.labels.x_max = g.x_max, r.loader.labels.y_min = g.y_min, r.loader.labels.y_max = g.y_max;
-  const Json& m = c["model"];
-  for (const Json& name : m["classes"]) r.classes.push_back(name);
-  PNP_CHECK(!r.classes.empty(), "config: 'model.classes' must name at least one class");
-  r.loader.labels.classes = r.classes;
-  const Json& b = m["backbone"];
-  r.backbone.input_channels = g.channels();
-  r.backbone.stem_channels = ints<3>(b["stem_channels"], "model.backbone.stem_channels");
-  r.backbone.scale_channels = ints<3>(b["scale_channels"], "model.backbone.scale_channels");
-  r.backbone.cross_scale_modules = b["cross_scale_modules"];
-  r.backbone.output_channels = b["output_channels"];
-  r.backbone.norm_groups = b["norm_groups"];
-  r.backbone.validate();
-  const Json& h = m["header"];
-  r.header.layers = h["layers"], r.header.channels = h["channels"], r.header.norm_groups = h["norm_groups"];
-  r.header.classes = int64_t(r.classes.size());
-  r.header.validate();
-  PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, "config: the voxel grid (", g.rows(), " x ", g.columns(),
-            ") must be divisible by 16; adjust voxels.x_range / y_range / size");
-  const Json& t = c["targets"];
-  r.targets.positive_iou = t["positive_iou"], r.targets.negative_iou = t["negative_iou"], r.targets.best_cell_positive = t["best_cell_positive"];
-  const Json& l = c["loss"];
-  r.loss.negative_ratio = l["negative_ratio"], r.loss.min_negatives = l["min_negatives"], r.loss.regression_weight = l["regression_weight"];
-  r.loss.smooth_l1_beta = l["smooth_l1_beta"];
-  const Json& dc = c["decode"];
-  r.decode.score_threshold = dc["score_threshold"], r.decode.top_k = dc["top_k"], r.decode.nms_iou = dc["nms_iou"];
-  r.decode.max_per_class = dc["max_per_class"];
-  const Json& tr = c["train"];
-  r.steps = tr["steps"], r.clip_length = tr["clip_length"], r.lr = tr["lr"], r.lr_decay = tr["lr_decay"];
-  for (const Json& x : tr["lr_milestones"]) r.lr_milestones.push_back(x);
-  r.warmup_steps = tr["warmup_steps"], r.grad_clip = tr["grad_clip"], r.seed = tr["seed"].get<uint64_t>();
-  r.log_every = tr["log_every"], r.checkpoint_every = tr["checkpoint_every"];
-  PNP_CHECK(r.steps >= 1 && r.clip_length >= 1 && r.log_every >= 1 && r.checkpoint_every >= 1,
-            "config: train.steps, clip_length, log_every and checkpoint_every must be >= 1");
-  PNP_CHECK(r.checkpoint_every % r.log_every == 0, "config: train.checkpoint_every (", r.checkpoint_every, ") must be a multiple of train.log_every (",
-            r.log_every, ") so that a resumed run logs the same windows");
-  for (double milestone : r.lr_milestones)
-    PNP_CHECK(milestone > 0 && milestone < 1, "config: train.lr_milestones are fractions of the run in (0, 1), got ", milestone);
-  PNP_CHECK(r.targets.negative_iou <= r.targets.positive_iou, "config: targets.negative_iou must not exceed targets.positive_iou");
-  PNP_CHECK(r.decode.top_k >= 1 && r.decode.max_per_class >= 1, "config: decode.top_k and decode.max_per_class must be >= 1");
-  PNP_CHECK(r.decode.score_threshold > 0 && r.decode.score_threshold < 1, "config: decode.score_threshold must be in (0, 1)");
-  const Json& a = tr["augment"];
-  r.augment.enabled = a["enabled"];
-  const auto sc = pair(a["scale"], "train.augment.scale");
-  r.augment.scale_min = sc[0], r.augment.scale_max = sc[1];
-  r.augment.translate_xy_m = a["translate_xy_m"], r.augment.translate_z_m = a["translate_z_m"], r.augment.rotate_deg = a["rotate_deg"];
-  r.augment.flip = a["flip"];
-  return r;
+RunConfig run_config(const Json& merged) {
+  RunConfig c = merged.get<RunConfig>();
+  validate(c);
+  return c;
 }
+
+VoxelGridConfig RunConfig::voxel_grid() const {
+  VoxelGridConfig g;
+  g.x_min = voxels.x_range[0], g.x_max = voxels.x_range[1];
+  g.y_min = voxels.y_range[0], g.y_max = voxels.y_range[1];
+  g.z_min = voxels.z_range[0], g.z_max = voxels.z_range[1];
+  g.voxel_x = voxels.size[0], g.voxel_y = voxels.size[1], g.voxel_z = voxels.size[2];
+  g.sweeps = data.sweeps;
+  return g;
+}
+
+FrameConfig RunConfig::frames() const {
+  FrameConfig f;
+  f.frame_rate_hz = data.frame_rate_hz;
+  return f;
+}
+
+LoaderConfig RunConfig::loader() const {
+  LoaderConfig l;
+  l.sweeps.sweeps = int(data.sweeps);
+  l.sweeps.min_distance_m = data.min_distance_m;
+  l.voxels = voxel_grid();
+  l.labels.classes = model.classes;
+  l.labels.x_min = voxels.x_range[0], l.labels.x_max = voxels.x_range[1];
+  l.labels.y_min = voxels.y_range[0], l.labels.y_max = voxels.y_range[1];
+  l.cache_path = data.cache;
+  return l;
+}
+
+BackboneConfig RunConfig::backbone() const {
+  BackboneConfig b = model.backbone;
+  b.input_channels = voxel_grid().channels();
+  return b;
+}
+
+HeaderConfig RunConfig::header() const {
+  HeaderConfig h = model.header;
+  h.classes = int64_t(model.classes.size());
+  return h;
+}
+
+DetectionGrid RunConfig::detection_grid() const { return DetectionGrid::from_voxels(voxel_grid()); }
 
 }  // namespace pnp

@@ -1,53 +1,105 @@
-// Run configurations (configs/*.json) for pnp_train and pnp_eval. A config is checked against the
-// defaults below before anything runs: a key the defaults do not have, or a value of another type
-// (an integer where an integer is expected, a number, string, bool, list or object), stops with
-// one message naming the file and the key's path. Keys left out take their default; the merged
-// config is what RUN_DIR/config.json records.
+// Run configurations (configs/*.json) for pnp_train and pnp_eval.
+//
+// Note [One home for config defaults]
+//   Every config key and its default is a member initialiser of the structs below, or of the
+//   library structs they hold (BackboneConfig, HeaderConfig, TargetConfig, DetectionLossConfig,
+//   DecodeConfig, AugmentConfig, ResultsConfig); the JSON mapping of each struct is one line in
+//   config.cpp. The defaults are the paper's values where the paper gives one (PnPNet, Appendix
+//   A-B: the nuScenes setup), and our measured decisions elsewhere; a config file lists only what
+//   it changes (configs/synthetic_det.json: the CPU-sized synthetic setup). `pnp_train --print-config`
+//   shows the merged result.
+//   A config is checked against the defaults before anything runs: a key the defaults do not
+//   have, a value of another type (integer, number, string, bool, list, object), a list of
+//   another length where the length is fixed, stop with one message naming the file and the
+//   key's dotted path. The merged config is what RUN_DIR/config.json and checkpoints record.
 #pragma once
 
+#include <array>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "data/clips.h"
 #include "pnpnet/backbone.h"
 #include "pnpnet/detection.h"
 #include "train/detection_targets.h"
+#include "train/nusc_eval.h"
 
 namespace pnp {
 
 using Json = nlohmann::ordered_json;
 
-// Every key with its default (the synthetic detection config).
-Json default_detection_config();
+struct DataConfig {
+  std::string dataroot = "datasets/nuscenes";  // relative to the working directory, as PyTorch configs are
+  std::string version = "v1.0-trainval";
+  std::string train_split = "train", val_split = "val";
+  int64_t synth_scenes = 0;  // > 0: generate a synthetic world there with pnp_synth when dataroot is missing
+  uint64_t synth_seed = 0;
+  double frame_rate_hz = 10;    // [10 Hz]
+  int64_t sweeps = 10;          // [1 + 9 earlier: 0.5 s at 20 Hz]
+  double min_distance_m = 1.0;  // points closer to the sensor are dropped (the ego's roof)
+  std::string cache;            // an HDF5 frame cache from `pnp_data prepare`; "" = raw sweeps
+};
+
+struct VoxelsConfig {  // [Appendix B]
+  std::array<double, 2> x_range{-50, 50}, y_range{-50, 50}, z_range{-3, 5};
+  std::array<double, 3> size{0.15625, 0.15625, 0.25};
+};
+
+struct ModelConfig {
+  std::vector<std::string> classes{"car"};  // nuScenes detection names; the header has one output group each
+  BackboneConfig backbone;
+  HeaderConfig header;
+};
+
+struct TrainConfig {
+  int64_t steps = 200000;                       // one clip a step
+  int64_t clip_length = 1;                      // frames a clip
+  double lr = 1e-3;                             // [Adam, 1e-3]
+  std::vector<double> lr_milestones{0.7, 0.9};  // [x0.1 at 2.8 and 3.6 of 4 epochs]
+  double lr_decay = 0.1;
+  int64_t warmup_steps = 500;  // linear warm-up from 0 (decision)
+  double grad_clip = 10;       // global gradient norm (decision)
+  uint64_t seed = 0;
+  int64_t log_every = 20;
+  int64_t checkpoint_every = 2000;  // a multiple of log_every
+  AugmentConfig augment;
+};
+
+struct RunConfig {
+  DataConfig data;
+  VoxelsConfig voxels;
+  ModelConfig model;
+  TargetConfig targets;
+  DetectionLossConfig loss;
+  DecodeConfig decode;
+  TrainConfig train;
+  ResultsConfig results;
+
+  // Derived from the keys (not keys themselves).
+  VoxelGridConfig voxel_grid() const;
+  FrameConfig frames() const;
+  LoaderConfig loader() const;
+  BackboneConfig backbone() const;  // model.backbone with input_channels from the voxel grid
+  HeaderConfig header() const;      // model.header with one output group per class
+  DetectionGrid detection_grid() const;
+};
+
+// A typed config as JSON and back (nlohmann's to_json / from_json; every section has them in
+// config.cpp).
+void to_json(Json& j, const RunConfig& c);
+void from_json(const Json& j, RunConfig& c);
+
+// Every key with its default: the JSON of a default RunConfig.
+Json default_config();
 
 // Reads `path`, checks it against the defaults and merges it over them.
 Json load_config(const std::string& path);
 // The same on an in-memory object (`where` names it in messages).
 Json merge_config(const Json& user, const std::string& where);
 
-// The typed pieces of a (merged) config.
-struct DetectionRunConfig {
-  std::string dataroot, version, train_split, val_split, cache;
-  int64_t synth_scenes = 0;
-  uint64_t synth_seed = 0;
-  FrameConfig frames;
-  LoaderConfig loader;
-  std::vector<std::string> classes;
-  BackboneConfig backbone;
-  HeaderConfig header;
-  TargetConfig targets;
-  DetectionLossConfig loss;
-  DecodeConfig decode;
-  // train
-  int64_t steps = 0, clip_length = 1, log_every = 10, checkpoint_every = 500;
-  double lr = 1e-3, lr_decay = 0.1, grad_clip = 10;
-  std::vector<double> lr_milestones;
-  int64_t warmup_steps = 0;
-  uint64_t seed = 0;
-  AugmentConfig augment;
-};
-
-// Relative dataroots are relative to the working directory (as PyTorch configs are).
-DetectionRunConfig detection_run_config(const Json& config);
+// The typed config of a merged one, with its ranges checked (messages name the dotted key).
+RunConfig run_config(const Json& merged);
 
 }  // namespace pnp

@@ -97,7 +97,8 @@ IouApResult iou_ap(const std::vector<ScoredBox>& predictions, const std::vector<
   if (ground_truth.empty()) return out;
   std::vector<int64_t> order(predictions.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) { return predictions[size_t(a)].score > predictions[size_t(b)].score; });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int64_t a, int64_t b) { return predictions[size_t(a)].score > predictions[size_t(b)].score; });
   const auto gt_of = by_frame(ground_truth);
   std::vector<bool> taken(ground_truth.size(), false);
   std::vector<double> precision, recall;
@@ -128,7 +129,8 @@ IouApResult iou_ap(const std::vector<ScoredBox>& predictions, const std::vector<
   out.true_positives = tp;
   out.max_recall = recall.empty() ? 0 : recall.back();
   // Precision envelope from the right, then 101 recall points.
-  for (int64_t i = int64_t(precision.size()) - 2; i >= 0; --i) precision[size_t(i)] = std::max(precision[size_t(i)], precision[size_t(i + 1)]);
+  for (int64_t i = int64_t(precision.size()) - 2; i >= 0; --i)
+    precision[size_t(i)] = std::max(precision[size_t(i)], precision[size_t(i + 1)]);
   double sum = 0;
   for (int k = 0; k <= 100; ++k) {
     const double r = k / 100.0;

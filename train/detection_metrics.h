@@ -24,7 +24,7 @@ namespace pnp {
 struct ScoredBox {
   int64_t frame = 0;  // boxes only match within one frame (sample)
   BevBox box;
-  double score = 0;   // ignored for ground truth
+  double score = 0;  // ignored for ground truth
 };
 
 // Precision at the 101 recall points linspace(0, 1, 101), by centre distance < threshold.

@@ -8,7 +8,8 @@
 //   trainable box is positive too.
 //   Loss: sigmoid cross-entropy on the positives and the hardest negatives (negative_ratio per
 //   positive, at least min_negatives), smooth-l1 on the 6 box terms of the positives; both summed
-//   and divided by the number of positives (at least 1).
+//   and divided by the number of positives (at least 1). The loss is a template over the scalar:
+//   float for training, double for its gradient check (and the whole-loop checks that use it).
 #pragma once
 
 #include <vector>
@@ -20,15 +21,15 @@
 namespace pnp {
 
 struct TargetConfig {
-  double positive_iou = 0.9, negative_iou = 0.4;
-  bool best_cell_positive = true;
+  double positive_iou = 0.9, negative_iou = 0.4;  // [0.9, 0.4]
+  bool best_cell_positive = true;                 // decision, above
 };
 
 struct DetectionTargets {
   int64_t classes = 0, rows = 0, columns = 0;
-  std::vector<int8_t> label;        // [C, H, W]: 1 positive, 0 negative, -1 ignored
-  std::vector<int32_t> box;         // [C, H, W]: index into the labels of a positive cell, else -1
-  std::vector<float> regression;    // [C, H, W, 6]: dx, dy (cells), log w, log l, sin, cos at positives
+  std::vector<int8_t> label;       // [C, H, W]: 1 positive, 0 negative, -1 ignored
+  std::vector<int32_t> box;        // [C, H, W]: index into the labels of a positive cell, else -1
+  std::vector<double> regression;  // [C, H, W, 6]: dx, dy (cells), log w, log l, sin, cos at positives
   int64_t positives = 0;
 };
 
@@ -36,20 +37,25 @@ DetectionTargets make_detection_targets(const std::vector<BoxLabel>& labels, con
                                         const TargetConfig& config = {});
 
 struct DetectionLossConfig {
-  double negative_ratio = 30.0;  // decision, measured: 3 (the SSD habit) stalls at the prior with ~1-2 positive cells a car
+  // Decision, measured on the synthetic world: with 3 negatives a positive (the SSD habit; ~1-2
+  // positive cells a car, ~50 negatives a frame) the loss stalled at the prior (AP 3% after 1000
+  // steps); 2000 of the 6400 cells gave AP 68% after 600 steps without augmentation.
+  double negative_ratio = 30.0;
   int64_t min_negatives = 2000;
   double regression_weight = 1.0;
   double smooth_l1_beta = 1.0 / 9.0;
 };
 
+template <class T>
 struct DetectionLoss {
-  Var<float> total, classification, regression;  // scalars
+  Var<T> total, classification, regression;  // scalars
   // The regression split by box term (values only, for the log): centre (dx, dy), size (log w, log l), heading (sin, cos).
   double position = 0, size = 0, heading = 0;
   int64_t positives = 0, negatives = 0;
 };
 
 // header [1, 7 C, H, W] (the detection header's output for one frame).
-DetectionLoss detection_loss(const Var<float>& header, const DetectionTargets& targets, const DetectionLossConfig& config = {});
+template <class T>
+DetectionLoss<T> detection_loss(const Var<T>& header, const DetectionTargets& targets, const DetectionLossConfig& config = {});
 
 }  // namespace pnp

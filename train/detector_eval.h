@@ -2,11 +2,11 @@
 //   * every 10 Hz frame of every scene of the split through the detector (no augmentation);
 //   * DIR/results_nusc_det.json: the keyframes' detections in the nuScenes submission format
 //     (global coordinates; every keyframe present, empty lists included). The detector predicts
-//     BEV boxes only: z is the ego's ground plus half a height prior, the height a prior
-//     (car 1.6 m), velocity [0, 0] and attribute "vehicle.parked" (they only enter the devkit's
-//     TP errors, not its AP);
+//     BEV boxes only; height, z, velocity and attribute follow Note [Honest results files]
+//     (train/nusc_eval.h): the config's height prior, the ground plane, [0, 0], "";
 //   * DIR/metrics.json: the nuScenes detection AP on those keyframes (nusc_eval.h), and the system
-//     metrics over every 10 Hz frame on all objects (interpolated labels between keyframes).
+//     metrics over every 10 Hz frame on all objects (interpolated labels between keyframes), for
+//     every class of model.classes.
 #pragma once
 
 #include <string>

@@ -6,7 +6,9 @@
 #include <fstream>
 #include <set>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
+#include "data/devkit_names.h"
 #include "data/frames.h"
 #include "train/detection_metrics.h"
 
@@ -65,10 +67,16 @@ DetectionResults read_detection_results(const std::string& path) {
       r.velocity = numbers<2>(b, "velocity", where);
       PNP_CHECK(b.contains("detection_name") && b["detection_name"].is_string(), where, ": missing detection_name");
       r.detection_name = b["detection_name"].get<std::string>();
+      PNP_CHECK(is_detection_name(r.detection_name), where, ": unknown detection_name '", r.detection_name, "' (the devkit knows ",
+                joined(detection_names()), ")");
       PNP_CHECK(b.contains("detection_score") && b["detection_score"].is_number(), where, ": missing detection_score");
       r.detection_score = b["detection_score"].get<double>();
       PNP_CHECK(std::isfinite(r.detection_score), where, ": detection_score is not finite");
-      r.attribute_name = b.value("attribute_name", "");
+      PNP_CHECK(b.contains("attribute_name") && b["attribute_name"].is_string(), where,
+                ": missing attribute_name (the devkit requires it; \"\" when there is none)");
+      r.attribute_name = b["attribute_name"].get<std::string>();
+      PNP_CHECK(r.attribute_name.empty() || is_attribute_name(r.attribute_name), where, ": unknown attribute_name '", r.attribute_name,
+                "' (the devkit knows ", joined(attribute_names()), ", or \"\")");
       boxes.push_back(std::move(r));
     }
   }
@@ -92,14 +100,16 @@ void write_detection_results(const std::string& path, const DetectionResults& re
                       {"attribute_name", r.attribute_name}});
     out["results"][sample] = std::move(list);
   }
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp);
-    f << out.dump() << "\n";
-    f.close();
-    PNP_CHECK(f, "cannot write ", tmp);
-  }
-  PNP_CHECK(std::rename(tmp.c_str(), path.c_str()) == 0, "cannot rename ", tmp, " to ", path);
+  write_file_atomic(path, out.dump() + "\n");
+}
+
+std::string attribute_for_speed(const std::string& name, double speed_mps, double moving_speed_mps) {
+  const bool moving = speed_mps > moving_speed_mps;
+  if (name == "car" || name == "truck" || name == "bus" || name == "trailer" || name == "construction_vehicle")
+    return moving ? "vehicle.moving" : "vehicle.parked";
+  if (name == "bicycle" || name == "motorcycle") return moving ? "cycle.with_rider" : "cycle.without_rider";
+  if (name == "pedestrian") return moving ? "pedestrian.moving" : "pedestrian.standing";
+  return "";
 }
 
 nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
@@ -117,25 +127,36 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
     if (!results.boxes.count(token)) {
       if (missing++ == 0) first_missing = token;
     }
-  PNP_CHECK(missing == 0, "the results lack ", missing, " of the ", expected.size(), " samples of split '", split, "' (first: ", first_missing,
-            "); every sample needs an entry, an empty list when it has no boxes");
+  PNP_CHECK(missing == 0, "the results lack ", missing, " of the ", expected.size(), " samples of split '", split,
+            "' (first: ", first_missing, "); every sample needs an entry, an empty list when it has no boxes");
   for (const std::string& token : results.sample_order)
     PNP_CHECK(expected.count(token), "the results hold sample ", token, ", which is not in split '", split, "' of ", ns.dataroot(), "/",
               ns.version());
 
-  std::vector<ScoredBox> nusc_pred, nusc_gt, sys_pred, sys_gt;
+  // Per class (index into config.classes): the devkit's boxes and the system metrics' boxes.
+  const size_t classes = config.classes.size();
+  std::vector<std::vector<ScoredBox>> nusc_pred(classes), nusc_gt(classes), sys_pred(classes), sys_gt(classes);
+  std::vector<double> range(classes);
+  for (size_t c = 0; c < classes; ++c) range[c] = class_range_m(config.classes[c]);
+  auto class_of = [&](const std::string& name) {
+    for (size_t c = 0; c < classes; ++c)
+      if (config.classes[c] == name) return int64_t(c);
+    return int64_t(-1);
+  };
   struct FrameGeometry {
     int64_t index;
     RigidTransform ego, to_ego;
   };
   std::map<std::string, FrameGeometry> frames;
-  auto add = [&](const FrameGeometry& fg, const std::array<double, 3>& tr, const std::array<double, 3>& size, const std::array<double, 4>& rot,
-                 double score, bool nusc_keep, std::vector<ScoredBox>& nusc, std::vector<ScoredBox>& sys) {
+  auto add = [&](size_t c, const FrameGeometry& fg, const std::array<double, 3>& tr, const std::array<double, 3>& size,
+                 const std::array<double, 4>& rot, double score, bool nusc_keep, bool prediction) {
     const double dist = std::hypot(tr[0] - fg.ego.translation.x(), tr[1] - fg.ego.translation.y());
-    if (nusc_keep && dist < config.class_range_m) nusc.push_back({fg.index, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
+    if (nusc_keep && dist < range[c])
+      (prediction ? nusc_pred : nusc_gt)[c].push_back({fg.index, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
     const Eigen::Vector3d local = fg.to_ego.apply(Eigen::Vector3d(tr[0], tr[1], tr[2]));
     if (std::abs(local.x()) < config.bev_range_m && std::abs(local.y()) < config.bev_range_m)
-      sys.push_back({fg.index, BevBox{local.x(), local.y(), size[0], size[1], quaternion_yaw(rot) - fg.ego.yaw()}, score});
+      (prediction ? sys_pred : sys_gt)[c].push_back(
+          {fg.index, BevBox{local.x(), local.y(), size[0], size[1], quaternion_yaw(rot) - fg.ego.yaw()}, score});
   };
   // Ground truth in the dataset's order of annotations (the devkit's), frames in split order.
   for (int64_t f = 0; f < int64_t(samples.size()); ++f) {
@@ -146,35 +167,38 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
     const FrameGeometry& fg = frames.emplace(ns.token("sample", sample), FrameGeometry{f, ego, ego.inverse()}).first->second;
     for (Row a : ns.sample_annotations(sample)) {
       const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
-      if (detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name) != config.class_name) continue;
-      add(fg, ann.translation, ann.size, ann.rotation, 0, ann.num_lidar_pts + ann.num_radar_pts > 0, nusc_gt, sys_gt);
+      const int64_t c = class_of(detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name));
+      if (c >= 0) add(size_t(c), fg, ann.translation, ann.size, ann.rotation, 0, ann.num_lidar_pts + ann.num_radar_pts > 0, false);
     }
   }
   // Predictions in the results file's order: the devkit breaks score ties by it.
   for (const std::string& token : results.sample_order)
-    for (const ResultBox& r : results.boxes.at(token))
-      if (r.detection_name == config.class_name) add(frames.at(token), r.translation, r.size, r.rotation, r.detection_score, true, nusc_pred, sys_pred);
+    for (const ResultBox& r : results.boxes.at(token)) {
+      const int64_t c = class_of(r.detection_name);
+      if (c >= 0) add(size_t(c), frames.at(token), r.translation, r.size, r.rotation, r.detection_score, true, true);
+    }
 
-  nlohmann::ordered_json nusc;
-  double sum = 0;
-  for (double th : config.distance_thresholds) {
-    char key[32];
-    std::snprintf(key, sizeof key, "AP@%.1f", th);
-    const double ap = nusc_detection_ap(nusc_pred, nusc_gt, th);
-    nusc[key] = ap;
-    sum += ap;
-  }
-  nusc["AP"] = sum / double(config.distance_thresholds.size());
   nlohmann::ordered_json out;
   out["split"] = split;
-  out["nusc_detection"][config.class_name] = nusc;
-  out["system"][config.class_name] = system_metrics(sys_pred, sys_gt, config.iou_thresholds);
-  out["counts"] = {{"samples", samples.size()},
-                   {"frames_system", "keyframes"},
-                   {"nusc_gt", nusc_gt.size()},
-                   {"nusc_predictions", nusc_pred.size()},
-                   {"system_gt", sys_gt.size()},
-                   {"system_predictions", sys_pred.size()}};
+  int64_t n_nusc_gt = 0, n_nusc_pred = 0, n_sys_gt = 0, n_sys_pred = 0;
+  for (size_t c = 0; c < classes; ++c) {
+    nlohmann::ordered_json nusc;
+    double sum = 0;
+    for (double th : config.distance_thresholds) {
+      char key[32];
+      std::snprintf(key, sizeof key, "AP@%.1f", th);
+      const double ap = nusc_detection_ap(nusc_pred[c], nusc_gt[c], th);
+      nusc[key] = ap;
+      sum += ap;
+    }
+    nusc["AP"] = sum / double(config.distance_thresholds.size());
+    out["nusc_detection"][config.classes[c]] = nusc;
+    out["system"][config.classes[c]] = system_metrics(sys_pred[c], sys_gt[c], config.iou_thresholds);
+    n_nusc_gt += int64_t(nusc_gt[c].size()), n_nusc_pred += int64_t(nusc_pred[c].size());
+    n_sys_gt += int64_t(sys_gt[c].size()), n_sys_pred += int64_t(sys_pred[c].size());
+  }
+  out["counts"] = {{"samples", samples.size()},       {"frames_system", "keyframes"}, {"nusc_gt", n_nusc_gt},
+                   {"nusc_predictions", n_nusc_pred}, {"system_gt", n_sys_gt},        {"system_predictions", n_sys_pred}};
   return out;
 }
 
@@ -207,9 +231,10 @@ std::string format_detection_table(const nlohmann::ordered_json& metrics, const 
                   "  %-24s %10.1f %10.1f %14.1f %14.1f\n",
                   it.key().c_str(), metrics["split"].get<std::string>().c_str(), "method", "AP", "0.5m", "1.0m", "2.0m", "4.0m",
                   method.c_str(), 100 * d["AP"].get<double>(), 100 * d["AP@0.5"].get<double>(), 100 * d["AP@1.0"].get<double>(),
-                  100 * d["AP@2.0"].get<double>(), 100 * d["AP@4.0"].get<double>(), metrics["counts"]["frames_system"].get<std::string>().c_str(),
-                  "method", "AP@0.1", "AP@0.5", "recall@0.1", "recall@0.5", method.c_str(), 100 * s["AP@IoU0.1"].get<double>(),
-                  100 * s["AP@IoU0.5"].get<double>(), 100 * s["max_recall@IoU0.1"].get<double>(), 100 * s["max_recall@IoU0.5"].get<double>());
+                  100 * d["AP@2.0"].get<double>(), 100 * d["AP@4.0"].get<double>(),
+                  metrics["counts"]["frames_system"].get<std::string>().c_str(), "method", "AP@0.1", "AP@0.5", "recall@0.1", "recall@0.5",
+                  method.c_str(), 100 * s["AP@IoU0.1"].get<double>(), 100 * s["AP@IoU0.5"].get<double>(),
+                  100 * s["max_recall@IoU0.1"].get<double>(), 100 * s["max_recall@IoU0.5"].get<double>());
     out += line;
   }
   return out;

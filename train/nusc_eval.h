@@ -1,13 +1,28 @@
 // Evaluating nuScenes detection results files (the submission format, global coordinates) on a
 // split of a nuScenes-format dataset:
-//   * nusc_detection: the devkit's detection AP for a class at 0.5 / 1 / 2 / 4 m and their mean,
-//     on keyframes, with the devkit's filters (boxes within the class range of the keyframe's
-//     LIDAR_TOP ego pose, strictly; ground truth with num_lidar_pts + num_radar_pts == 0 dropped);
+//   * nusc_detection: the devkit's detection AP for each class at 0.5 / 1 / 2 / 4 m and their
+//     mean, on keyframes, with the devkit's filters (boxes within the class range of the
+//     keyframe's LIDAR_TOP ego pose, strictly; ground truth with num_lidar_pts + num_radar_pts
+//     == 0 dropped; class ranges in data/devkit_names.h);
 //   * system: AP and maximum recall at BEV IoU 0.1 and 0.5 on all objects (no point filter) whose
 //     centre lies in the BEV range of the frame's ego coordinates; a results file holds keyframes
 //     only, so here these use the keyframes (the detector's own evaluation adds every 10 Hz frame).
 // The results must hold exactly the split's samples (a sample without boxes has an empty list),
-// at most 500 boxes a sample, finite scores, as the devkit demands.
+// at most 500 boxes a sample, finite scores, the devkit's class and attribute names, as the
+// devkit demands.
+//
+// Note [Honest results files]
+//   A results file carries fields the model may not predict. Each is either the model's own
+//   estimate, a documented config prior, or left out where the format allows:
+//   * translation x, y, size w, l, rotation (yaw): the model's box;
+//   * size h: the prior results.box_height_m[class] (the detector is BEV-only), and translation z
+//     = h / 2 above the ego frame's ground plane (the box stands on the road);
+//   * velocity: the model's estimate when it has one (a tracker); without one, [0, 0]: the format
+//     requires two numbers, so a detector alone carries the stationary prior and its devkit mAVE
+//     means nothing;
+//   * attribute_name: from the estimated speed (attribute_for_speed, results.moving_speed_mps,
+//     mmdetection3d's convention; the devkit defines none) when a velocity is estimated, else ""
+//     (allowed by the devkit; its attribute error then counts the box as wrong).
 #pragma once
 
 #include <map>
@@ -21,11 +36,10 @@
 namespace pnp {
 
 struct DetectionEvalConfig {
-  std::string class_name = "car";
-  double class_range_m = 50;                         // the devkit's class_range for car
+  std::vector<std::string> classes = {"car"};  // detection names; each is scored within its devkit class range
   std::vector<double> distance_thresholds = {0.5, 1.0, 2.0, 4.0};
   std::vector<double> iou_thresholds = {0.1, 0.5};
-  double bev_range_m = 50;                           // system metrics: |x|, |y| < this in the ego frame
+  double bev_range_m = 50;  // system metrics: |x|, |y| < this in the ego frame
 };
 
 struct ResultBox {
@@ -38,9 +52,25 @@ struct ResultBox {
 
 struct DetectionResults {
   nlohmann::ordered_json meta;
-  std::vector<std::string> sample_order;                    // as in the file
-  std::map<std::string, std::vector<ResultBox>> boxes;      // by sample token
+  std::vector<std::string> sample_order;                // as in the file
+  std::map<std::string, std::vector<ResultBox>> boxes;  // by sample token
 };
+
+// The priors of Note [Honest results files] (config keys under "results").
+struct ResultsConfig {
+  // The box height prior per class, metres: the detector is BEV-only. Mean nuScenes box sizes
+  // (the ones mmdetection3d's and det3d's nuScenes anchors use).
+  std::map<std::string, double> box_height_m{
+      {"car", 1.72},        {"truck", 2.73},      {"bus", 3.47},     {"trailer", 3.82},      {"construction_vehicle", 3.13},
+      {"pedestrian", 1.76}, {"motorcycle", 1.44}, {"bicycle", 1.27}, {"traffic_cone", 1.06}, {"barrier", 0.98}};
+  // Above this estimated speed a vehicle is "vehicle.moving", else "vehicle.parked" (a cycle
+  // "cycle.with_rider" / "cycle.without_rider", a pedestrian "pedestrian.moving" /
+  // "pedestrian.standing"); traffic cones and barriers get "".
+  double moving_speed_mps = 0.2;
+};
+
+// The attribute of a box of class `name` moving at `speed_mps` (Note [Honest results files]).
+std::string attribute_for_speed(const std::string& name, double speed_mps, double moving_speed_mps);
 
 // Reads and validates a results file; errors name the file, sample token, box index and field.
 DetectionResults read_detection_results(const std::string& path);
@@ -48,7 +78,7 @@ void write_detection_results(const std::string& path, const DetectionResults& re
 
 // metrics.json's layout: {"split", "nusc_detection": {CLASS: {"AP@0.5", ..., "AP"}},
 // "system": {CLASS: {"AP@IoU0.1", "AP@IoU0.5", "max_recall@IoU0.1", "max_recall@IoU0.5"}}} plus
-// counts under "counts".
+// counts under "counts", for every class of config.classes.
 nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
                                                   const DetectionResults& results, const DetectionEvalConfig& config = {});
 

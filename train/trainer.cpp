@@ -6,10 +6,12 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
-#include "autograd/progress.h"
 #include "autograd/ops/elementwise.h"
+#include "autograd/progress.h"
 #include "data/splits.h"
 #include "data/synth/dataset_writer.h"
 #include "layers/checkpoint.h"
@@ -39,17 +41,6 @@ std::string newest_checkpoint(const fs::path& dir) {
   return best;
 }
 
-void write_text_atomic(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    out.close();
-    PNP_CHECK(out, "cannot write ", tmp.string());
-  }
-  fs::rename(tmp, path);
-}
-
 void plot_run(const fs::path& metrics, const fs::path& png) {
   std::ifstream in(metrics);
   PlotSeries total{"total", {20, 20, 20}, {}}, cls{"classification", {40, 110, 220}, {}}, reg{"regression", {220, 90, 40}, {}};
@@ -64,70 +55,145 @@ void plot_run(const fs::path& metrics, const fs::path& png) {
   if (!total.points.empty()) plot_lines(png.string(), "detection training loss", "step", {total, cls, reg});
 }
 
+// Generates the synthetic dataset when the config asks for one and the dataroot is missing.
+void ensure_dataset(const RunConfig& rc, bool quiet) {
+  if (fs::exists(fs::path(rc.data.dataroot) / rc.data.version)) return;
+  PNP_CHECK(rc.data.synth_scenes > 0, "data.dataroot ", rc.data.dataroot, "/", rc.data.version,
+            " does not exist (set data.dataroot to a nuScenes dataset, or data.synth_scenes > 0 to generate a synthetic one there)");
+  std::fprintf(stderr, "pnp_train: %s/%s is empty: generating %lld synthetic scenes with pnp_synth (seed %llu)\n", rc.data.dataroot.c_str(),
+               rc.data.version.c_str(), (long long)rc.data.synth_scenes, (unsigned long long)rc.data.synth_seed);
+  synth::SynthOptions so;
+  so.out = rc.data.dataroot, so.version = rc.data.version, so.scenes = int(rc.data.synth_scenes), so.seed = rc.data.synth_seed;
+  so.quiet = quiet, so.return_boxes = false;
+  synth::write_synthetic_dataset(so);
+}
+
+// Named values summed over a logging window, logged as their means in first-seen order.
+class WindowMeans {
+ public:
+  void add(const std::string& name, double value) {
+    for (auto& [n, sum] : sums_)
+      if (n == name) {
+        sum += value;
+        return;
+      }
+    sums_.emplace_back(name, value);
+  }
+  void end_step() { ++steps_; }
+  int64_t steps() const { return steps_; }
+  void write(Json& line) const {
+    for (const auto& [name, sum] : sums_) line[name] = sum / double(steps_);
+  }
+  void reset() { sums_.clear(), steps_ = 0; }
+
+ private:
+  std::vector<std::pair<std::string, double>> sums_;
+  int64_t steps_ = 0;
+};
+
+// One clip through the detector: the loss (the mean over its frames) and its terms for the log.
+struct ClipLoss {
+  Var<float> total;                                   // scalar, on the tape
+  std::vector<std::pair<std::string, double>> terms;  // per frame means, values only
+};
+
+ClipLoss clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc, const DetectionGrid& grid) {
+  Var<float> total, cls, reg;
+  int64_t positives = 0;
+  double position = 0, size = 0, heading = 0;
+  for (const ClipFrame& frame : clip.frames) {
+    const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
+    const DetectionLoss<float> loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
+    total = total.defined() ? total + loss.total : loss.total;
+    cls = cls.defined() ? cls + loss.classification : loss.classification;
+    reg = reg.defined() ? reg + loss.regression : loss.regression;
+    positives += loss.positives;
+    position += loss.position, size += loss.size, heading += loss.heading;
+  }
+  const double frames = double(clip.frames.size());
+  ClipLoss out;
+  out.total = total / frames;
+  out.terms = {{"loss", double(out.total.item())},          {"classification", double(cls.item()) / frames},
+               {"regression", double(reg.item()) / frames}, {"regression_position", position / frames},
+               {"regression_size", size / frames},          {"regression_heading", heading / frames},
+               {"positives", double(positives) / frames}};
+  return out;
+}
+
+std::string describe_clip(const DatasetIndex& index, const ClipSpec& spec) {
+  return detail::concat("scene ", index.scenes[size_t(spec.scene)].name, ", frames ", spec.start, "..", spec.start + spec.length - 1);
+}
+
+std::string last_good(const std::string& checkpoint) { return checkpoint.empty() ? std::string("(none yet)") : checkpoint; }
+
+// Restores model, optimizer and step from the newest checkpoint and trims the log to it.
+int64_t resume_run(const fs::path& checkpoints, const fs::path& metrics_path, Detector<float>& model, Adam<float>& adam,
+                   TrainResult& result) {
+  const std::string latest = newest_checkpoint(checkpoints);
+  PNP_CHECK(!latest.empty(), "--resume: no checkpoint in ", checkpoints.string(), " (start without --resume)");
+  CheckpointMeta meta;
+  load_checkpoint(latest, model, &adam, &meta, true);
+  result.last_checkpoint = latest;
+  // Keep the log lines up to the checkpoint, so the continued log reads as one run.
+  std::string kept;
+  std::ifstream in(metrics_path);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty() && Json::parse(line)["step"].get<int64_t>() <= meta.step) kept += line + "\n";
+  write_file_atomic(metrics_path.string(), kept);
+  return meta.step;
+}
+
 }  // namespace
 
 TrainResult run_training(const TrainOptions& options) {
   const auto t_start = std::chrono::steady_clock::now();
   const Json config = load_config(options.config_path);
-  DetectionRunConfig rc = detection_run_config(config);
-  if (options.steps_override > 0) rc.steps = options.steps_override;
+  RunConfig rc = run_config(config);
+  if (options.steps_override > 0) rc.train.steps = options.steps_override;
+  const TrainConfig& tc = rc.train;
   TrainResult result;
   result.run_dir = options.out_dir.empty() ? "runs/" + fs::path(options.config_path).stem().string() : options.out_dir;
-  const fs::path run(result.run_dir), checkpoints = run / "checkpoints";
+  const fs::path run(result.run_dir), checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
   fs::create_directories(checkpoints);
 
-  // The dataset; a synthetic one is generated when the dataroot does not exist yet.
-  if (!fs::exists(fs::path(rc.dataroot) / rc.version)) {
-    PNP_CHECK(rc.synth_scenes > 0, "data.dataroot ", rc.dataroot, "/", rc.version, " does not exist (set data.dataroot to a nuScenes dataset, "
-              "or data.synth_scenes > 0 to generate a synthetic one there)");
-    std::fprintf(stderr, "pnp_train: %s/%s is empty: generating %lld synthetic scenes with pnp_synth (seed %llu)\n", rc.dataroot.c_str(),
-                 rc.version.c_str(), (long long)rc.synth_scenes, (unsigned long long)rc.synth_seed);
-    synth::SynthOptions so;
-    so.out = rc.dataroot, so.version = rc.version, so.scenes = int(rc.synth_scenes), so.seed = rc.synth_seed, so.quiet = options.quiet;
-    so.return_boxes = false;
-    synth::write_synthetic_dataset(so);
-  }
-  const NuScenes ns(rc.dataroot, rc.version);
-  const DatasetIndex index(ns, split_scenes(ns, rc.train_split), rc.frames);
-  const FrameLoader loader(ns, index, rc.loader);
-  const ClipSampler sampler(index, int32_t(rc.clip_length), rc.seed, rc.augment);
-  const DetectionGrid grid = DetectionGrid::from_voxels(rc.loader.voxels);
+  ensure_dataset(rc, options.quiet);
+  const NuScenes ns(rc.data.dataroot, rc.data.version);
+  const DatasetIndex index(ns, split_scenes(ns, rc.data.train_split), rc.frames());
+  const FrameLoader loader(ns, index, rc.loader());
+  const ClipSampler sampler(index, int32_t(tc.clip_length), tc.seed, tc.augment);
+  const DetectionGrid grid = rc.detection_grid();
 
-  Rng init_rng(rc.seed);
-  Detector<float> model(rc.backbone, rc.header, init_rng);
-  Adam<float> adam(model.named_parameters(), AdamOptions(rc.lr));
+  Rng init_rng(tc.seed);
+  Detector<float> model(rc.backbone(), rc.header(), init_rng);
+  Adam<float> adam(model.named_parameters(), AdamOptions(tc.lr));
   StepDecaySchedule schedule;
-  schedule.base_lr = rc.lr, schedule.total_steps = rc.steps, schedule.milestones = rc.lr_milestones, schedule.gamma = rc.lr_decay;
-  schedule.warmup_steps = rc.warmup_steps;
+  schedule.base_lr = tc.lr, schedule.total_steps = tc.steps, schedule.milestones = tc.lr_milestones, schedule.gamma = tc.lr_decay;
+  schedule.warmup_steps = tc.warmup_steps;
   std::vector<Var<float>*> params = model.parameters();
 
   int64_t step = 0;
-  const fs::path metrics_path = run / "metrics.jsonl";
   if (options.resume) {
-    const std::string latest = newest_checkpoint(checkpoints);
-    PNP_CHECK(!latest.empty(), "--resume: no checkpoint in ", checkpoints.string(), " (start without --resume)");
-    CheckpointMeta meta;
-    load_checkpoint(latest, model, &adam, &meta, true);
-    step = meta.step;
-    result.last_checkpoint = latest;
-    // Keep the log lines up to the checkpoint, so the continued log reads as one run.
-    std::string kept;
-    std::ifstream in(metrics_path);
-    for (std::string line; std::getline(in, line);)
-      if (!line.empty() && Json::parse(line)["step"].get<int64_t>() <= step) kept += line + "\n";
-    write_text_atomic(metrics_path, kept);
-    std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", latest.c_str(), (long long)step);
+    step = resume_run(checkpoints, metrics_path, model, adam, result);
+    if (step >= tc.steps) {
+      std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
+                   (long long)step, (long long)tc.steps);
+      result.first_step = result.last_step = step;
+      result.already_complete = true;
+      return result;
+    }
+    std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", result.last_checkpoint.c_str(), (long long)step);
   } else {
-    PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(), " already holds checkpoints of another run: continue it with --resume, "
+    PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(),
+              " already holds checkpoints of another run: continue it with --resume, "
               "or give another --out (nothing is deleted)");
-    write_text_atomic(metrics_path, "");
+    write_file_atomic(metrics_path.string(), "");
   }
-  write_text_atomic(run / "config.json", config.dump(2) + "\n");
+  write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
   result.first_step = step;
 
   std::ofstream metrics(metrics_path, std::ios::app);
-  const int64_t end = options.stop_after >= 0 ? std::min(rc.steps, options.stop_after) : rc.steps;
-  ProgressBar progress("pnp_train", rc.steps, "steps", options.quiet);
+  const int64_t end = options.stop_after >= 0 ? std::min(tc.steps, options.stop_after) : tc.steps;
+  ProgressBar progress("pnp_train", tc.steps, "steps", options.quiet);
   progress.tick(step);
   auto save = [&](int64_t at) {
     CheckpointMeta meta;
@@ -139,75 +205,50 @@ TrainResult run_training(const TrainOptions& options) {
     plot_run(metrics_path, run / "loss.png");
   };
 
-  double window_loss = 0, window_cls = 0, window_reg = 0, window_pos = 0, window_grad = 0, window_position = 0, window_size = 0,
-         window_heading = 0;
-  int64_t window = 0;
+  WindowMeans window;
   auto window_start = std::chrono::steady_clock::now();
   const int64_t first_step = step;  // by value: the worker must not see `step` move
-  BackgroundLoader background(loader, [&sampler, first_step](int64_t i) { return sampler.spec(first_step + i); }, end - step, 3);
+  BackgroundLoader background(
+      loader, [&sampler, first_step](int64_t i) { return sampler.spec(first_step + i); }, end - step, 3);
   while (step < end) {
     std::optional<Clip> clip = background.next();
     PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
     adam.set_lr(schedule.lr(step));
     adam.zero_grad();
-    Var<float> total, cls, reg;
-    int64_t positives = 0;
-    double position = 0, size = 0, heading = 0;
-    for (const ClipFrame& frame : clip->frames) {
-      const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.classes.size()), rc.targets);
-      const DetectionLoss loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
-      total = total.defined() ? total + loss.total : loss.total;
-      cls = cls.defined() ? cls + loss.classification : loss.classification;
-      reg = reg.defined() ? reg + loss.regression : loss.regression;
-      positives += loss.positives;
-      position += loss.position, size += loss.size, heading += loss.heading;
-    }
-    const double frames = double(clip->frames.size());
-    total = total / frames;
-    const double loss_value = total.value().data()[0];
-    if (!std::isfinite(loss_value)) {
-      const SceneFrames& s = index.scenes[size_t(clip->spec.scene)];
-      throw Error(detail::concat("the loss is ", loss_value, " at step ", step, " (clip: scene ", s.name, ", frames ", clip->spec.start, "..",
-                                 clip->spec.start + clip->spec.length - 1, "); stopping. The last good checkpoint is ",
-                                 result.last_checkpoint.empty() ? std::string("(none yet)") : result.last_checkpoint,
-                                 ". Lower train.lr or raise train.warmup_steps, or check that scene's data."));
-    }
-    total.backward();
-    const double grad_norm = clip_grad_norm(params, rc.grad_clip);
-    PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step, " (loss ", loss_value,
-              "); stopping before the weights are touched. The last good checkpoint is ",
-              result.last_checkpoint.empty() ? std::string("(none yet)") : result.last_checkpoint, ". Lower train.lr or raise train.warmup_steps.");
+    if (step + 1 == options.nan_weight_at_step) params.back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
+    const ClipLoss loss = clip_loss(model, *clip, rc, grid);
+    const double loss_value = loss.terms[0].second;
+    PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip->spec),
+              "); stopping. The last good checkpoint is ", last_good(result.last_checkpoint),
+              ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
+    loss.total.backward();
+    const double grad_norm = clip_grad_norm(params, tc.grad_clip);
+    PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1,
+              " (clip: ", describe_clip(index, clip->spec), ", loss ", loss_value,
+              "); stopping before the weights are touched. The last good checkpoint is ", last_good(result.last_checkpoint),
+              ". Lower train.lr or raise train.warmup_steps.");
     adam.step();
     ++step;
-    window_loss += loss_value, window_cls += cls.value().data()[0] / frames, window_reg += reg.value().data()[0] / frames;
-    window_pos += double(positives) / frames, window_grad += grad_norm;
-    window_position += position / frames, window_size += size / frames, window_heading += heading / frames;
-    ++window;
+    for (const auto& [name, value] : loss.terms) window.add(name, value);
+    window.add("grad_norm", grad_norm);
+    window.end_step();
     char status[160];
-    std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss_value, cls.value().data()[0] / frames, reg.value().data()[0] / frames);
+    std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss_value, loss.terms[1].second, loss.terms[2].second);
     progress.tick(1, status);
-    if (step % rc.log_every == 0 || step == end) {
+    if (step % tc.log_every == 0 || step == end) {
       const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
-      Json line{{"step", step},
-                {"loss", window_loss / double(window)},
-                {"classification", window_cls / double(window)},
-                {"regression", window_reg / double(window)},
-                {"regression_position", window_position / double(window)},
-                {"regression_size", window_size / double(window)},
-                {"regression_heading", window_heading / double(window)},
-                {"positives", window_pos / double(window)},
-                {"grad_norm", window_grad / double(window)},
-                {"lr", schedule.lr(step - 1)},
-                {"steps_per_s", double(window) / dt},
-                {"loader_wait_s", background.wait_seconds()}};
+      Json line{{"step", step}};
+      window.write(line);
+      line["lr"] = schedule.lr(step - 1);
+      line["steps_per_s"] = double(window.steps()) / dt;
+      line["loader_wait_s"] = background.wait_seconds();
       metrics << line.dump() << "\n";
       metrics.flush();
-      window_loss = window_cls = window_reg = window_pos = window_grad = window_position = window_size = window_heading = 0;
-      window = 0;
+      window.reset();
       window_start = std::chrono::steady_clock::now();
     }
     result.final_loss = loss_value;
-    if (step % rc.checkpoint_every == 0 || step == rc.steps) save(step);
+    if (step % tc.checkpoint_every == 0 || step == tc.steps) save(step);
   }
   progress.finish();
   metrics.close();

@@ -23,15 +23,15 @@ ConvGeometry geometry(const Shape& x, const Shape& w, const Conv2dOptions& o) {
   g.dh = o.dilation[0], g.dw = o.dilation[1], g.groups = o.groups;
   PNP_CHECK(g.sh > 0 && g.sw > 0 && g.dh > 0 && g.dw > 0 && g.ph >= 0 && g.pw >= 0 && g.groups > 0,
             "conv2d: stride and dilation must be positive and padding non-negative");
-  PNP_CHECK(g.c % g.groups == 0 && g.f % g.groups == 0, "conv2d: ", g.c, " input channels and ", g.f,
-            " filters must both divide into ", g.groups, " groups");
+  PNP_CHECK(g.c % g.groups == 0 && g.f % g.groups == 0, "conv2d: ", g.c, " input channels and ", g.f, " filters must both divide into ",
+            g.groups, " groups");
   g.cg = g.c / g.groups, g.fg = g.f / g.groups;
-  PNP_CHECK(w[1] == g.cg, "conv2d: weight ", shape_str(w), " expects ", w[1] * g.groups, " input channels but input ",
-            shape_str(x), " has ", g.c, " (groups = ", g.groups, ")");
+  PNP_CHECK(w[1] == g.cg, "conv2d: weight ", shape_str(w), " expects ", w[1] * g.groups, " input channels but input ", shape_str(x),
+            " has ", g.c, " (groups = ", g.groups, ")");
   g.ho = (g.h + 2 * g.ph - g.dh * (g.kh - 1) - 1) / g.sh + 1;
   g.wo = (g.w + 2 * g.pw - g.dw * (g.kw - 1) - 1) / g.sw + 1;
-  PNP_CHECK(g.ho > 0 && g.wo > 0, "conv2d: kernel ", g.kh, "x", g.kw, " (dilation ", g.dh, "x", g.dw,
-            ") does not fit input ", shape_str(x), " with padding ", g.ph, "x", g.pw);
+  PNP_CHECK(g.ho > 0 && g.wo > 0, "conv2d: kernel ", g.kh, "x", g.kw, " (dilation ", g.dh, "x", g.dw, ") does not fit input ", shape_str(x),
+            " with padding ", g.ph, "x", g.pw);
   return g;
 }
 
@@ -116,7 +116,7 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
   for (int64_t n = 0; n < g.n; ++n)
     for (int64_t gr = 0; gr < g.groups; ++gr) {
       const T* xg = dw ? x + (n * g.c + gr * g.cg) * g.h * g.w : nullptr;  // x is saved only for dW
-      const T* wg = dx ? w + gr * g.fg * K : nullptr;                        // w only for dX
+      const T* wg = dx ? w + gr * g.fg * K : nullptr;                      // w only for dX
       const T* dyg = dy + (n * g.f + gr * g.fg) * P;
       for (int64_t p0 = 0; p0 < P; p0 += chunk) {
         const int64_t p1 = std::min(P, p0 + chunk), pc = p1 - p0;
@@ -147,8 +147,7 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
 template <class T>
 Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
   const ConvGeometry g = geometry(x.shape(), weight.shape(), options);
-  if (bias.defined())
-    PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
+  if (bias.defined()) PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
   Tensor<T> y = Tensor<T>::empty({g.n, g.f, g.ho, g.wo});
   const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
   if constexpr (std::is_same_v<T, float>) {
@@ -174,8 +173,7 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
                         bool fast = false;
                         if constexpr (std::is_same_v<T, float>) fast = conv2d_f32_fast_available();
                         if (fast) {
-                          if constexpr (std::is_same_v<T, float>)
-                            conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
+                          if constexpr (std::is_same_v<T, float>) conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
                         } else {
                           conv_backward<T>(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
                         }

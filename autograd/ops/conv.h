@@ -19,10 +19,22 @@ struct Conv2dOptions {
   std::array<int64_t, 2> padding{0, 0};
   std::array<int64_t, 2> dilation{1, 1};
   int64_t groups = 1;
-  Conv2dOptions& set_stride(int64_t s) { stride = {s, s}; return *this; }
-  Conv2dOptions& set_padding(int64_t p) { padding = {p, p}; return *this; }
-  Conv2dOptions& set_dilation(int64_t d) { dilation = {d, d}; return *this; }
-  Conv2dOptions& set_groups(int64_t g) { groups = g; return *this; }
+  Conv2dOptions& set_stride(int64_t s) {
+    stride = {s, s};
+    return *this;
+  }
+  Conv2dOptions& set_padding(int64_t p) {
+    padding = {p, p};
+    return *this;
+  }
+  Conv2dOptions& set_dilation(int64_t d) {
+    dilation = {d, d};
+    return *this;
+  }
+  Conv2dOptions& set_groups(int64_t g) {
+    groups = g;
+    return *this;
+  }
 };
 
 template <class T>

@@ -30,11 +30,11 @@ struct ShiftedRow {
   int64_t plane, dy, dx;
 };
 struct ShiftedOperand {
-  const float* base;         // plane i starts at base + i * src_h * src_w
+  const float* base;  // plane i starts at base + i * src_h * src_w
   std::vector<ShiftedRow> rows;
-  int64_t planes;            // number of planes
-  int64_t src_h, src_w;      // the planes' extent
-  int64_t grid_h, grid_w;    // the grid (the GEMM's N = grid_h * grid_w)
+  int64_t planes;          // number of planes
+  int64_t src_h, src_w;    // the planes' extent
+  int64_t grid_h, grid_w;  // the grid (the GEMM's N = grid_h * grid_w)
   int64_t grid_n() const { return grid_h * grid_w; }
   const float* plane(int64_t i) const { return base + i * src_h * src_w; }
 };
@@ -87,8 +87,8 @@ PaddedOperand pad_operand(const ShiftedOperand& op) {
 
 // B panels from contiguous windows: row r, columns [n0, n0 + nc) are base[offsets[r] + n0 ...].
 // Whole NR-wide windows are copied (the buffer has slack; surplus columns are never stored).
-__attribute__((target("avx512f"))) void pack_windows(const float* base, const int64_t* offsets, int64_t k0, int64_t kc,
-                                                     int64_t n0, int64_t nc, float* dst) {
+__attribute__((target("avx512f"))) void pack_windows(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0,
+                                                     int64_t nc, float* dst) {
   for (int64_t jj = 0; jj < nc; jj += NR) {
     float* panel = dst + (jj / NR) * kc * NR;
     const float* col = base + n0 + jj;
@@ -103,15 +103,13 @@ __attribute__((target("avx512f"))) void pack_windows(const float* base, const in
 // C[m, grid_h * grid_w] = A[m, k] B (+ bias[i] on row i), where B's k rows are the windows at
 // `offsets` of a padded buffer (A row-major with lda = k). The GEMM runs over the padded grid
 // (grid_h x wp) and the valid columns are copied out.
-void window_gemm(int64_t m, const float* a, const PaddedOperand& padded, const int64_t* offsets, int64_t k,
-                 int64_t grid_h, int64_t grid_w, float* c, const float* bias) {
+void window_gemm(int64_t m, const float* a, const PaddedOperand& padded, const int64_t* offsets, int64_t k, int64_t grid_h, int64_t grid_w,
+                 float* c, const float* bias) {
   const int64_t n = grid_h * grid_w, np = grid_h * padded.wp;
   Tensor<float> wide = Tensor<float>::empty({m * np});  // [m, grid_h, wp]
   sgemm_driver(
       m, np, k, 1.0f,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-        gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst);
-      },
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst); },
       [&padded, offsets](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
         pack_windows(padded.buffer.data(), offsets, k0, kc, n0, nc, dst);
       },
@@ -176,13 +174,11 @@ ShiftedOperand forward_operand(const ConvGeometry& g, const float* x, Tensor<flo
 __attribute__((target("avx2"))) void transpose_rows_8x8(const float* const* rows, int64_t p0, float* dst) {
   __m256 r[8];
   for (int t = 0; t < 8; ++t) r[t] = _mm256_loadu_ps(rows[t] + p0);
-  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]),
-               t2 = _mm256_unpacklo_ps(r[2], r[3]), t3 = _mm256_unpackhi_ps(r[2], r[3]),
-               t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]),
+  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]), t2 = _mm256_unpacklo_ps(r[2], r[3]),
+               t3 = _mm256_unpackhi_ps(r[2], r[3]), t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]),
                t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
-  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE),
-               u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE),
-               u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE), u2 = _mm256_shuffle_ps(t1, t3, 0x44),
+               u3 = _mm256_shuffle_ps(t1, t3, 0xEE), u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
                u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
   _mm256_storeu_ps(dst + 0 * NR, _mm256_permute2f128_ps(u0, u4, 0x20));
   _mm256_storeu_ps(dst + 1 * NR, _mm256_permute2f128_ps(u1, u5, 0x20));
@@ -196,8 +192,7 @@ __attribute__((target("avx2"))) void transpose_rows_8x8(const float* const* rows
 
 // B panels of col^T for the weight gradient: reduction (padded-grid position) rows [k0, k0 + kc),
 // kernel-row columns [n0, n0 + nc), from the padded windows: B[q, r] = base[offsets[r] + q].
-void pack_windows_transposed(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
-                             float* dst) {
+void pack_windows_transposed(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
   for (int64_t jj = 0; jj < nc; jj += NR) {
     const int64_t cols = std::min(NR, nc - jj);
     float* panel = dst + (jj / NR) * kc * NR;
@@ -221,8 +216,7 @@ void pack_windows_transposed(const float* base, const int64_t* offsets, int64_t 
 
 // dW[fg, K] = beta dW + dY[fg, pixels] col^T, for one image's group. Over the padded grid of the
 // forward operand: dY is widened to the padded width with zeros, so the extra columns add nothing.
-void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw,
-                     Tensor<float>& phases) {
+void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw, Tensor<float>& phases) {
   const ShiftedOperand op = forward_operand(g, x, phases);
   const PaddedOperand padded = pad_operand(op);
   const int64_t wp = padded.wp, np = g.ho * wp, K = g.k();
@@ -237,9 +231,7 @@ void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, flo
   const float* a = dy_wide.data();
   sgemm_driver(
       g.fg, K, np, 1.0f,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
-        gemm_pack_a_rowmajor(a, np, false, m0, mc, k0, kc, dst);
-      },
+      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, np, false, m0, mc, k0, kc, dst); },
       [&padded](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
         pack_windows_transposed(padded.buffer.data(), padded.offsets.data(), k0, kc, n0, nc, dst);
       },
@@ -276,8 +268,13 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
     for (int64_t rw = 0; rw < std::min(g.sw, g.w); ++rw) {
       const std::vector<Tap> ta = phase_taps(rh, g.sh, g.ph, g.dh, g.kh), tb = phase_taps(rw, g.sw, g.pw, g.dw, g.kw);
       if (ta.empty() || tb.empty()) continue;  // no tap reaches this phase: its gradient stays 0
-      Phase ph{rh, rw, (g.h - rh + g.sh - 1) / g.sh, (g.w - rw + g.sw - 1) / g.sw, int64_t(all.rows.size()),
-               g.fg * int64_t(ta.size() * tb.size()), a_all.size()};
+      Phase ph{rh,
+               rw,
+               (g.h - rh + g.sh - 1) / g.sh,
+               (g.w - rw + g.sw - 1) / g.sw,
+               int64_t(all.rows.size()),
+               g.fg * int64_t(ta.size() * tb.size()),
+               a_all.size()};
       std::vector<KernelOffset> taps;  // (f, a, b) of each row
       for (int64_t f = 0; f < g.fg; ++f)
         for (const Tap& ya : ta)
@@ -335,8 +332,7 @@ void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, c
                    y + (n * g.f + gr * g.fg) * P, bias ? bias + gr * g.fg : nullptr);
 }
 
-void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw,
-                         float* dbias) {
+void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw, float* dbias) {
   const int64_t K = g.k(), P = g.p();
   ConvGeometry one = g;
   one.c = g.cg, one.f = g.fg, one.groups = 1;

@@ -15,11 +15,11 @@
 namespace pnp {
 
 struct ConvGeometry {
-  int64_t n, c, h, w;       // input
-  int64_t f, kh, kw;        // filters
-  int64_t ho, wo;           // output
+  int64_t n, c, h, w;  // input
+  int64_t f, kh, kw;   // filters
+  int64_t ho, wo;      // output
   int64_t sh, sw, ph, pw, dh, dw, groups;
-  int64_t cg, fg;           // channels and filters per group
+  int64_t cg, fg;                             // channels and filters per group
   int64_t k() const { return cg * kh * kw; }  // GEMM reduction size
   int64_t p() const { return ho * wo; }       // output pixels per image
 };
@@ -28,7 +28,6 @@ struct ConvGeometry {
 bool conv2d_f32_fast_available();
 void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y);
 // Any of dx, dw, dbias may be null (not needed). Overwrites what it writes.
-void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw,
-                         float* dbias);
+void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw, float* dbias);
 
 }  // namespace pnp

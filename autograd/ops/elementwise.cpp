@@ -62,8 +62,7 @@ enum Saves { kNone = 0, kX = 1, kY = 2, kXY = 3 };
 // dx[i] = g[i] * deriv(x[i], y[i]) over [0, n): a plain loop the compiler vectorises (the
 // OpenMP region only splits it into chunks; inside one, vectorisation was lost).
 template <class T, class D>
-static void chain_rule(const T* __restrict g, const T* __restrict x, const T* __restrict y, T* __restrict dx, int64_t n,
-                       const D& deriv) {
+static void chain_rule(const T* __restrict g, const T* __restrict x, const T* __restrict y, T* __restrict dx, int64_t n, const D& deriv) {
   for (int64_t i = 0; i < n; ++i) dx[i] = g[i] * deriv(x[i], y[i]);
 }
 
@@ -82,8 +81,7 @@ static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv, Saves save
     T* pd = dx.data();
     const int64_t n = g.numel(), chunk = 1 << 15;
 #pragma omp parallel for if (n > 2 * chunk)
-    for (int64_t c0 = 0; c0 < n; c0 += chunk)
-      chain_rule(pg + c0, px + c0, py + c0, pd + c0, std::min(chunk, n - c0), deriv);
+    for (int64_t c0 = 0; c0 < n; c0 += chunk) chain_rule(pg + c0, px + c0, py + c0, pd + c0, std::min(chunk, n - c0), deriv);
     sink.add(0, std::move(dx));
   });
 }
@@ -105,9 +103,7 @@ template <class T>
 Var<T> mul_scalar(const Var<T>& x, double s) {
   const T c = T(s);
   return record_op<T>("mul_scalar", map_tensor(x.value(), [c](T v) { return v * c; }), {&x},
-                      [c](const Tensor<T>& g, GradSink<T>& sink) {
-                        sink.add(0, map_tensor(g, [c](T v) { return v * c; }));
-                      });
+                      [c](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, map_tensor(g, [c](T v) { return v * c; })); });
 }
 
 template <class T>
@@ -146,8 +142,7 @@ template <class T>
 Var<T> pow(const Var<T>& x, double exponent) {
   const T p = T(exponent);
   return unary_op(
-      "pow", x, [p](T v) { return std::pow(v, p); },
-      [p](T v, T) { return p == T(0) ? T(0) : p * std::pow(v, p - T(1)); }, kX);
+      "pow", x, [p](T v) { return std::pow(v, p); }, [p](T v, T) { return p == T(0) ? T(0) : p * std::pow(v, p - T(1)); }, kX);
 }
 
 template <class T>
@@ -161,8 +156,7 @@ Var<T> clamp(const Var<T>& x, double lo, double hi) {
   PNP_CHECK(lo <= hi, "clamp: lo ", lo, " > hi ", hi);
   const T l = T(lo), h = T(hi);
   return unary_op(
-      "clamp", x, [l, h](T v) { return std::min(std::max(v, l), h); },
-      [l, h](T v, T) { return T(v >= l && v <= h); }, kX);
+      "clamp", x, [l, h](T v) { return std::min(std::max(v, l), h); }, [l, h](T v, T) { return T(v >= l && v <= h); }, kX);
 }
 
 template <class T>
@@ -201,31 +195,30 @@ template <class T>
 Var<T> softplus(const Var<T>& x, double beta, double threshold) {
   const T b = T(beta), th = T(threshold);
   return unary_op(
-      "softplus", x,
-      [b, th](T v) { return b * v > th ? v : std::log1p(std::exp(b * v)) / b; },
+      "softplus", x, [b, th](T v) { return b * v > th ? v : std::log1p(std::exp(b * v)) / b; },
       [b, th](T v, T) { return b * v > th ? T(1) : stable_sigmoid(b * v); }, kX);
 }
 
-#define PNP_INSTANTIATE_ELEMENTWISE(T)                              \
-  template Var<T> add(const Var<T>&, const Var<T>&);                \
-  template Var<T> sub(const Var<T>&, const Var<T>&);                \
-  template Var<T> mul(const Var<T>&, const Var<T>&);                \
-  template Var<T> div(const Var<T>&, const Var<T>&);                \
-  template Var<T> neg(const Var<T>&);                               \
-  template Var<T> add_scalar(const Var<T>&, double);                \
-  template Var<T> mul_scalar(const Var<T>&, double);                \
-  template Var<T> rsub_scalar(const Var<T>&, double);               \
-  template Var<T> rdiv_scalar(const Var<T>&, double);               \
-  template Var<T> exp(const Var<T>&);                               \
-  template Var<T> log(const Var<T>&);                               \
-  template Var<T> sqrt(const Var<T>&);                              \
-  template Var<T> pow(const Var<T>&, double);                       \
-  template Var<T> abs(const Var<T>&);                               \
-  template Var<T> clamp(const Var<T>&, double, double);             \
-  template Var<T> relu(const Var<T>&);                              \
-  template Var<T> leaky_relu(const Var<T>&, double);                \
-  template Var<T> sigmoid(const Var<T>&);                           \
-  template Var<T> tanh(const Var<T>&);                              \
+#define PNP_INSTANTIATE_ELEMENTWISE(T)                  \
+  template Var<T> add(const Var<T>&, const Var<T>&);    \
+  template Var<T> sub(const Var<T>&, const Var<T>&);    \
+  template Var<T> mul(const Var<T>&, const Var<T>&);    \
+  template Var<T> div(const Var<T>&, const Var<T>&);    \
+  template Var<T> neg(const Var<T>&);                   \
+  template Var<T> add_scalar(const Var<T>&, double);    \
+  template Var<T> mul_scalar(const Var<T>&, double);    \
+  template Var<T> rsub_scalar(const Var<T>&, double);   \
+  template Var<T> rdiv_scalar(const Var<T>&, double);   \
+  template Var<T> exp(const Var<T>&);                   \
+  template Var<T> log(const Var<T>&);                   \
+  template Var<T> sqrt(const Var<T>&);                  \
+  template Var<T> pow(const Var<T>&, double);           \
+  template Var<T> abs(const Var<T>&);                   \
+  template Var<T> clamp(const Var<T>&, double, double); \
+  template Var<T> relu(const Var<T>&);                  \
+  template Var<T> leaky_relu(const Var<T>&, double);    \
+  template Var<T> sigmoid(const Var<T>&);               \
+  template Var<T> tanh(const Var<T>&);                  \
   template Var<T> softplus(const Var<T>&, double, double);
 PNP_INSTANTIATE_ELEMENTWISE(float)
 PNP_INSTANTIATE_ELEMENTWISE(double)

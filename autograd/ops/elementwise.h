@@ -23,42 +23,101 @@
 
 namespace pnp {
 
-template <class T> Var<T> add(const Var<T>& a, const Var<T>& b);
-template <class T> Var<T> sub(const Var<T>& a, const Var<T>& b);
-template <class T> Var<T> mul(const Var<T>& a, const Var<T>& b);
-template <class T> Var<T> div(const Var<T>& a, const Var<T>& b);
+template <class T>
+Var<T> add(const Var<T>& a, const Var<T>& b);
+template <class T>
+Var<T> sub(const Var<T>& a, const Var<T>& b);
+template <class T>
+Var<T> mul(const Var<T>& a, const Var<T>& b);
+template <class T>
+Var<T> div(const Var<T>& a, const Var<T>& b);
 
-template <class T> Var<T> neg(const Var<T>& x);
-template <class T> Var<T> add_scalar(const Var<T>& x, double s);  // x + s
-template <class T> Var<T> mul_scalar(const Var<T>& x, double s);  // x * s
-template <class T> Var<T> rsub_scalar(const Var<T>& x, double s); // s - x
-template <class T> Var<T> rdiv_scalar(const Var<T>& x, double s); // s / x
+template <class T>
+Var<T> neg(const Var<T>& x);
+template <class T>
+Var<T> add_scalar(const Var<T>& x, double s);  // x + s
+template <class T>
+Var<T> mul_scalar(const Var<T>& x, double s);  // x * s
+template <class T>
+Var<T> rsub_scalar(const Var<T>& x, double s);  // s - x
+template <class T>
+Var<T> rdiv_scalar(const Var<T>& x, double s);  // s / x
 
-template <class T> Var<T> exp(const Var<T>& x);
-template <class T> Var<T> log(const Var<T>& x);
-template <class T> Var<T> sqrt(const Var<T>& x);
-template <class T> Var<T> pow(const Var<T>& x, double exponent);
-template <class T> Var<T> abs(const Var<T>& x);
-template <class T> Var<T> clamp(const Var<T>& x, double lo, double hi);
-template <class T> Var<T> relu(const Var<T>& x);
-template <class T> Var<T> leaky_relu(const Var<T>& x, double negative_slope = 0.01);
-template <class T> Var<T> sigmoid(const Var<T>& x);
-template <class T> Var<T> tanh(const Var<T>& x);
-template <class T> Var<T> softplus(const Var<T>& x, double beta = 1.0, double threshold = 20.0);
+template <class T>
+Var<T> exp(const Var<T>& x);
+template <class T>
+Var<T> log(const Var<T>& x);
+template <class T>
+Var<T> sqrt(const Var<T>& x);
+template <class T>
+Var<T> pow(const Var<T>& x, double exponent);
+template <class T>
+Var<T> abs(const Var<T>& x);
+template <class T>
+Var<T> clamp(const Var<T>& x, double lo, double hi);
+template <class T>
+Var<T> relu(const Var<T>& x);
+template <class T>
+Var<T> leaky_relu(const Var<T>& x, double negative_slope = 0.01);
+template <class T>
+Var<T> sigmoid(const Var<T>& x);
+template <class T>
+Var<T> tanh(const Var<T>& x);
+template <class T>
+Var<T> softplus(const Var<T>& x, double beta = 1.0, double threshold = 20.0);
 
-template <class T> Var<T> operator+(const Var<T>& a, const Var<T>& b) { return add(a, b); }
-template <class T> Var<T> operator-(const Var<T>& a, const Var<T>& b) { return sub(a, b); }
-template <class T> Var<T> operator*(const Var<T>& a, const Var<T>& b) { return mul(a, b); }
-template <class T> Var<T> operator/(const Var<T>& a, const Var<T>& b) { return div(a, b); }
-template <class T> Var<T> operator-(const Var<T>& x) { return neg(x); }
-template <class T> Var<T> operator+(const Var<T>& x, double s) { return add_scalar(x, s); }
-template <class T> Var<T> operator+(double s, const Var<T>& x) { return add_scalar(x, s); }
-template <class T> Var<T> operator-(const Var<T>& x, double s) { return add_scalar(x, -s); }
-template <class T> Var<T> operator-(double s, const Var<T>& x) { return rsub_scalar(x, s); }
-template <class T> Var<T> operator*(const Var<T>& x, double s) { return mul_scalar(x, s); }
-template <class T> Var<T> operator*(double s, const Var<T>& x) { return mul_scalar(x, s); }
-template <class T> Var<T> operator/(const Var<T>& x, double s) { return mul_scalar(x, 1.0 / s); }
-template <class T> Var<T> operator/(double s, const Var<T>& x) { return rdiv_scalar(x, s); }
+template <class T>
+Var<T> operator+(const Var<T>& a, const Var<T>& b) {
+  return add(a, b);
+}
+template <class T>
+Var<T> operator-(const Var<T>& a, const Var<T>& b) {
+  return sub(a, b);
+}
+template <class T>
+Var<T> operator*(const Var<T>& a, const Var<T>& b) {
+  return mul(a, b);
+}
+template <class T>
+Var<T> operator/(const Var<T>& a, const Var<T>& b) {
+  return div(a, b);
+}
+template <class T>
+Var<T> operator-(const Var<T>& x) {
+  return neg(x);
+}
+template <class T>
+Var<T> operator+(const Var<T>& x, double s) {
+  return add_scalar(x, s);
+}
+template <class T>
+Var<T> operator+(double s, const Var<T>& x) {
+  return add_scalar(x, s);
+}
+template <class T>
+Var<T> operator-(const Var<T>& x, double s) {
+  return add_scalar(x, -s);
+}
+template <class T>
+Var<T> operator-(double s, const Var<T>& x) {
+  return rsub_scalar(x, s);
+}
+template <class T>
+Var<T> operator*(const Var<T>& x, double s) {
+  return mul_scalar(x, s);
+}
+template <class T>
+Var<T> operator*(double s, const Var<T>& x) {
+  return mul_scalar(x, s);
+}
+template <class T>
+Var<T> operator/(const Var<T>& x, double s) {
+  return mul_scalar(x, 1.0 / s);
+}
+template <class T>
+Var<T> operator/(double s, const Var<T>& x) {
+  return rdiv_scalar(x, s);
+}
 
 // Plain-tensor helpers the ops share (no autograd).
 // out[i] = f(a[i]) over the whole tensor.

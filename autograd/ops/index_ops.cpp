@@ -11,19 +11,19 @@ namespace pnp {
 namespace {
 
 void check_index(int64_t value, int64_t extent, const char* op, int64_t position) {
-  PNP_CHECK(value >= 0 && value < extent, op, ": index ", value, " at position ", position,
-            " is out of range for an axis of extent ", extent);
+  PNP_CHECK(value >= 0 && value < extent, op, ": index ", value, " at position ", position, " is out of range for an axis of extent ",
+            extent);
 }
 
 // Calls f(flat position in index, offset in x) for every element of an index tensor of x's rank.
 template <class F>
 void for_each_gather(const Shape& x_shape, int64_t a, const IndexTensor& index, const char* op, F f) {
   const int64_t rank = int64_t(x_shape.size());
-  PNP_CHECK(index.dim() == rank, op, ": index has shape ", shape_str(index.shape()), " but the tensor has ",
-            shape_str(x_shape), " (ranks must match)");
+  PNP_CHECK(index.dim() == rank, op, ": index has shape ", shape_str(index.shape()), " but the tensor has ", shape_str(x_shape),
+            " (ranks must match)");
   for (int64_t d = 0; d < rank; ++d)
-    PNP_CHECK(d == a || index.shape()[size_t(d)] <= x_shape[size_t(d)], op, ": index shape ",
-              shape_str(index.shape()), " exceeds tensor shape ", shape_str(x_shape), " on axis ", d);
+    PNP_CHECK(d == a || index.shape()[size_t(d)] <= x_shape[size_t(d)], op, ": index shape ", shape_str(index.shape()),
+              " exceeds tensor shape ", shape_str(x_shape), " on axis ", d);
   const Shape xs = row_major_strides(x_shape);
   const int64_t n = index.numel();
   std::vector<int64_t> m(size_t(rank), 0);
@@ -112,8 +112,7 @@ Var<T> scatter_add(const Var<T>& base, int64_t axis, const IndexTensor& index, c
 
 template <class T>
 Var<T> where(const MaskTensor& mask, const Var<T>& a, const Var<T>& b) {
-  const Shape out_shape =
-      broadcast_shapes(broadcast_shapes(mask.shape(), a.shape(), "where"), b.shape(), "where");
+  const Shape out_shape = broadcast_shapes(broadcast_shapes(mask.shape(), a.shape(), "where"), b.shape(), "where");
   const MaskTensor m = expand_tensor(mask, out_shape);
   const Tensor<T> ea = expand_tensor(a.value(), out_shape);
   const Tensor<T> eb = expand_tensor(b.value(), out_shape);
@@ -135,8 +134,8 @@ Var<T> where(const MaskTensor& mask, const Var<T>& a, const Var<T>& b) {
 
 template <class T>
 Var<T> masked_fill(const Var<T>& x, const MaskTensor& mask, double value) {
-  PNP_CHECK(broadcast_shapes(x.shape(), mask.shape(), "masked_fill") == x.shape(), "masked_fill: mask of shape ",
-            shape_str(mask.shape()), " does not broadcast to the tensor's ", shape_str(x.shape()));
+  PNP_CHECK(broadcast_shapes(x.shape(), mask.shape(), "masked_fill") == x.shape(), "masked_fill: mask of shape ", shape_str(mask.shape()),
+            " does not broadcast to the tensor's ", shape_str(x.shape()));
   return where(mask, Var<T>(Tensor<T>::full({}, T(value))), x);
 }
 
@@ -147,13 +146,13 @@ IndexTensor nonzero(const MaskTensor& mask) {
   return IndexTensor::from_data({int64_t(positions.size())}, positions);
 }
 
-#define PNP_INSTANTIATE_INDEX_OPS(T)                                                             \
-  template Var<T> index_select(const Var<T>&, int64_t, const IndexTensor&);                      \
-  template Var<T> gather(const Var<T>&, int64_t, const IndexTensor&);                            \
-  template Var<T> scatter_add(const Var<T>&, int64_t, const IndexTensor&, const Var<T>&);        \
-  template Var<T> where(const MaskTensor&, const Var<T>&, const Var<T>&);                        \
-  template Var<T> masked_fill(const Var<T>&, const MaskTensor&, double);                         \
-  template Tensor<T> gather_tensor(const Tensor<T>&, int64_t, const IndexTensor&);               \
+#define PNP_INSTANTIATE_INDEX_OPS(T)                                                      \
+  template Var<T> index_select(const Var<T>&, int64_t, const IndexTensor&);               \
+  template Var<T> gather(const Var<T>&, int64_t, const IndexTensor&);                     \
+  template Var<T> scatter_add(const Var<T>&, int64_t, const IndexTensor&, const Var<T>&); \
+  template Var<T> where(const MaskTensor&, const Var<T>&, const Var<T>&);                 \
+  template Var<T> masked_fill(const Var<T>&, const MaskTensor&, double);                  \
+  template Tensor<T> gather_tensor(const Tensor<T>&, int64_t, const IndexTensor&);        \
   template void scatter_add_into(Tensor<T>&, int64_t, const IndexTensor&, const Tensor<T>&);
 PNP_INSTANTIATE_INDEX_OPS(float)
 PNP_INSTANTIATE_INDEX_OPS(double)

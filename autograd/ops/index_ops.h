@@ -14,17 +14,24 @@
 
 namespace pnp {
 
-template <class T> Var<T> index_select(const Var<T>& x, int64_t axis, const IndexTensor& index);
-template <class T> Var<T> gather(const Var<T>& x, int64_t axis, const IndexTensor& index);
-template <class T> Var<T> scatter_add(const Var<T>& base, int64_t axis, const IndexTensor& index, const Var<T>& src);
-template <class T> Var<T> where(const MaskTensor& mask, const Var<T>& a, const Var<T>& b);
-template <class T> Var<T> masked_fill(const Var<T>& x, const MaskTensor& mask, double value);
+template <class T>
+Var<T> index_select(const Var<T>& x, int64_t axis, const IndexTensor& index);
+template <class T>
+Var<T> gather(const Var<T>& x, int64_t axis, const IndexTensor& index);
+template <class T>
+Var<T> scatter_add(const Var<T>& base, int64_t axis, const IndexTensor& index, const Var<T>& src);
+template <class T>
+Var<T> where(const MaskTensor& mask, const Var<T>& a, const Var<T>& b);
+template <class T>
+Var<T> masked_fill(const Var<T>& x, const MaskTensor& mask, double value);
 
 // Flat positions of the non-zero entries of a mask, in order (e.g. to index_select a subset).
 IndexTensor nonzero(const MaskTensor& mask);
 
 // Plain-tensor versions the ops and later modules share.
-template <class T> Tensor<T> gather_tensor(const Tensor<T>& x, int64_t axis, const IndexTensor& index);
-template <class T> void scatter_add_into(Tensor<T>& out, int64_t axis, const IndexTensor& index, const Tensor<T>& src);
+template <class T>
+Tensor<T> gather_tensor(const Tensor<T>& x, int64_t axis, const IndexTensor& index);
+template <class T>
+void scatter_add_into(Tensor<T>& out, int64_t axis, const IndexTensor& index, const Tensor<T>& src);
 
 }  // namespace pnp

@@ -9,8 +9,8 @@
 namespace pnp {
 
 template <class T>
-static void eigen_gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha, const T* a, int64_t lda,
-                       const T* b, int64_t ldb, T beta, T* c, int64_t ldc) {
+static void eigen_gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha, const T* a, int64_t lda, const T* b,
+                       int64_t ldb, T beta, T* c, int64_t ldc) {
   using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   using Stride = Eigen::OuterStride<>;
   using ConstMap = Eigen::Map<const Mat, 0, Stride>;
@@ -35,8 +35,8 @@ static void eigen_gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t
 }
 
 template <>
-void gemm<float>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda,
-                 const float* b, int64_t ldb, float beta, float* c, int64_t ldc) {
+void gemm<float>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
+                 int64_t ldb, float beta, float* c, int64_t ldc) {
   if (m == 0 || n == 0) return;
   if (sgemm_kernel_available() && k > 0) {
     sgemm_packed(trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
@@ -46,21 +46,20 @@ void gemm<float>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, fl
 }
 
 template <>
-void gemm<double>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, double alpha, const double* a,
-                  int64_t lda, const double* b, int64_t ldb, double beta, double* c, int64_t ldc) {
+void gemm<double>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, double alpha, const double* a, int64_t lda, const double* b,
+                  int64_t ldb, double beta, double* c, int64_t ldc) {
   if (m == 0 || n == 0) return;
   eigen_gemm<double>(trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
 }
 
 template <class T>
 Var<T> matmul(const Var<T>& a, const Var<T>& b) {
-  PNP_CHECK(a.dim() >= 2 && b.dim() >= 2, "matmul: inputs must have rank >= 2, got ", shape_str(a.shape()), " and ",
-            shape_str(b.shape()));
+  PNP_CHECK(a.dim() >= 2 && b.dim() >= 2, "matmul: inputs must have rank >= 2, got ", shape_str(a.shape()), " and ", shape_str(b.shape()));
   const int64_t m = a.size(-2), k = a.size(-1), n = b.size(-1);
   PNP_CHECK(b.size(-2) == k, "matmul: inner sizes differ: ", shape_str(a.shape()), " x ", shape_str(b.shape()));
   const Shape batch_a(a.shape().begin(), a.shape().end() - 2), batch_b(b.shape().begin(), b.shape().end() - 2);
-  PNP_CHECK(batch_a == batch_b || batch_a.empty() || batch_b.empty(), "matmul: batch axes differ: ",
-            shape_str(a.shape()), " x ", shape_str(b.shape()), " (they must match, or one input must be 2-D)");
+  PNP_CHECK(batch_a == batch_b || batch_a.empty() || batch_b.empty(), "matmul: batch axes differ: ", shape_str(a.shape()), " x ",
+            shape_str(b.shape()), " (they must match, or one input must be 2-D)");
   const Shape batch = batch_a.empty() ? batch_b : batch_a;
   const int64_t batches = shape_numel(batch);
   Shape out_shape = batch;
@@ -72,41 +71,37 @@ Var<T> matmul(const Var<T>& a, const Var<T>& b) {
     gemm<T>(false, false, batches * m, n, k, T(1), a.value().data(), k, b.value().data(), n, T(0), y.data(), n);
   } else {
     for (int64_t i = 0; i < batches; ++i)
-      gemm<T>(false, false, m, n, k, T(1), a.value().data() + i * sa, k, b.value().data() + i * sb, n, T(0),
-              y.data() + i * m * n, n);
+      gemm<T>(false, false, m, n, k, T(1), a.value().data() + i * sa, k, b.value().data() + i * sb, n, T(0), y.data() + i * m * n, n);
   }
   Tensor<T> av = b.requires_grad() ? a.value() : Tensor<T>();
   Tensor<T> bv = a.requires_grad() ? b.value() : Tensor<T>();
   Shape a_shape = a.shape(), b_shape = b.shape();
-  return record_op<T>("matmul", std::move(y), {&a, &b},
-                      [av, bv, a_shape, b_shape, m, n, k, sa, sb, batches](const Tensor<T>& g, GradSink<T>& sink) {
-                        if (sink.needs(0)) {  // da = g b^T
-                          Tensor<T> da = Tensor<T>::empty(a_shape);
-                          if (sb == 0) {
-                            gemm<T>(false, true, batches * m, k, n, T(1), g.data(), n, bv.data(), n, T(0), da.data(), k);
-                          } else if (sa == 0) {
-                            for (int64_t i = 0; i < batches; ++i)
-                              gemm<T>(false, true, m, k, n, T(1), g.data() + i * m * n, n, bv.data() + i * sb, n,
-                                      T(i > 0), da.data(), k);
-                          } else {
-                            for (int64_t i = 0; i < batches; ++i)
-                              gemm<T>(false, true, m, k, n, T(1), g.data() + i * m * n, n, bv.data() + i * sb, n,
-                                      T(0), da.data() + i * sa, k);
-                          }
-                          sink.add(0, std::move(da));
-                        }
-                        if (sink.needs(1)) {  // db = a^T g
-                          Tensor<T> db = Tensor<T>::empty(b_shape);
-                          if (sb == 0) {
-                            gemm<T>(true, false, k, n, batches * m, T(1), av.data(), k, g.data(), n, T(0), db.data(), n);
-                          } else {
-                            for (int64_t i = 0; i < batches; ++i)
-                              gemm<T>(true, false, k, n, m, T(1), av.data() + i * sa, k, g.data() + i * m * n, n, T(0),
-                                      db.data() + i * sb, n);
-                          }
-                          sink.add(1, std::move(db));
-                        }
-                      });
+  return record_op<T>(
+      "matmul", std::move(y), {&a, &b}, [av, bv, a_shape, b_shape, m, n, k, sa, sb, batches](const Tensor<T>& g, GradSink<T>& sink) {
+        if (sink.needs(0)) {  // da = g b^T
+          Tensor<T> da = Tensor<T>::empty(a_shape);
+          if (sb == 0) {
+            gemm<T>(false, true, batches * m, k, n, T(1), g.data(), n, bv.data(), n, T(0), da.data(), k);
+          } else if (sa == 0) {
+            for (int64_t i = 0; i < batches; ++i)
+              gemm<T>(false, true, m, k, n, T(1), g.data() + i * m * n, n, bv.data() + i * sb, n, T(i > 0), da.data(), k);
+          } else {
+            for (int64_t i = 0; i < batches; ++i)
+              gemm<T>(false, true, m, k, n, T(1), g.data() + i * m * n, n, bv.data() + i * sb, n, T(0), da.data() + i * sa, k);
+          }
+          sink.add(0, std::move(da));
+        }
+        if (sink.needs(1)) {  // db = a^T g
+          Tensor<T> db = Tensor<T>::empty(b_shape);
+          if (sb == 0) {
+            gemm<T>(true, false, k, n, batches * m, T(1), av.data(), k, g.data(), n, T(0), db.data(), n);
+          } else {
+            for (int64_t i = 0; i < batches; ++i)
+              gemm<T>(true, false, k, n, m, T(1), av.data() + i * sa, k, g.data() + i * m * n, n, T(0), db.data() + i * sb, n);
+          }
+          sink.add(1, std::move(db));
+        }
+      });
 }
 
 template Var<float> matmul(const Var<float>&, const Var<float>&);

@@ -81,8 +81,7 @@ template <class T>
 Var<T> softmax_cross_entropy(const Var<T>& logits, const IndexTensor& labels, int64_t ignore_index, Reduction reduction) {
   PNP_CHECK(logits.dim() == 2, "softmax_cross_entropy: logits must be [N, C], got ", shape_str(logits.shape()));
   const int64_t n = logits.size(0), c = logits.size(1);
-  PNP_CHECK(labels.shape() == Shape{n}, "softmax_cross_entropy: labels must be [", n, "], got ",
-            shape_str(labels.shape()));
+  PNP_CHECK(labels.shape() == Shape{n}, "softmax_cross_entropy: labels must be [", n, "], got ", shape_str(labels.shape()));
   Tensor<T> l = Tensor<T>::empty({n}), dl = Tensor<T>::empty({n, c});
   double kept = 0;
   for (int64_t i = 0; i < n; ++i) {
@@ -135,8 +134,7 @@ Var<T> max_margin(const Var<T>& scores, const IndexTensor& pairs, double margin)
   const T* a = scores.value().data();
   for (int64_t q = 0; q < p; ++q) {
     const int64_t i = pairs[2 * q], j = pairs[2 * q + 1];
-    PNP_CHECK(i >= 0 && i < n && j >= 0 && j < n, "max_margin: pair ", q, " = (", i, ", ", j,
-              ") indexes outside the ", n, " scores");
+    PNP_CHECK(i >= 0 && i < n && j >= 0 && j < n, "max_margin: pair ", q, " = (", i, ", ", j, ") indexes outside the ", n, " scores");
     const T hinge = T(margin) - (a[i] - a[j]);
     if (hinge > 0) {
       total += double(hinge);
@@ -145,19 +143,17 @@ Var<T> max_margin(const Var<T>& scores, const IndexTensor& pairs, double margin)
     }
   }
   const T scale = p > 0 ? T(1.0 / double(p)) : T(0);
-  return record_op<T>("max_margin", Tensor<T>::scalar(T(total) * scale), {&scores},
-                      [dl, scale](const Tensor<T>& g, GradSink<T>& sink) {
-                        Tensor<T> dx = Tensor<T>::empty(dl.shape());
-                        dx.array() = dl.array() * (g[0] * scale);
-                        sink.add(0, std::move(dx));
-                      });
+  return record_op<T>("max_margin", Tensor<T>::scalar(T(total) * scale), {&scores}, [dl, scale](const Tensor<T>& g, GradSink<T>& sink) {
+    Tensor<T> dx = Tensor<T>::empty(dl.shape());
+    dx.array() = dl.array() * (g[0] * scale);
+    sink.add(0, std::move(dx));
+  });
 }
 
-#define PNP_INSTANTIATE_LOSS(T)                                                                             \
-  template Var<T> smooth_l1(const Var<T>&, const Tensor<T>&, double, Reduction);                            \
-  template Var<T> bce_with_logits(const Var<T>&, const Tensor<T>&, const Tensor<T>&, const MaskTensor&,     \
-                                  Reduction);                                                               \
-  template Var<T> softmax_cross_entropy(const Var<T>&, const IndexTensor&, int64_t, Reduction);             \
+#define PNP_INSTANTIATE_LOSS(T)                                                                                     \
+  template Var<T> smooth_l1(const Var<T>&, const Tensor<T>&, double, Reduction);                                    \
+  template Var<T> bce_with_logits(const Var<T>&, const Tensor<T>&, const Tensor<T>&, const MaskTensor&, Reduction); \
+  template Var<T> softmax_cross_entropy(const Var<T>&, const IndexTensor&, int64_t, Reduction);                     \
   template Var<T> max_margin(const Var<T>&, const IndexTensor&, double);
 PNP_INSTANTIATE_LOSS(float)
 PNP_INSTANTIATE_LOSS(double)

@@ -17,7 +17,8 @@
 
 namespace pnp {
 
-template <class T> Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias);
+template <class T>
+Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias);
 
 template <class T>
 std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const Var<T>& c_prev, const MaskTensor& valid);
@@ -32,8 +33,8 @@ template <class T>
 std::vector<Var<T>> lstm_sequence(const Var<T>& xw, const Var<T>& w_hh, const Var<T>& b_hh, const IndexTensor& lengths);
 
 template <class T>
-Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean,
-                    Tensor<T>& running_var, bool training, double momentum = 0.1, double eps = 1e-5);
+Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean, Tensor<T>& running_var,
+                    bool training, double momentum = 0.1, double eps = 1e-5);
 
 template <class T>
 Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps = 1e-5);

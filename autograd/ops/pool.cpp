@@ -9,17 +9,15 @@
 namespace pnp {
 
 namespace {
-void check_nchw(const Shape& s, const char* op) {
-  PNP_CHECK(s.size() == 4, op, ": input must be [N, C, H, W], got ", shape_str(s));
-}
+void check_nchw(const Shape& s, const char* op) { PNP_CHECK(s.size() == 4, op, ": input must be [N, C, H, W], got ", shape_str(s)); }
 }  // namespace
 
 template <class T>
 Var<T> max_pool2d(const Var<T>& x, int64_t kernel, int64_t stride, int64_t padding) {
   check_nchw(x.shape(), "max_pool2d");
   if (stride <= 0) stride = kernel;
-  PNP_CHECK(kernel > 0 && padding >= 0 && 2 * padding <= kernel, "max_pool2d: kernel ", kernel, " with padding ",
-            padding, " (padding must be at most half the kernel)");
+  PNP_CHECK(kernel > 0 && padding >= 0 && 2 * padding <= kernel, "max_pool2d: kernel ", kernel, " with padding ", padding,
+            " (padding must be at most half the kernel)");
   const int64_t planes = x.size(0) * x.size(1), h = x.size(2), w = x.size(3);
   const int64_t ho = (h + 2 * padding - kernel) / stride + 1, wo = (w + 2 * padding - kernel) / stride + 1;
   PNP_CHECK(ho > 0 && wo > 0, "max_pool2d: kernel ", kernel, " does not fit input ", shape_str(x.shape()));
@@ -158,7 +156,7 @@ Var<T> upsample_bilinear(const Var<T>& x, int64_t factor, bool align_corners) {
                       });
 }
 
-#define PNP_INSTANTIATE_POOL(T)                                          \
+#define PNP_INSTANTIATE_POOL(T)                                         \
   template Var<T> max_pool2d(const Var<T>&, int64_t, int64_t, int64_t); \
   template Var<T> upsample_nearest(const Var<T>&, int64_t);             \
   template Var<T> upsample_bilinear(const Var<T>&, int64_t, bool);

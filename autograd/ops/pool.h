@@ -11,8 +11,11 @@
 
 namespace pnp {
 
-template <class T> Var<T> max_pool2d(const Var<T>& x, int64_t kernel, int64_t stride = -1, int64_t padding = 0);
-template <class T> Var<T> upsample_nearest(const Var<T>& x, int64_t factor);
-template <class T> Var<T> upsample_bilinear(const Var<T>& x, int64_t factor, bool align_corners = false);
+template <class T>
+Var<T> max_pool2d(const Var<T>& x, int64_t kernel, int64_t stride = -1, int64_t padding = 0);
+template <class T>
+Var<T> upsample_nearest(const Var<T>& x, int64_t factor);
+template <class T>
+Var<T> upsample_bilinear(const Var<T>& x, int64_t factor, bool align_corners = false);
 
 }  // namespace pnp

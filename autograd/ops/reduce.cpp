@@ -42,9 +42,8 @@ template <class T>
 Var<T> sum_all(const char* op, const Var<T>& x, T scale) {
   const T total = x.value().array().sum() * scale;
   Shape shape = x.shape();
-  return record_op<T>(op, Tensor<T>::scalar(total), {&x}, [shape, scale](const Tensor<T>& g, GradSink<T>& sink) {
-    sink.add(0, Tensor<T>::full(shape, g[0] * scale));
-  });
+  return record_op<T>(op, Tensor<T>::scalar(total), {&x},
+                      [shape, scale](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, Tensor<T>::full(shape, g[0] * scale)); });
 }
 
 template <class T>
@@ -60,9 +59,8 @@ Var<T> sum_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim, boo
       for (int64_t i = 0; i < v.inner; ++i) py[o * v.inner + i] += px[(o * v.n + k) * v.inner + i];
   if (average) y.array() *= scale;
   Shape shape = x.shape();
-  return record_op<T>(op, std::move(y), {&x}, [shape, v, scale](const Tensor<T>& g, GradSink<T>& sink) {
-    sink.add(0, spread(g, shape, v, scale));
-  });
+  return record_op<T>(op, std::move(y), {&x},
+                      [shape, v, scale](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, spread(g, shape, v, scale)); });
 }
 
 template <class T, bool IsMax>
@@ -87,8 +85,7 @@ Var<T> extreme_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim)
   return record_op<T>(op, std::move(y), {&x}, [shape, v, where](const Tensor<T>& g, GradSink<T>& sink) {
     Tensor<T> dx = Tensor<T>::zeros(shape);
     for (int64_t o = 0; o < v.outer; ++o)
-      for (int64_t i = 0; i < v.inner; ++i)
-        dx[(o * v.n + where[o * v.inner + i]) * v.inner + i] = g[o * v.inner + i];
+      for (int64_t i = 0; i < v.inner; ++i) dx[(o * v.n + where[o * v.inner + i]) * v.inner + i] = g[o * v.inner + i];
     sink.add(0, std::move(dx));
   });
 }
@@ -110,23 +107,37 @@ Var<T> extreme_all(const char* op, const Var<T>& x) {
 
 }  // namespace
 
-template <class T> Var<T> sum(const Var<T>& x) { return sum_all<T>("sum", x, T(1)); }
-template <class T> Var<T> sum(const Var<T>& x, int64_t axis, bool keepdim) {
+template <class T>
+Var<T> sum(const Var<T>& x) {
+  return sum_all<T>("sum", x, T(1));
+}
+template <class T>
+Var<T> sum(const Var<T>& x, int64_t axis, bool keepdim) {
   return sum_axis<T>("sum", x, axis, keepdim, false);
 }
-template <class T> Var<T> mean(const Var<T>& x) {
+template <class T>
+Var<T> mean(const Var<T>& x) {
   PNP_CHECK(x.numel() > 0, "mean: empty tensor");
   return sum_all<T>("mean", x, T(1) / T(x.numel()));
 }
-template <class T> Var<T> mean(const Var<T>& x, int64_t axis, bool keepdim) {
+template <class T>
+Var<T> mean(const Var<T>& x, int64_t axis, bool keepdim) {
   return sum_axis<T>("mean", x, axis, keepdim, true);
 }
-template <class T> Var<T> max(const Var<T>& x) { return extreme_all<T, true>("max", x); }
-template <class T> Var<T> max(const Var<T>& x, int64_t axis, bool keepdim) {
+template <class T>
+Var<T> max(const Var<T>& x) {
+  return extreme_all<T, true>("max", x);
+}
+template <class T>
+Var<T> max(const Var<T>& x, int64_t axis, bool keepdim) {
   return extreme_axis<T, true>("max", x, axis, keepdim);
 }
-template <class T> Var<T> min(const Var<T>& x) { return extreme_all<T, false>("min", x); }
-template <class T> Var<T> min(const Var<T>& x, int64_t axis, bool keepdim) {
+template <class T>
+Var<T> min(const Var<T>& x) {
+  return extreme_all<T, false>("min", x);
+}
+template <class T>
+Var<T> min(const Var<T>& x, int64_t axis, bool keepdim) {
   return extreme_axis<T, false>("min", x, axis, keepdim);
 }
 
@@ -145,15 +156,15 @@ IndexTensor argmax(const Tensor<T>& x, int64_t axis) {
   return out;
 }
 
-#define PNP_INSTANTIATE_REDUCE(T)                         \
-  template Var<T> sum(const Var<T>&);                     \
-  template Var<T> sum(const Var<T>&, int64_t, bool);      \
-  template Var<T> mean(const Var<T>&);                    \
-  template Var<T> mean(const Var<T>&, int64_t, bool);     \
-  template Var<T> max(const Var<T>&);                     \
-  template Var<T> max(const Var<T>&, int64_t, bool);      \
-  template Var<T> min(const Var<T>&);                     \
-  template Var<T> min(const Var<T>&, int64_t, bool);      \
+#define PNP_INSTANTIATE_REDUCE(T)                     \
+  template Var<T> sum(const Var<T>&);                 \
+  template Var<T> sum(const Var<T>&, int64_t, bool);  \
+  template Var<T> mean(const Var<T>&);                \
+  template Var<T> mean(const Var<T>&, int64_t, bool); \
+  template Var<T> max(const Var<T>&);                 \
+  template Var<T> max(const Var<T>&, int64_t, bool);  \
+  template Var<T> min(const Var<T>&);                 \
+  template Var<T> min(const Var<T>&, int64_t, bool);  \
   template IndexTensor argmax(const Tensor<T>&, int64_t);
 PNP_INSTANTIATE_REDUCE(float)
 PNP_INSTANTIATE_REDUCE(double)

@@ -11,16 +11,25 @@
 
 namespace pnp {
 
-template <class T> Var<T> sum(const Var<T>& x);
-template <class T> Var<T> sum(const Var<T>& x, int64_t axis, bool keepdim = false);
-template <class T> Var<T> mean(const Var<T>& x);
-template <class T> Var<T> mean(const Var<T>& x, int64_t axis, bool keepdim = false);
-template <class T> Var<T> max(const Var<T>& x);
-template <class T> Var<T> max(const Var<T>& x, int64_t axis, bool keepdim = false);
-template <class T> Var<T> min(const Var<T>& x);
-template <class T> Var<T> min(const Var<T>& x, int64_t axis, bool keepdim = false);
+template <class T>
+Var<T> sum(const Var<T>& x);
+template <class T>
+Var<T> sum(const Var<T>& x, int64_t axis, bool keepdim = false);
+template <class T>
+Var<T> mean(const Var<T>& x);
+template <class T>
+Var<T> mean(const Var<T>& x, int64_t axis, bool keepdim = false);
+template <class T>
+Var<T> max(const Var<T>& x);
+template <class T>
+Var<T> max(const Var<T>& x, int64_t axis, bool keepdim = false);
+template <class T>
+Var<T> min(const Var<T>& x);
+template <class T>
+Var<T> min(const Var<T>& x, int64_t axis, bool keepdim = false);
 
 // Index of the first maximum along `axis` (no gradient): shape of x without the axis.
-template <class T> IndexTensor argmax(const Tensor<T>& x, int64_t axis);
+template <class T>
+IndexTensor argmax(const Tensor<T>& x, int64_t axis);
 
 }  // namespace pnp

@@ -15,6 +15,7 @@
 
 namespace pnp {
 
-template <class T> Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points);
+template <class T>
+Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points);
 
 }  // namespace pnp

@@ -10,9 +10,8 @@ namespace pnp {
 template <class T>
 Var<T> reshape(const Var<T>& x, const Shape& shape) {
   Shape in_shape = x.shape();
-  return record_op<T>("reshape", x.value().reshape(shape), {&x}, [in_shape](const Tensor<T>& g, GradSink<T>& sink) {
-    sink.add(0, g.reshape(in_shape));
-  });
+  return record_op<T>("reshape", x.value().reshape(shape), {&x},
+                      [in_shape](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, g.reshape(in_shape)); });
 }
 
 template <class T>
@@ -35,8 +34,7 @@ Var<T> squeeze(const Var<T>& x, int64_t axis) {
 template <class T>
 Tensor<T> permute_tensor(const Tensor<T>& x, const std::vector<int64_t>& dims) {
   const int64_t rank = x.dim();
-  PNP_CHECK(int64_t(dims.size()) == rank, "permute: ", dims.size(), " dims for a tensor of shape ",
-            shape_str(x.shape()));
+  PNP_CHECK(int64_t(dims.size()) == rank, "permute: ", dims.size(), " dims for a tensor of shape ", shape_str(x.shape()));
   std::vector<bool> seen(static_cast<size_t>(rank), false);
   Shape out_shape(static_cast<size_t>(rank));
   for (int64_t i = 0; i < rank; ++i) {
@@ -77,17 +75,15 @@ Var<T> permute(const Var<T>& x, const std::vector<int64_t>& dims) {
   Tensor<T> y = permute_tensor(x.value(), dims);
   std::vector<int64_t> inverse(dims.size());
   for (size_t i = 0; i < dims.size(); ++i) inverse[size_t(normalize_axis(dims[i], x.dim(), "permute"))] = int64_t(i);
-  return record_op<T>("permute", std::move(y), {&x}, [inverse](const Tensor<T>& g, GradSink<T>& sink) {
-    sink.add(0, permute_tensor(g, inverse));
-  });
+  return record_op<T>("permute", std::move(y), {&x},
+                      [inverse](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, permute_tensor(g, inverse)); });
 }
 
 template <class T>
 Var<T> transpose(const Var<T>& x, int64_t axis_a, int64_t axis_b) {
   std::vector<int64_t> dims(size_t(x.dim()));
   for (size_t i = 0; i < dims.size(); ++i) dims[i] = int64_t(i);
-  std::swap(dims[size_t(normalize_axis(axis_a, x.dim(), "transpose"))],
-            dims[size_t(normalize_axis(axis_b, x.dim(), "transpose"))]);
+  std::swap(dims[size_t(normalize_axis(axis_a, x.dim(), "transpose"))], dims[size_t(normalize_axis(axis_b, x.dim(), "transpose"))]);
   return permute(x, dims);
 }
 
@@ -108,8 +104,7 @@ static Var<T> join(const char* op, const std::vector<Var<T>>& xs, int64_t axis, 
       check_same_shape(s, first, op, "stacked tensors");
       s.insert(s.begin() + a, 1);
     } else {
-      PNP_CHECK(int64_t(s.size()) == rank, op, ": input ", k, " has shape ", shape_str(s), ", input 0 has ",
-                shape_str(first));
+      PNP_CHECK(int64_t(s.size()) == rank, op, ": input ", k, " has shape ", shape_str(s), ", input 0 has ", shape_str(first));
       for (int64_t d = 0; d < rank; ++d)
         PNP_CHECK(d == a || s[size_t(d)] == first[size_t(d)], op, ": input ", k, " has shape ", shape_str(s),
                   ", which differs from input 0's ", shape_str(first), " off the concat axis ", a);
@@ -126,26 +121,23 @@ static Var<T> join(const char* op, const std::vector<Var<T>>& xs, int64_t axis, 
   for (size_t k = 0; k < xs.size(); ++k) {
     const int64_t row = extents[k] * inner;
     const T* src = xs[k].value().data();
-    for (int64_t o = 0; o < outer; ++o)
-      std::memcpy(y.data() + o * out_row + offset, src + o * row, size_t(row) * sizeof(T));
+    for (int64_t o = 0; o < outer; ++o) std::memcpy(y.data() + o * out_row + offset, src + o * row, size_t(row) * sizeof(T));
     offset += row;
   }
   std::vector<Shape> shapes;
   for (const Var<T>& x : xs) shapes.push_back(x.shape());
-  return record_op<T>(op, std::move(y), xs,
-                      [shapes, extents, outer, inner, out_row](const Tensor<T>& g, GradSink<T>& sink) {
-                        int64_t off = 0;
-                        for (size_t k = 0; k < shapes.size(); ++k) {
-                          const int64_t row = extents[k] * inner;
-                          if (sink.needs(k)) {
-                            Tensor<T> dx = Tensor<T>::empty(shapes[k]);
-                            for (int64_t o = 0; o < outer; ++o)
-                              std::memcpy(dx.data() + o * row, g.data() + o * out_row + off, size_t(row) * sizeof(T));
-                            sink.add(k, std::move(dx));
-                          }
-                          off += row;
-                        }
-                      });
+  return record_op<T>(op, std::move(y), xs, [shapes, extents, outer, inner, out_row](const Tensor<T>& g, GradSink<T>& sink) {
+    int64_t off = 0;
+    for (size_t k = 0; k < shapes.size(); ++k) {
+      const int64_t row = extents[k] * inner;
+      if (sink.needs(k)) {
+        Tensor<T> dx = Tensor<T>::empty(shapes[k]);
+        for (int64_t o = 0; o < outer; ++o) std::memcpy(dx.data() + o * row, g.data() + o * out_row + off, size_t(row) * sizeof(T));
+        sink.add(k, std::move(dx));
+      }
+      off += row;
+    }
+  });
 }
 
 template <class T>
@@ -177,18 +169,16 @@ Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t 
   const T* src = x.value().data();
   for (int64_t o = 0; o < outer; ++o)
     for (int64_t k = 0; k < count; ++k)
-      std::memcpy(y.data() + (o * count + k) * inner, src + (o * extent + start + k * step) * inner,
-                  size_t(inner) * sizeof(T));
+      std::memcpy(y.data() + (o * count + k) * inner, src + (o * extent + start + k * step) * inner, size_t(inner) * sizeof(T));
   Shape in_shape = x.shape();
-  return record_op<T>("slice", std::move(y), {&x},
-                      [in_shape, outer, inner, count, extent, start, step](const Tensor<T>& g, GradSink<T>& sink) {
-                        Tensor<T> dx = Tensor<T>::zeros(in_shape);
-                        for (int64_t o = 0; o < outer; ++o)
-                          for (int64_t k = 0; k < count; ++k)
-                            std::memcpy(dx.data() + (o * extent + start + k * step) * inner,
-                                        g.data() + (o * count + k) * inner, size_t(inner) * sizeof(T));
-                        sink.add(0, std::move(dx));
-                      });
+  return record_op<T>(
+      "slice", std::move(y), {&x}, [in_shape, outer, inner, count, extent, start, step](const Tensor<T>& g, GradSink<T>& sink) {
+        Tensor<T> dx = Tensor<T>::zeros(in_shape);
+        for (int64_t o = 0; o < outer; ++o)
+          for (int64_t k = 0; k < count; ++k)
+            std::memcpy(dx.data() + (o * extent + start + k * step) * inner, g.data() + (o * count + k) * inner, size_t(inner) * sizeof(T));
+        sink.add(0, std::move(dx));
+      });
 }
 
 template <class T>
@@ -204,8 +194,7 @@ std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis) {
   const T* src = x.value().data();
   for (int64_t k = 0; k < count; ++k) {
     Tensor<T> p = Tensor<T>::empty(part);
-    for (int64_t o = 0; o < outer; ++o)
-      std::memcpy(p.data() + o * inner, src + (o * count + k) * inner, size_t(inner) * sizeof(T));
+    for (int64_t o = 0; o < outer; ++o) std::memcpy(p.data() + o * inner, src + (o * count + k) * inner, size_t(inner) * sizeof(T));
     parts.push_back(std::move(p));
   }
   Shape in_shape = x.shape();
@@ -224,16 +213,16 @@ std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis) {
                             });
 }
 
-#define PNP_INSTANTIATE_SHAPE_OPS(T)                                                  \
-  template Var<T> reshape(const Var<T>&, const Shape&);                               \
-  template Var<T> unsqueeze(const Var<T>&, int64_t);                                  \
-  template Var<T> squeeze(const Var<T>&, int64_t);                                    \
-  template Var<T> permute(const Var<T>&, const std::vector<int64_t>&);                \
-  template Var<T> transpose(const Var<T>&, int64_t, int64_t);                         \
-  template Var<T> concat(const std::vector<Var<T>>&, int64_t);                        \
-  template Var<T> stack(const std::vector<Var<T>>&, int64_t);                         \
-  template Var<T> slice(const Var<T>&, int64_t, int64_t, int64_t, int64_t);           \
-  template std::vector<Var<T>> unstack(const Var<T>&, int64_t);                       \
+#define PNP_INSTANTIATE_SHAPE_OPS(T)                                        \
+  template Var<T> reshape(const Var<T>&, const Shape&);                     \
+  template Var<T> unsqueeze(const Var<T>&, int64_t);                        \
+  template Var<T> squeeze(const Var<T>&, int64_t);                          \
+  template Var<T> permute(const Var<T>&, const std::vector<int64_t>&);      \
+  template Var<T> transpose(const Var<T>&, int64_t, int64_t);               \
+  template Var<T> concat(const std::vector<Var<T>>&, int64_t);              \
+  template Var<T> stack(const std::vector<Var<T>>&, int64_t);               \
+  template Var<T> slice(const Var<T>&, int64_t, int64_t, int64_t, int64_t); \
+  template std::vector<Var<T>> unstack(const Var<T>&, int64_t);             \
   template Tensor<T> permute_tensor(const Tensor<T>&, const std::vector<int64_t>&);
 PNP_INSTANTIATE_SHAPE_OPS(float)
 PNP_INSTANTIATE_SHAPE_OPS(double)

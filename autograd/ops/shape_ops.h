@@ -14,20 +14,33 @@
 
 namespace pnp {
 
-template <class T> Var<T> reshape(const Var<T>& x, const Shape& shape);
-template <class T> Var<T> flatten(const Var<T>& x) { return reshape(x, {x.numel()}); }
-template <class T> Var<T> unsqueeze(const Var<T>& x, int64_t axis);
-template <class T> Var<T> squeeze(const Var<T>& x, int64_t axis);
-template <class T> Var<T> permute(const Var<T>& x, const std::vector<int64_t>& dims);
-template <class T> Var<T> transpose(const Var<T>& x, int64_t axis_a = -2, int64_t axis_b = -1);
-template <class T> Var<T> concat(const std::vector<Var<T>>& xs, int64_t axis);
-template <class T> Var<T> stack(const std::vector<Var<T>>& xs, int64_t axis);
-template <class T> Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t step = 1);
+template <class T>
+Var<T> reshape(const Var<T>& x, const Shape& shape);
+template <class T>
+Var<T> flatten(const Var<T>& x) {
+  return reshape(x, {x.numel()});
+}
+template <class T>
+Var<T> unsqueeze(const Var<T>& x, int64_t axis);
+template <class T>
+Var<T> squeeze(const Var<T>& x, int64_t axis);
+template <class T>
+Var<T> permute(const Var<T>& x, const std::vector<int64_t>& dims);
+template <class T>
+Var<T> transpose(const Var<T>& x, int64_t axis_a = -2, int64_t axis_b = -1);
+template <class T>
+Var<T> concat(const std::vector<Var<T>>& xs, int64_t axis);
+template <class T>
+Var<T> stack(const std::vector<Var<T>>& xs, int64_t axis);
+template <class T>
+Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t step = 1);
 // The inverse of stack: the slices x[..., i, ...] along `axis` (which is dropped), as one
 // multi-output op whose backward assembles the input gradient once (cheaper than many slices).
-template <class T> std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis);
+template <class T>
+std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis);
 
 // Plain-tensor permutation (used by ops and layers).
-template <class T> Tensor<T> permute_tensor(const Tensor<T>& x, const std::vector<int64_t>& dims);
+template <class T>
+Tensor<T> permute_tensor(const Tensor<T>& x, const std::vector<int64_t>& dims);
 
 }  // namespace pnp

@@ -23,17 +23,17 @@
 namespace pnp::synth {
 
 struct SynthOptions {
-  std::string out;                    // DATAROOT
+  std::string out;  // DATAROOT
   std::string version = "v1.0-synth";
   int scenes = 10;
   uint64_t seed = 0;
   double scene_seconds = 20;
-  int towns = 4;                      // distinct towns (map locations); scenes cycle through them
-  double val_fraction = 0.2;          // the last scenes go to synth_val
+  int towns = 4;              // distinct towns (map locations); scenes cycle through them
+  double val_fraction = 0.2;  // the last scenes go to synth_val
   double annotation_range_m = 75;
   bool metadata_only = false;
-  bool quiet = false;                 // no progress bar
-  bool return_boxes = true;           // fill SynthResult::boxes (tests); off for the 850-scene metadata set
+  bool quiet = false;        // no progress bar
+  bool return_boxes = true;  // fill SynthResult::boxes (tests); off for the 850-scene metadata set
 };
 
 // A box as written to sample_annotation (global frame), returned for tests.

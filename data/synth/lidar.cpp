@@ -8,15 +8,17 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "autograd/error.h"
+#include "data/synth/world_internal.h"
 
 namespace pnp::synth {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using detail::kInf;
+using detail::kPi;
+using detail::wrap_angle;
+
 constexpr int kAzimuthBins = 720;
 constexpr double kBinWidth = 2.0 * kPi / kAzimuthBins;
 
@@ -24,17 +26,11 @@ struct CastBox {
   double origin_x = 0, origin_y = 0, origin_z = 0;  // the sensor in the box frame (centre 0, x along the length), m
   double cos_yaw = 1, sin_yaw = 0;
   double half_length = 0, half_width = 0, half_height = 0;
-  double min_range = 0;           // no point of the box is closer to the sensor, m
-  double min_dz = -1, max_dz = 1;  // z of the unit directions from the sensor into the box
+  double min_range = 0;             // no point of the box is closer to the sensor, m
+  double min_dz = -1, max_dz = 1;   // z of the unit directions from the sensor into the box
   int first_bin = 0, last_bin = 0;  // azimuth bins covered (last may exceed kAzimuthBins - 1: wraps)
-  int32_t index = 0;               // static box or actor index
+  int32_t index = 0;                // static box or actor index
 };
-
-double wrap_angle(double a) {  // to [-pi, pi)
-  a = std::fmod(a + kPi, 2.0 * kPi);
-  if (a < 0) a += 2.0 * kPi;
-  return a - kPi;
-}
 
 CastBox make_cast_box(const Box& box, const Eigen::Vector3d& sensor, int32_t index) {
   CastBox b;
@@ -49,8 +45,7 @@ CastBox make_cast_box(const Box& box, const Eigen::Vector3d& sensor, int32_t ind
   b.half_width = 0.5 * box.width;
   b.half_height = 0.5 * box.height;
   // Horizontal distance from the sensor to the nearest and farthest points of the footprint.
-  const double near = std::hypot(std::max(std::abs(b.origin_x) - b.half_length, 0.0),
-                                 std::max(std::abs(b.origin_y) - b.half_width, 0.0));
+  const double near = std::hypot(std::max(std::abs(b.origin_x) - b.half_length, 0.0), std::max(std::abs(b.origin_y) - b.half_width, 0.0));
   const double far = std::hypot(std::abs(b.origin_x) + b.half_length, std::abs(b.origin_y) + b.half_width);
   const double bottom = -b.origin_z - b.half_height, top = -b.origin_z + b.half_height;  // heights above the sensor
   b.min_range = std::hypot(near, std::max(0.0, std::max(bottom, -top)));
@@ -143,10 +138,18 @@ double unit_hash(uint64_t key) {
 // Mean intensity and spread of a surface kind's returns.
 void ground_intensity(Surface surface, double& mean, double& spread) {
   switch (surface) {
-    case Surface::Road: mean = 10, spread = 8; return;
-    case Surface::Sidewalk: mean = 25, spread = 10; return;
-    case Surface::Crosswalk: mean = 70, spread = 25; return;
-    default: mean = 18, spread = 10; return;
+    case Surface::Road:
+      mean = 10, spread = 8;
+      return;
+    case Surface::Sidewalk:
+      mean = 25, spread = 10;
+      return;
+    case Surface::Crosswalk:
+      mean = 70, spread = 25;
+      return;
+    default:
+      mean = 18, spread = 10;
+      return;
   }
 }
 
@@ -154,9 +157,8 @@ void ground_intensity(Surface surface, double& mean, double& spread) {
 
 LidarSweep cast_sweep(const Town& town, const std::vector<ActorState>& actors, const RigidTransform& sensor_to_global,
                       const LidarConfig& config, Rng& rng) {
-  PNP_CHECK(config.beams >= 1 && config.azimuth_step_deg > 0.0 && config.max_range_m > 0.0,
-            "synth::cast_sweep: beams (", config.beams, "), azimuth_step_deg (", config.azimuth_step_deg,
-            ") and max_range_m (", config.max_range_m, ") must be positive");
+  PNP_CHECK(config.beams >= 1 && config.azimuth_step_deg > 0.0 && config.max_range_m > 0.0, "synth::cast_sweep: beams (", config.beams,
+            "), azimuth_step_deg (", config.azimuth_step_deg, ") and max_range_m (", config.max_range_m, ") must be positive");
   const Eigen::Vector3d sensor = sensor_to_global.translation;
   const Eigen::Matrix3d& rotation = sensor_to_global.rotation;
   const double max_range = config.max_range_m;
@@ -168,9 +170,8 @@ LidarSweep cast_sweep(const Town& town, const std::vector<ActorState>& actors, c
     const CastBox b = make_cast_box(static_boxes[i].box, sensor, int32_t(i));
     if (b.min_range < max_range) statics.push_back(b);
   }
-  std::sort(statics.begin(), statics.end(), [](const CastBox& a, const CastBox& b) {
-    return a.min_range != b.min_range ? a.min_range < b.min_range : a.index < b.index;
-  });
+  std::sort(statics.begin(), statics.end(),
+            [](const CastBox& a, const CastBox& b) { return a.min_range != b.min_range ? a.min_range < b.min_range : a.index < b.index; });
   for (size_t i = 0; i < actors.size(); ++i) {
     const CastBox b = make_cast_box(actors[i].box, sensor, int32_t(i));
     if (b.min_range < max_range) movers.push_back(b);

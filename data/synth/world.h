@@ -18,7 +18,7 @@ namespace pnp::synth {
 
 enum class ActorKind { Car, Pedestrian };
 
-struct Box {  // global frame, metres / radians; z is the box centre height
+struct Box {                                 // global frame, metres / radians; z is the box centre height
   double x = 0, y = 0, z = 0, yaw = 0;       // yaw: heading of the box's length axis, about +z, from +x
   double width = 0, length = 0, height = 0;  // nuScenes size order is [w, l, h]
 };
@@ -27,9 +27,9 @@ struct ActorState {
   int32_t actor_id = 0;  // index into the scene's actor list, stable over the scene
   ActorKind kind = ActorKind::Car;
   Box box;
-  double vx = 0, vy = 0;        // global velocity, m/s
+  double vx = 0, vy = 0;       // global velocity, m/s
   const char* attribute = "";  // "vehicle.moving", "vehicle.stopped", "vehicle.parked", "pedestrian.moving" or
-                                // "pedestrian.standing"
+                               // "pedestrian.standing"
 };
 
 struct Pose2D {  // a point on the ground (m) and a heading (rad)
@@ -77,9 +77,9 @@ class Path {
   const std::vector<PathSegment>& segments() const { return segments_; }
   const std::vector<double>& segment_starts() const { return segment_start_; }  // arc length at each piece's start
 
-  Path offset(double left_m) const;            // the parallel path left_m to the left (negative: right)
-  Path sub_path(double s0, double s1) const;   // the part between arc lengths s0 < s1
-  Path reversed() const;                       // the same curve driven the other way
+  Path offset(double left_m) const;           // the parallel path left_m to the left (negative: right)
+  Path sub_path(double s0, double s1) const;  // the part between arc lengths s0 < s1
+  Path reversed() const;                      // the same curve driven the other way
   double distance_to(double x, double y) const;
 
  private:
@@ -139,8 +139,8 @@ struct Road {  // a road between two junctions; one lane each way, a parking str
 struct Lane {  // one direction of a road, between the stop lines of its two junctions
   int32_t road = -1;
   int32_t from_junction = -1, to_junction = -1;
-  int32_t arm_at_end = -1;  // index of the arm of to_junction this lane arrives along
-  Path path;                // lane centreline in the driving direction
+  int32_t arm_at_end = -1;          // index of the arm of to_junction this lane arrives along
+  Path path;                        // lane centreline in the driving direction
   std::vector<int32_t> connectors;  // the turns available at the end
 };
 
@@ -173,13 +173,13 @@ struct TownConfig {
   double parking_width_m = 2.5;         // a parking strip along each road edge, part of the drivable area
   double sidewalk_width_m = 3.0;
   double crosswalk_width_m = 3.0;
-  double stop_line_setback_m = 11.5;      // lanes end this far from the junction centre, before the crossing
-  double traffic_light_fraction = 0.9;    // of the 4-way junctions; the others are all-way stops
-  double priority_road_fraction = 0.9;    // of the T-junctions; the others are all-way stops
+  double stop_line_setback_m = 11.5;    // lanes end this far from the junction centre, before the crossing
+  double traffic_light_fraction = 0.9;  // of the 4-way junctions; the others are all-way stops
+  double priority_road_fraction = 0.9;  // of the T-junctions; the others are all-way stops
   double building_min_size_m = 8.0, building_max_size_m = 40.0;
   double building_min_height_m = 5.0, building_max_height_m = 25.0;
-  double outer_band_m = 45.0;       // depth of the built-up band outside the ring road
-  double wall_probability = 0.5;    // that a gap between two buildings is closed by a wall
+  double outer_band_m = 45.0;     // depth of the built-up band outside the ring road
+  double wall_probability = 0.5;  // that a gap between two buildings is closed by a wall
 };
 
 class Town {  // static geometry of one town: ground z = 0, roads, lanes, sidewalks, crossings, buildings, walls
@@ -190,8 +190,7 @@ class Town {  // static geometry of one town: ground z = 0, roads, lanes, sidewa
   // pixel (row, col) covers global x in [origin_x + col*res, +res) and y in
   // [origin_y + (rows-1-row)*res, +res), so row 0 is the top (largest y), as an image is drawn.
   // The raster covers the whole town (bounds()).
-  std::vector<uint8_t> drivable_mask(double resolution_m, int& rows, int& cols, double& origin_x,
-                                     double& origin_y) const;
+  std::vector<uint8_t> drivable_mask(double resolution_m, int& rows, int& cols, double& origin_x, double& origin_y) const;
 
   // True when (x, y) is on a road or junction (exact geometry, the same area as drivable_mask).
   bool is_drivable(double x, double y) const;
@@ -209,7 +208,7 @@ class Town {  // static geometry of one town: ground z = 0, roads, lanes, sidewa
   const std::vector<Lane>& lanes() const { return lanes_; }  // two per road: 2*road along it, 2*road+1 against it
   const std::vector<Connector>& connectors() const { return connectors_; }
   const std::vector<Crosswalk>& crosswalks() const { return crosswalks_; }
-  const std::vector<Sidewalk>& sidewalks() const { return sidewalks_; }  // two per road: 2*road left, 2*road+1 right
+  const std::vector<Sidewalk>& sidewalks() const { return sidewalks_; }         // two per road: 2*road left, 2*road+1 right
   const std::vector<StaticBox>& static_boxes() const { return static_boxes_; }  // buildings and walls
 
   // Adds an obstacle (for hand-made test situations); the ground raster is not changed.
@@ -223,8 +222,7 @@ class Town {  // static geometry of one town: ground z = 0, roads, lanes, sidewa
   void build_crosswalks_and_conflicts();
   void build_sidewalks();
   void build_buildings(Rng& rng);
-  void place_building_row(Rng& rng, double along_min, double along_max, double frontage, double inward,
-                          bool along_x, double max_depth);
+  void place_building_row(Rng& rng, double along_min, double along_max, double frontage, double inward, bool along_x, double max_depth);
   bool try_add_static(const StaticBox& candidate, double clearance_to_buildings);
   bool clear_of_roads(const Box& box, double clearance) const;
   void compute_bounds();
@@ -252,10 +250,10 @@ class Town {  // static geometry of one town: ground z = 0, roads, lanes, sidewa
 
 struct SceneConfig {
   double duration_s = 20.0;
-  double warmup_s = 60.0;              // traffic runs this long before t = 0, so queues and gaps look settled
-  double parking_occupancy = 0.55;     // fraction of the parking-strip slots holding a car
-  double parked_car_fraction = 0.6;    // parked / all cars, as in nuScenes (sets the number of moving cars)
-  double pedestrians_per_100m = 7.0;   // per 100 m of sidewalk
+  double warmup_s = 60.0;             // traffic runs this long before t = 0, so queues and gaps look settled
+  double parking_occupancy = 0.55;    // fraction of the parking-strip slots holding a car
+  double parked_car_fraction = 0.6;   // parked / all cars, as in nuScenes (sets the number of moving cars)
+  double pedestrians_per_100m = 7.0;  // per 100 m of sidewalk
   double standing_pedestrian_fraction = 0.2;
 };
 

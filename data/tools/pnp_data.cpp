@@ -11,9 +11,9 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
-#include <filesystem>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "autograd/error.h"
@@ -134,7 +134,8 @@ int run_render(const std::string& dataroot, const std::string& version, const st
   // Instance ids last, over boxes and points.
   for (const pnp::BoxLabel& b : labels) {
     const auto centre = to_px(b.x, b.y);
-    image.text(centre[0] + 4, centre[1] - 4, std::to_string(b.instance), b.class_index == 0 ? pnp::Rgb{60, 230, 90} : pnp::Rgb{240, 80, 220}, 1);
+    image.text(centre[0] + 4, centre[1] - 4, std::to_string(b.instance),
+               b.class_index == 0 ? pnp::Rgb{60, 230, 90} : pnp::Rgb{240, 80, 220}, 1);
   }
   const auto ego = to_px(0, 0);
   image.fill_rect(int(ego[0]) - 3, int(ego[1]) - 3, int(ego[0]) + 4, int(ego[1]) + 4, {255, 60, 60});
@@ -143,7 +144,9 @@ int run_render(const std::string& dataroot, const std::string& version, const st
                 1e-6 * double(frame.timestamp - frames.frames.front().timestamp), frame.is_keyframe ? "keyframe" : "interpolated labels",
                 sweeps, (long long)cloud.points.size(0), labels.size());
   image.text(8, 8, title, {230, 230, 230}, 2);
-  image.text(8, pixels - 24, "points: yellow = newest sweep ... blue = oldest, grey = ground; boxes: green = car, magenta = pedestrian (thin: no LiDAR points); red = ego",
+  image.text(8, pixels - 24,
+             "points: yellow = newest sweep ... blue = oldest, grey = ground; boxes: green = car, magenta = pedestrian (thin: no LiDAR "
+             "points); red = ego",
              {200, 200, 200}, 1);
   image.save_png(out_path);
   std::printf("render: wrote %s (%d x %d px, %.0f m across)\n", out_path.c_str(), pixels, pixels, 2 * range);
@@ -158,8 +161,8 @@ int run_prepare(const std::string& dataroot, const std::string& version, const s
   const auto t0 = std::chrono::steady_clock::now();
   pnp::write_frame_cache(ns, index, config, out);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("{\"cache\": \"%s\", \"split\": \"%s\", \"frames\": %lld, \"seconds\": %.1f, \"bytes\": %lld}\n", out.c_str(),
-              split.c_str(), (long long)index.frame_count(), seconds, (long long)std::filesystem::file_size(out));
+  std::printf("{\"cache\": \"%s\", \"split\": \"%s\", \"frames\": %lld, \"seconds\": %.1f, \"bytes\": %lld}\n", out.c_str(), split.c_str(),
+              (long long)index.frame_count(), seconds, (long long)std::filesystem::file_size(out));
   return 0;
 }
 
@@ -175,7 +178,8 @@ int run_loader(const std::string& dataroot, const std::string& version, const st
   const auto t0 = std::chrono::steady_clock::now();
   int64_t frames = 0, cells = 0, points = 0;
   {
-    pnp::BackgroundLoader background(loader, [&](int64_t i) { return sampler.spec(i); }, clips);
+    pnp::BackgroundLoader background(
+        loader, [&](int64_t i) { return sampler.spec(i); }, clips);
     while (auto clip = background.next())
       for (const pnp::ClipFrame& f : clip->frames) {
         ++frames;
@@ -184,10 +188,11 @@ int run_loader(const std::string& dataroot, const std::string& version, const st
       }
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("{\"source\": \"%s\", \"clips\": %d, \"frames\": %lld, \"seconds\": %.2f, \"frames_per_s\": %.1f, "
-              "\"points_per_frame\": %.0f, \"cells_per_frame\": %.0f}\n",
-              cache.empty() ? "raw sweeps" : cache.c_str(), clips, (long long)frames, seconds, double(frames) / seconds,
-              double(points) / double(std::max<int64_t>(frames, 1)), double(cells) / double(std::max<int64_t>(frames, 1)));
+  std::printf(
+      "{\"source\": \"%s\", \"clips\": %d, \"frames\": %lld, \"seconds\": %.2f, \"frames_per_s\": %.1f, "
+      "\"points_per_frame\": %.0f, \"cells_per_frame\": %.0f}\n",
+      cache.empty() ? "raw sweeps" : cache.c_str(), clips, (long long)frames, seconds, double(frames) / seconds,
+      double(points) / double(std::max<int64_t>(frames, 1)), double(cells) / double(std::max<int64_t>(frames, 1)));
   return 0;
 }
 

@@ -11,8 +11,8 @@ using namespace pnp;
 
 namespace {
 
-void reference(bool ta, bool tb, int64_t m, int64_t n, int64_t k, double alpha, const float* a, int64_t lda,
-               const float* b, int64_t ldb, double beta, std::vector<double>& c, int64_t ldc) {
+void reference(bool ta, bool tb, int64_t m, int64_t n, int64_t k, double alpha, const float* a, int64_t lda, const float* b, int64_t ldb,
+               double beta, std::vector<double>& c, int64_t ldc) {
   for (int64_t i = 0; i < m; ++i)
     for (int64_t j = 0; j < n; ++j) {
       double acc = 0;

@@ -34,8 +34,7 @@ T away_from(T t, std::initializer_list<double> kinks, double margin = 0.05) {
   return t;
 }
 
-void expect_gradcheck(const std::string& name, const GradcheckFn& fn, const std::vector<T>& inputs,
-                      GradcheckOptions options = {}) {
+void expect_gradcheck(const std::string& name, const GradcheckFn& fn, const std::vector<T>& inputs, GradcheckOptions options = {}) {
   const GradcheckResult r = gradcheck(name, fn, inputs, options);
   EXPECT_TRUE(r.ok) << r.message;
   EXPECT_GT(r.comparisons, 0) << name << ": nothing was compared";
@@ -47,9 +46,8 @@ void expect_gradcheck(const std::string& name, const GradcheckFn& fn, const std:
 
 TEST(GradcheckElementwise, BinaryOpsBroadcastOnEveryAxis) {
   const std::vector<std::pair<Shape, Shape>> cases = {
-      {{2, 3, 4}, {2, 3, 4}}, {{2, 3, 4}, {4}},       {{2, 3, 4}, {3, 1}},    {{2, 1, 4}, {1, 3, 1}},
-      {{1}, {2, 3}},          {{}, {2, 3}},           {{2, 3, 4}, {2, 1, 4}}, {{2, 3, 1}, {2, 3, 4}},
-      {{1, 3, 4}, {2, 1, 1}}, {{5}, {}}};
+      {{2, 3, 4}, {2, 3, 4}}, {{2, 3, 4}, {4}},       {{2, 3, 4}, {3, 1}},    {{2, 1, 4}, {1, 3, 1}}, {{1}, {2, 3}},
+      {{}, {2, 3}},           {{2, 3, 4}, {2, 1, 4}}, {{2, 3, 1}, {2, 3, 4}}, {{1, 3, 4}, {2, 1, 1}}, {{5}, {}}};
   uint64_t seed = 1;
   for (const auto& [sa, sb] : cases) {
     const T a = randn(sa, seed++), b = randn(sb, seed++);
@@ -138,12 +136,9 @@ TEST(GradcheckReduce, MaxAndMinWithDistinctValues) {
 
 TEST(GradcheckLinalg, Matmul) {
   expect_gradcheck("matmul 2-D", [](const Vs& v) { return matmul(v[0], v[1]); }, {randn({3, 4}, 41), randn({4, 5}, 42)});
-  expect_gradcheck("matmul batched", [](const Vs& v) { return matmul(v[0], v[1]); },
-                   {randn({2, 3, 4}, 43), randn({2, 4, 5}, 44)});
-  expect_gradcheck("matmul batch x 2-D", [](const Vs& v) { return matmul(v[0], v[1]); },
-                   {randn({2, 3, 4}, 45), randn({4, 5}, 46)});
-  expect_gradcheck("matmul 2-D x batch", [](const Vs& v) { return matmul(v[0], v[1]); },
-                   {randn({3, 4}, 47), randn({2, 4, 5}, 48)});
+  expect_gradcheck("matmul batched", [](const Vs& v) { return matmul(v[0], v[1]); }, {randn({2, 3, 4}, 43), randn({2, 4, 5}, 44)});
+  expect_gradcheck("matmul batch x 2-D", [](const Vs& v) { return matmul(v[0], v[1]); }, {randn({2, 3, 4}, 45), randn({4, 5}, 46)});
+  expect_gradcheck("matmul 2-D x batch", [](const Vs& v) { return matmul(v[0], v[1]); }, {randn({3, 4}, 47), randn({2, 4, 5}, 48)});
   expect_gradcheck("matmul two batch axes", [](const Vs& v) { return matmul(v[0], v[1]); },
                    {randn({2, 2, 3, 4}, 49), randn({2, 2, 4, 2}, 50)});
   expect_gradcheck("matmul vector-like", [](const Vs& v) { return matmul(v[0], v[1]); }, {randn({1, 6}, 51), randn({6, 1}, 52)});
@@ -169,18 +164,19 @@ TEST(GradcheckShape, ConcatStackSlice) {
   expect_gradcheck("concat axis 1", [](const Vs& v) { return concat(Vs{v[0], v[1], v[2]}, 1); }, {a, c, b});
   expect_gradcheck("concat axis -1 with a repeat", [](const Vs& v) { return concat(Vs{v[0], v[0]}, -1); }, {a});
   for (int64_t axis : {0, 1, 2})
-    expect_gradcheck("stack axis " + std::to_string(axis), [axis](const Vs& v) { return stack(Vs{v[0], v[1]}, axis); },
-                     {a, b});
+    expect_gradcheck("stack axis " + std::to_string(axis), [axis](const Vs& v) { return stack(Vs{v[0], v[1]}, axis); }, {a, b});
   const T x = randn({3, 7, 2}, 75);
   expect_gradcheck("slice step 1", [](const Vs& v) { return slice(v[0], 1, 2, 5); }, {x});
   expect_gradcheck("slice step 2", [](const Vs& v) { return slice(v[0], 1, 0, 7, 2); }, {x});
   expect_gradcheck("slice step 3 odd end", [](const Vs& v) { return slice(v[0], 1, 1, 6, 3); }, {x});
   expect_gradcheck("slice negative start", [](const Vs& v) { return slice(v[0], 0, -2, 3); }, {x});
   expect_gradcheck("slice last axis", [](const Vs& v) { return slice(v[0], -1, 1, 2); }, {x});
-  expect_gradcheck("unstack axis 1, some parts unused", [](const Vs& v) {
-    std::vector<V> parts = unstack(v[0], 1);
-    return parts[0] * parts[3] + parts[6];
-  }, {x});
+  expect_gradcheck("unstack axis 1, some parts unused",
+                   [](const Vs& v) {
+                     std::vector<V> parts = unstack(v[0], 1);
+                     return parts[0] * parts[3] + parts[6];
+                   },
+                   {x});
   expect_gradcheck("unstack axis 0", [](const Vs& v) { return stack(unstack(v[0], 0), 2); }, {x});
 }
 
@@ -192,15 +188,13 @@ TEST(GradcheckIndex, IndexSelectGatherScatter) {
   expect_gradcheck("index_select axis 0 with repeats", [&](const Vs& v) { return index_select(v[0], 0, repeats); }, {x});
   const IndexTensor two = IndexTensor::from_data({2}, {2, 0});
   expect_gradcheck("index_select axis 1", [&](const Vs& v) { return index_select(v[0], 1, two); }, {x});
-  expect_gradcheck("index_select empty", [&](const Vs& v) { return sum(index_select(v[0], 0, IndexTensor::empty({0}))) + sum(v[0]); },
-                   {x});
+  expect_gradcheck("index_select empty", [&](const Vs& v) { return sum(index_select(v[0], 0, IndexTensor::empty({0}))) + sum(v[0]); }, {x});
   const IndexTensor g1 = IndexTensor::from_data({4, 2, 2}, {0, 2, 1, 1, 2, 2, 0, 0, 1, 0, 2, 1, 0, 0, 1, 2});
   expect_gradcheck("gather axis 1", [&](const Vs& v) { return gather(v[0], 1, g1); }, {x});
   const IndexTensor g0 = IndexTensor::from_data({2, 3, 1}, {3, 0, 1, 1, 1, 2});
   expect_gradcheck("gather axis 0", [&](const Vs& v) { return gather(v[0], 0, g0); }, {x});
   const T src = randn({4, 2, 2}, 82);
-  expect_gradcheck("scatter_add axis 1 (repeated targets)",
-                   [&](const Vs& v) { return scatter_add(v[0], 1, g1, v[1]); }, {x, src});
+  expect_gradcheck("scatter_add axis 1 (repeated targets)", [&](const Vs& v) { return scatter_add(v[0], 1, g1, v[1]); }, {x, src});
   const T src0 = randn({2, 3, 1}, 83);
   expect_gradcheck("scatter_add axis 0", [&](const Vs& v) { return scatter_add(v[0], 0, g0, v[1]); }, {x, src0});
 }
@@ -218,15 +212,15 @@ TEST(GradcheckIndex, WhereAndMaskedFill) {
 // ---------------------------------------------------------------- conv2d
 
 namespace {
-void check_conv(const std::string& name, const Shape& x_shape, const Shape& w_shape, const Conv2dOptions& opt,
-                bool bias, uint64_t seed) {
+void check_conv(const std::string& name, const Shape& x_shape, const Shape& w_shape, const Conv2dOptions& opt, bool bias, uint64_t seed) {
   const T x = randn(x_shape, seed), w = randn(w_shape, seed + 1, 0.5), b = randn({w_shape[0]}, seed + 2);
   if (bias)
-    expect_gradcheck(name, [opt](const Vs& v) { return conv2d(v[0], v[1], v[2], opt); }, {x, w, b},
-                     GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+    expect_gradcheck(
+        name, [opt](const Vs& v) { return conv2d(v[0], v[1], v[2], opt); }, {x, w, b},
+        GradcheckOptions{.input_names = {"x", "weight", "bias"}});
   else
-    expect_gradcheck(name, [opt](const Vs& v) { return conv2d(v[0], v[1], V(), opt); }, {x, w},
-                     GradcheckOptions{.input_names = {"x", "weight"}});
+    expect_gradcheck(
+        name, [opt](const Vs& v) { return conv2d(v[0], v[1], V(), opt); }, {x, w}, GradcheckOptions{.input_names = {"x", "weight"}});
 }
 }  // namespace
 
@@ -288,8 +282,9 @@ TEST(GradcheckSample, MapGradientWithBorderAndOutsidePoints) {
   const T map = randn({3, 4, 5}, 151);
   // On cell borders, on the last row/column, fully outside and partially outside.
   const T points = T::from_data({8, 2}, {1.0, 2.0, 0.0, 0.0, 4.0, 3.0, 2.5, 1.0, -0.5, 1.5, 4.5, 2.25, 7.0, 1.0, 1.3, -3.0});
-  expect_gradcheck("bilinear_sample wrt map", [](const Vs& v) { return bilinear_sample(v[0], v[1]); }, {map, points},
-                   GradcheckOptions{.input_names = {"map", "points"}, .differentiable = {true, false}});
+  expect_gradcheck(
+      "bilinear_sample wrt map", [](const Vs& v) { return bilinear_sample(v[0], v[1]); }, {map, points},
+      GradcheckOptions{.input_names = {"map", "points"}, .differentiable = {true, false}});
 }
 
 TEST(GradcheckSample, PointGradientAwayFromCellBorders) {
@@ -297,10 +292,11 @@ TEST(GradcheckSample, PointGradientAwayFromCellBorders) {
   // Fractional coordinates (kinks at integers stepped around), inside, near the edge and
   // partially outside (-0.5 < u < 0, W - 1 < u < W).
   // Also fully outside (-3.4, 7.3, 1.2 with v = 9.5): value and gradients are 0 there.
-  const T points = T::from_data({10, 2}, {1.3, 2.6, 0.2, 0.7, 3.8, 2.4, 2.5, 1.5, -0.4, 1.5, 4.6, 2.25, 1.7, -0.3,
-                                          -3.4, 1.2, 7.3, 2.5, 1.2, 9.5});
-  expect_gradcheck("bilinear_sample wrt map and points", [](const Vs& v) { return bilinear_sample(v[0], v[1]); },
-                   {map, points}, GradcheckOptions{.input_names = {"map", "points"}});
+  const T points =
+      T::from_data({10, 2}, {1.3, 2.6, 0.2, 0.7, 3.8, 2.4, 2.5, 1.5, -0.4, 1.5, 4.6, 2.25, 1.7, -0.3, -3.4, 1.2, 7.3, 2.5, 1.2, 9.5});
+  expect_gradcheck(
+      "bilinear_sample wrt map and points", [](const Vs& v) { return bilinear_sample(v[0], v[1]); }, {map, points},
+      GradcheckOptions{.input_names = {"map", "points"}});
 }
 
 // ---------------------------------------------------------------- losses
@@ -360,9 +356,9 @@ TEST(GradcheckComposite, SmallNetworkThroughManyOps) {
       "conv -> tanh -> pool -> upsample -> sample -> matmul -> loss",
       [&pts](const Vs& v) {
         V h = tanh(conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)));  // [1, 3, 6, 6]
-        V p = upsample_bilinear(max_pool2d(h, 2), 2);                            // [1, 3, 6, 6]
-        V f = bilinear_sample(reshape(p, {3, 6, 6}), V(pts));                    // [3, 3]
-        V s = matmul(f, transpose(f));                                           // [3, 3]
+        V p = upsample_bilinear(max_pool2d(h, 2), 2);                          // [1, 3, 6, 6]
+        V f = bilinear_sample(reshape(p, {3, 6, 6}), V(pts));                  // [3, 3]
+        V s = matmul(f, transpose(f));                                         // [3, 3]
         return sum(sigmoid(s)) + mean(h * h);
       },
       {x, w, b}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
@@ -371,8 +367,9 @@ TEST(GradcheckComposite, SmallNetworkThroughManyOps) {
 // ---------------------------------------------------------------- fused neural-network ops
 
 TEST(GradcheckNN, Linear) {
-  expect_gradcheck("linear", [](const Vs& v) { return linear(v[0], v[1], v[2]); },
-                   {randn({4, 5}, 201), randn({3, 5}, 202), randn({3}, 203)}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+  expect_gradcheck(
+      "linear", [](const Vs& v) { return linear(v[0], v[1], v[2]); }, {randn({4, 5}, 201), randn({3, 5}, 202), randn({3}, 203)},
+      GradcheckOptions{.input_names = {"x", "weight", "bias"}});
   expect_gradcheck("linear no bias, 3-D input", [](const Vs& v) { return linear(v[0], v[1], V()); },
                    {randn({2, 3, 5}, 204), randn({4, 5}, 205)});
 }
@@ -386,8 +383,7 @@ TEST(GradcheckNN, LstmCellWithRaggedMask) {
           std::vector<V> hc = lstm_cell(v[0], v[1], v[2], masked ? valid : MaskTensor());
           return concat(std::vector<V>{hc[0], hc[1] * 0.7}, 1);  // both outputs reach the loss
         },
-        {randn({3, 8}, 211, 1.5), randn({3, 2}, 212), randn({3, 2}, 213)},
-        GradcheckOptions{.input_names = {"gates", "h_prev", "c_prev"}});
+        {randn({3, 8}, 211, 1.5), randn({3, 2}, 212), randn({3, 2}, 213)}, GradcheckOptions{.input_names = {"gates", "h_prev", "c_prev"}});
   }
   // Only h used downstream: c's gradient arrives undefined and counts as zero.
   expect_gradcheck("lstm_cell h only", [](const Vs& v) { return lstm_cell(v[0], v[1], v[2], MaskTensor())[0]; },
@@ -403,8 +399,7 @@ TEST(GradcheckNN, LstmSequenceRaggedAndFull) {
           std::vector<V> r = lstm_sequence(v[0], v[1], v[2], lengths);
           return concat(std::vector<V>{reshape(r[0], {3, 8}), r[1] * 0.5, r[2] * 0.3}, 1);
         },
-        {randn({3, 4, 8}, 241, 1.2), randn({8, 2}, 242, 0.7), randn({8}, 243)},
-        GradcheckOptions{.input_names = {"xw", "w_hh", "b_hh"}});
+        {randn({3, 4, 8}, 241, 1.2), randn({8, 2}, 242, 0.7), randn({8}, 243)}, GradcheckOptions{.input_names = {"xw", "w_hh", "b_hh"}});
   }
   // Only the outputs used (last states unused: their gradients arrive undefined).
   expect_gradcheck("lstm_sequence outputs only", [](const Vs& v) { return lstm_sequence(v[0], v[1], v[2], IndexTensor())[0]; },
@@ -422,22 +417,20 @@ TEST(GradcheckNN, BatchNormTrainAndEval) {
           return batch_norm2d(v[0], v[1], v[2], rm, rv, training, 0.1, 1e-5);
         },
         {randn({2, 3, 3, 2}, 221), randn({3}, 222), randn({3}, 223)}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
-    expect_gradcheck(
-        "batch_norm2d no affine" + mode,
-        [training](const Vs& v) {
-          T rm = T::zeros({2}), rv = T::ones({2});
-          return batch_norm2d(v[0], V(), V(), rm, rv, training, 0.1, 1e-5);
-        },
-        {randn({3, 2, 2, 2}, 224)});
+    expect_gradcheck("batch_norm2d no affine" + mode,
+                     [training](const Vs& v) {
+                       T rm = T::zeros({2}), rv = T::ones({2});
+                       return batch_norm2d(v[0], V(), V(), rm, rv, training, 0.1, 1e-5);
+                     },
+                     {randn({3, 2, 2, 2}, 224)});
   }
 }
 
 TEST(GradcheckNN, GroupNorm) {
   for (int64_t groups : {1, 2, 4})
-    expect_gradcheck("group_norm groups " + std::to_string(groups),
-                     [groups](const Vs& v) { return group_norm(v[0], groups, v[1], v[2], 1e-5); },
-                     {randn({2, 4, 3, 2}, 231), randn({4}, 232), randn({4}, 233)},
-                     GradcheckOptions{.input_names = {"x", "weight", "bias"}});
+    expect_gradcheck(
+        "group_norm groups " + std::to_string(groups), [groups](const Vs& v) { return group_norm(v[0], groups, v[1], v[2], 1e-5); },
+        {randn({2, 4, 3, 2}, 231), randn({4}, 232), randn({4}, 233)}, GradcheckOptions{.input_names = {"x", "weight", "bias"}});
   expect_gradcheck("group_norm 3-D input, no affine", [](const Vs& v) { return group_norm(v[0], 3, V(), V(), 1e-5); },
                    {randn({2, 6, 5}, 234)});
 }

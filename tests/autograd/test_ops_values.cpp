@@ -48,8 +48,7 @@ void expect_float_matches_double(const std::string& name, F op, const std::vecto
   ASSERT_EQ(yd.shape(), yf.shape()) << name;
   double scale = 1e-6;
   for (int64_t i = 0; i < yd.numel(); ++i) scale = std::max(scale, std::abs(yd.value()[i]));
-  for (int64_t i = 0; i < yd.numel(); ++i)
-    ASSERT_NEAR(yf.value()[i], yd.value()[i], tol * scale) << name << " output " << i;
+  for (int64_t i = 0; i < yd.numel(); ++i) ASSERT_NEAR(yf.value()[i], yd.value()[i], tol * scale) << name << " output " << i;
   for (size_t k = 0; k < inputs.size(); ++k) {
     ASSERT_EQ(vd[k].has_grad(), vf[k].has_grad()) << name << ": input " << k << " gets a gradient in one precision only";
     if (!vd[k].has_grad()) continue;  // the input does not reach the output (e.g. h_prev of an all-valid LSTM cell)
@@ -99,8 +98,7 @@ TEST(OpsValues, ShapeAndIndexOps) {
   EXPECT_EQ(concat(std::vector<V>{x, x}, 1).value().to_vector(), (std::vector<double>{0, 1, 2, 0, 1, 2, 3, 4, 5, 3, 4, 5}));
   EXPECT_EQ(stack(std::vector<V>{x, x}, 2).value().shape(), (Shape{2, 3, 2}));
   EXPECT_EQ(slice(x, 1, 0, 3, 2).value().to_vector(), (std::vector<double>{0, 2, 3, 5}));
-  EXPECT_EQ(index_select(x, 1, IndexTensor::from_data({3}, {2, 2, 0})).value().to_vector(),
-            (std::vector<double>{2, 2, 0, 5, 5, 3}));
+  EXPECT_EQ(index_select(x, 1, IndexTensor::from_data({3}, {2, 2, 0})).value().to_vector(), (std::vector<double>{2, 2, 0, 5, 5, 3}));
   EXPECT_EQ(gather(x, 1, IndexTensor::from_data({2, 1}, {1, 2})).value().to_vector(), (std::vector<double>{1, 5}));
   V base(T::zeros({2, 3}));
   V src(T::ones({2, 2}));
@@ -125,68 +123,60 @@ TEST(OpsValues, ConvPoolUpsampleSampleByHand) {
   EXPECT_DOUBLE_EQ(up.at({0, 0, 0, 0}), 0);
   V map(T::arange(0.0, 9.0, 1.0).reshape({1, 3, 3}));  // value = 3 row + col
   const T s = bilinear_sample(map, V(T::from_data({4, 2}, {0.5, 0.5, 2, 1, 2.5, 1, -5, 0}))).value();
-  EXPECT_DOUBLE_EQ(s[0], 2.0);   // between 0, 1, 3, 4
-  EXPECT_DOUBLE_EQ(s[1], 5.0);   // exactly on cell (row 1, col 2)
-  EXPECT_DOUBLE_EQ(s[2], 2.5);   // half outside: 0.5 * 5 + 0.5 * 0
-  EXPECT_DOUBLE_EQ(s[3], 0.0);   // fully outside
+  EXPECT_DOUBLE_EQ(s[0], 2.0);  // between 0, 1, 3, 4
+  EXPECT_DOUBLE_EQ(s[1], 5.0);  // exactly on cell (row 1, col 2)
+  EXPECT_DOUBLE_EQ(s[2], 2.5);  // half outside: 0.5 * 5 + 0.5 * 0
+  EXPECT_DOUBLE_EQ(s[3], 0.0);  // fully outside
 }
 
 TEST(OpsValues, FloatKernelsMatchDouble) {
   Rng rng(77);
   auto r = [&](const Shape& s) { return T::normal(s, rng); };
-  expect_float_matches_double(
-      "conv2d 3x3 s1", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
-      {r({2, 16, 21, 19}), r({32, 16, 3, 3}), r({32})});
-  expect_float_matches_double(
-      "conv2d 3x3 s2 odd", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(1)); },
-      {r({1, 24, 33, 31}), r({40, 24, 3, 3}), r({40})});
-  expect_float_matches_double(
-      "conv2d 1x1", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
-      {r({1, 64, 12, 12}), r({48, 64, 1, 1}), r({48})});
-  expect_float_matches_double(
-      "conv2d groups", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_groups(4).set_padding(1)); },
-      {r({1, 16, 9, 9}), r({8, 4, 3, 3}), r({8})});
-  expect_float_matches_double(
-      "conv2d dilation 2", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_dilation(2).set_padding(1)); },
-      {r({1, 8, 17, 15}), r({16, 8, 3, 3}), r({16})});
+  expect_float_matches_double("conv2d 3x3 s1", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
+                              {r({2, 16, 21, 19}), r({32, 16, 3, 3}), r({32})});
+  expect_float_matches_double("conv2d 3x3 s2 odd",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(1)); },
+                              {r({1, 24, 33, 31}), r({40, 24, 3, 3}), r({40})});
+  expect_float_matches_double("conv2d 1x1", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
+                              {r({1, 64, 12, 12}), r({48, 64, 1, 1}), r({48})});
+  expect_float_matches_double("conv2d groups",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_groups(4).set_padding(1)); },
+                              {r({1, 16, 9, 9}), r({8, 4, 3, 3}), r({8})});
+  expect_float_matches_double("conv2d dilation 2",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_dilation(2).set_padding(1)); },
+                              {r({1, 8, 17, 15}), r({16, 8, 3, 3}), r({16})});
   Conv2dOptions asym;
   asym.stride = {2, 3};
   asym.padding = {1, 0};
   expect_float_matches_double("conv2d stride 2x3 pad 1x0", [asym](const auto& v) { return conv2d(v[0], v[1], v[2], asym); },
                               {r({2, 6, 19, 23}), r({10, 6, 3, 3}), r({10})});
-  expect_float_matches_double(
-      "conv2d stride 1 pad 0", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
-      {r({1, 5, 12, 11}), r({7, 5, 3, 3}), r({7})});
-  expect_float_matches_double(
-      "conv2d pad larger than kernel", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(3)); },
-      {r({1, 3, 6, 7}), r({4, 3, 3, 3}), r({4})});
-  expect_float_matches_double(
-      "conv2d 2x2 stride 2 on odd", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2)); },
-      {r({1, 4, 9, 7}), r({6, 4, 2, 2}), r({6})});
-  expect_float_matches_double(
-      "conv2d stride 4 kernel 3 (phases without taps)",
-      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(4)); },
-      {r({1, 3, 13, 13}), r({5, 3, 3, 3}), r({5})});
-  expect_float_matches_double(
-      "conv2d 5x5 stride 2 pad 2 batch 2",
-      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(2)); },
-      {r({2, 4, 15, 16}), r({8, 4, 5, 5}), r({8})});
-  expect_float_matches_double(
-      "conv2d narrow rows (wo < panel width)",
-      [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
-      {r({1, 8, 40, 5}), r({8, 8, 3, 3}), r({8})});
+  expect_float_matches_double("conv2d stride 1 pad 0", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
+                              {r({1, 5, 12, 11}), r({7, 5, 3, 3}), r({7})});
+  expect_float_matches_double("conv2d pad larger than kernel",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(3)); },
+                              {r({1, 3, 6, 7}), r({4, 3, 3, 3}), r({4})});
+  expect_float_matches_double("conv2d 2x2 stride 2 on odd",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2)); },
+                              {r({1, 4, 9, 7}), r({6, 4, 2, 2}), r({6})});
+  expect_float_matches_double("conv2d stride 4 kernel 3 (phases without taps)",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(4)); },
+                              {r({1, 3, 13, 13}), r({5, 3, 3, 3}), r({5})});
+  expect_float_matches_double("conv2d 5x5 stride 2 pad 2 batch 2",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(2)); },
+                              {r({2, 4, 15, 16}), r({8, 4, 5, 5}), r({8})});
+  expect_float_matches_double("conv2d narrow rows (wo < panel width)",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
+                              {r({1, 8, 40, 5}), r({8, 8, 3, 3}), r({8})});
   // The fused NN ops at sizes above their threading thresholds (the float training paths).
-  expect_float_matches_double("linear", [](const auto& v) { return linear(v[0], v[1], v[2]); },
-                              {r({300, 64}), r({48, 64}), r({48})});
-  expect_float_matches_double(
-      "lstm_cell masked",
-      [](const auto& v) {
-        MaskTensor valid = MaskTensor::ones({64});
-        valid[3] = valid[40] = 0;
-        auto hc = lstm_cell(v[0], v[1], v[2], valid);
-        return concat(std::vector<std::decay_t<decltype(hc[0])>>{hc[0], hc[1]}, 1);
-      },
-      {r({64, 4 * 96}), r({64, 96}), r({64, 96})});
+  expect_float_matches_double("linear", [](const auto& v) { return linear(v[0], v[1], v[2]); }, {r({300, 64}), r({48, 64}), r({48})});
+  expect_float_matches_double("lstm_cell masked",
+                              [](const auto& v) {
+                                MaskTensor valid = MaskTensor::ones({64});
+                                valid[3] = valid[40] = 0;
+                                auto hc = lstm_cell(v[0], v[1], v[2], valid);
+                                return concat(std::vector<std::decay_t<decltype(hc[0])>>{hc[0], hc[1]}, 1);
+                              },
+                              {r({64, 4 * 96}), r({64, 96}), r({64, 96})});
   expect_float_matches_double(
       "lstm_sequence ragged",
       [](const auto& v) {
@@ -202,14 +192,13 @@ TEST(OpsValues, FloatKernelsMatchDouble) {
         return batch_norm2d(v[0], v[1], v[2], rm, rv, true, 0.1, 1e-5);
       },
       {r({2, 16, 33, 35}), r({16}), r({16})}, 1e-4);
-  expect_float_matches_double("group_norm", [](const auto& v) { return group_norm(v[0], 4, v[1], v[2], 1e-5); },
-                              {r({2, 16, 33, 35}), r({16}), r({16})}, 1e-4);
-  expect_float_matches_double("tanh via lstm small values", [](const auto& v) { return lstm_cell(v[0] * 1e-3, v[1], v[2], MaskTensor())[0]; },
+  expect_float_matches_double(
+      "group_norm", [](const auto& v) { return group_norm(v[0], 4, v[1], v[2], 1e-5); }, {r({2, 16, 33, 35}), r({16}), r({16})}, 1e-4);
+  expect_float_matches_double("tanh via lstm small values",
+                              [](const auto& v) { return lstm_cell(v[0] * 1e-3, v[1], v[2], MaskTensor())[0]; },
                               {r({8, 16}), r({8, 4}), r({8, 4})});
-  expect_float_matches_double("matmul batched", [](const auto& v) { return matmul(v[0], v[1]); },
-                              {r({3, 70, 50}), r({3, 50, 90})});
-  expect_float_matches_double("matmul shared rhs", [](const auto& v) { return matmul(v[0], v[1]); },
-                              {r({4, 33, 65}), r({65, 17})});
+  expect_float_matches_double("matmul batched", [](const auto& v) { return matmul(v[0], v[1]); }, {r({3, 70, 50}), r({3, 50, 90})});
+  expect_float_matches_double("matmul shared rhs", [](const auto& v) { return matmul(v[0], v[1]); }, {r({4, 33, 65}), r({65, 17})});
 }
 
 TEST(OpsValues, ShapeErrorsNameOpAndShapes) {

@@ -15,8 +15,7 @@ namespace {
 
 // Runs `forward` on leaves made from the named inputs, backpropagates grad_out and compares
 // the output and every grad_<input> present in the case.
-void check_case(const json& c, const std::vector<std::string>& input_names,
-                const std::function<V(const std::vector<V>&)>& forward) {
+void check_case(const json& c, const std::vector<std::string>& input_names, const std::function<V(const std::vector<V>&)>& forward) {
   const std::string name = c.at("op").get<std::string>() + "/" + c.at("name").get<std::string>();
   std::vector<V> inputs;
   for (const auto& n : input_names) inputs.push_back(V::parameter(reference_tensor<double>(c, n)));
@@ -96,19 +95,13 @@ TEST(ReferenceTorch, Losses) {
     const json& a = c.at("attrs");
     if (op == "smooth_l1") {
       const T target = reference_tensor<double>(c, "target");
-      check_case(c, {"pred"}, [&](const std::vector<V>& v) {
-        return smooth_l1(v[0], target, a.at("beta").get<double>(), reduction(c));
-      });
+      check_case(c, {"pred"}, [&](const std::vector<V>& v) { return smooth_l1(v[0], target, a.at("beta").get<double>(), reduction(c)); });
     } else if (op == "bce_with_logits") {
       const T targets = reference_tensor<double>(c, "targets"), weights = reference_tensor<double>(c, "weights");
       const MaskTensor mask = reference_tensor<uint8_t>(c, "mask");
-      check_case(c, {"logits"}, [&](const std::vector<V>& v) {
-        return bce_with_logits(v[0], targets, weights, mask, reduction(c));
-      });
+      check_case(c, {"logits"}, [&](const std::vector<V>& v) { return bce_with_logits(v[0], targets, weights, mask, reduction(c)); });
       if (c.at("name") == "bce_mean_all_ones")  // all-ones weights and mask: also the no-weights, no-mask path
-        check_case(c, {"logits"}, [&](const std::vector<V>& v) {
-          return bce_with_logits(v[0], targets, T(), MaskTensor(), reduction(c));
-        });
+        check_case(c, {"logits"}, [&](const std::vector<V>& v) { return bce_with_logits(v[0], targets, T(), MaskTensor(), reduction(c)); });
     } else if (op == "softmax_cross_entropy") {
       const IndexTensor labels = reference_tensor<int64_t>(c, "labels");
       check_case(c, {"logits"}, [&](const std::vector<V>& v) {

@@ -225,8 +225,7 @@ TEST(Tape, BroadcastGradientIsReducedToInputShape) {
 
 TEST(Tape, WrongGradientShapeNamesOpAndInput) {
   V x = V::parameter(vec({1, 2, 3}));
-  V y = record_op<double>("broken_op", x.value().clone(), {&x}, [](const Tensor<double>&, GradSink<double>& sink) {
-    sink.add(0, Tensor<double>::ones({4}));
-  });
+  V y = record_op<double>("broken_op", x.value().clone(), {&x},
+                          [](const Tensor<double>&, GradSink<double>& sink) { sink.add(0, Tensor<double>::ones({4})); });
   expect_error_contains([&] { sum(y).backward(); }, "broken_op");
 }

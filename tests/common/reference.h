@@ -17,8 +17,7 @@ inline nlohmann::json load_reference(const std::string& file) {
   std::ifstream in(path);
   if (!in) throw Error("cannot open reference file " + path + " (regenerate with /usr/bin/python3 scripts/make_reference.py)");
   nlohmann::json j = nlohmann::json::parse(in);
-  if (j.value("format", "") != "pnp-reference" || j.value("version", 0) != 1)
-    throw Error(path + ": not a pnp-reference version 1 file");
+  if (j.value("format", "") != "pnp-reference" || j.value("version", 0) != 1) throw Error(path + ": not a pnp-reference version 1 file");
   return j;
 }
 
@@ -32,8 +31,7 @@ Tensor<S> reference_tensor(const nlohmann::json& c, const std::string& name) {
 inline bool has_tensor(const nlohmann::json& c, const std::string& name) { return c.at("tensors").contains(name); }
 
 // |ours - ref| <= rel |ref| + 1e-15 for every element.
-inline void expect_close(const Tensor<double>& ours, const Tensor<double>& ref, const std::string& what,
-                         double rel = 1e-10) {
+inline void expect_close(const Tensor<double>& ours, const Tensor<double>& ref, const std::string& what, double rel = 1e-10) {
   ASSERT_EQ(ours.shape(), ref.shape()) << what;
   for (int64_t i = 0; i < ref.numel(); ++i) {
     const double tol = rel * std::abs(ref[i]) + 1e-15;

@@ -149,7 +149,8 @@ TEST(Clips, BackgroundLoaderAndCacheGiveTheSameFrames) {
   cache_config.cache_path = cache;
   const FrameLoader raw(ns, index, raw_config), cached(ns, index, cache_config);
   const ClipSampler sampler(index, 2, 9, AugmentConfig{});
-  BackgroundLoader background(cached, [&](int64_t i) { return sampler.spec(i); }, 4);
+  BackgroundLoader background(
+      cached, [&](int64_t i) { return sampler.spec(i); }, 4);
   int64_t clips = 0;
   while (auto clip = background.next()) {
     const Clip direct = raw.load(sampler.spec(clips));
@@ -157,7 +158,8 @@ TEST(Clips, BackgroundLoaderAndCacheGiveTheSameFrames) {
     for (size_t k = 0; k < direct.frames.size(); ++k) {
       EXPECT_EQ(clip->frames[k].points, direct.frames[k].points);
       ASSERT_EQ(clip->frames[k].voxels.cells.numel(), direct.frames[k].voxels.cells.numel());
-      EXPECT_TRUE(std::equal(direct.frames[k].voxels.cells.data(), direct.frames[k].voxels.cells.data() + direct.frames[k].voxels.cells.numel(),
+      EXPECT_TRUE(std::equal(direct.frames[k].voxels.cells.data(),
+                             direct.frames[k].voxels.cells.data() + direct.frames[k].voxels.cells.numel(),
                              clip->frames[k].voxels.cells.data()));
     }
     ++clips;

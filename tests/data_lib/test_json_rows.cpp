@@ -20,7 +20,8 @@ std::string write_temp(const std::string& name, const std::string& text) {
   return path.string();
 }
 
-std::string error_of(const std::string& path, const std::function<void(const JsonRow&)>& f = [](const JsonRow&) {}) {
+std::string error_of(
+    const std::string& path, const std::function<void(const JsonRow&)>& f = [](const JsonRow&) {}) {
   try {
     read_json_rows(path, f);
   } catch (const Error& e) {
@@ -88,7 +89,6 @@ TEST(JsonRows, MalformedJsonGivesFileAndByteOffset) {
 TEST(JsonRows, WrongShapesAreErrors) {
   EXPECT_NE(error_of(write_temp("rows_object", R"({"token": "a"})")).find("a table is a list of objects"), std::string::npos);
   EXPECT_NE(error_of(write_temp("rows_nested", R"([{"token": "a", "o": {"x": 1}}])")).find("nested object"), std::string::npos);
-  EXPECT_NE(error_of(write_temp("rows_mixed", R"([{"token": "a", "v": [1, "x"]}])")).find("mixing numbers and strings"),
-            std::string::npos);
+  EXPECT_NE(error_of(write_temp("rows_mixed", R"([{"token": "a", "v": [1, "x"]}])")).find("mixing numbers and strings"), std::string::npos);
   EXPECT_NE(error_of("/nonexistent/table.json").find("cannot open /nonexistent/table.json"), std::string::npos);
 }

@@ -16,8 +16,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kRealSweep = std::string(PNP_SHARED_DATA_DIR) +
-                               "/nuscenes-real/n015-2018-07-24-11-22-45+0800__LIDAR_TOP__1532402927647951.pcd.bin";
+const std::string kRealSweep =
+    std::string(PNP_SHARED_DATA_DIR) + "/nuscenes-real/n015-2018-07-24-11-22-45+0800__LIDAR_TOP__1532402927647951.pcd.bin";
 
 std::string write_temp(const std::string& name, const std::vector<float>& values, size_t extra_bytes = 0) {
   const fs::path path = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()) + ".pcd.bin");

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "autograd/error.h"
+#include "common/errors.h"
 #include "data/check.h"
 #include "data/clips.h"
 #include "data/frames.h"
@@ -20,6 +21,7 @@
 #include "data/voxelize.h"
 
 using namespace pnp;
+using pnp::testing::error_of;
 namespace fs = std::filesystem;
 
 namespace {
@@ -61,15 +63,6 @@ std::string copy_dataset(const std::string& name) {
   fs::remove_all(dst);
   fs::copy(generated().root, dst, fs::copy_options::recursive);
   return dst;
-}
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "";
 }
 
 bool contains(const std::string& s, const std::string& needle) { return s.find(needle) != std::string::npos; }
@@ -214,9 +207,9 @@ TEST(SynthDataset, StaticWorldPointLandsInOneVoxelInEverySweep) {
   ASSERT_EQ(v.cells.numel(), 10);
   const int64_t plane = v.rows * v.columns;
   for (int k = 0; k < 10; ++k) {
-    EXPECT_EQ(v.cells.data()[k] % plane, v.cells.data()[0] % plane);                    // same row and column
-    EXPECT_EQ((v.cells.data()[k] / plane) % 32, (v.cells.data()[0] / plane) % 32);      // same height bin
-    EXPECT_EQ((v.cells.data()[k] / plane) / 32, k);                                     // its own sweep's channels
+    EXPECT_EQ(v.cells.data()[k] % plane, v.cells.data()[0] % plane);                // same row and column
+    EXPECT_EQ((v.cells.data()[k] / plane) % 32, (v.cells.data()[0] / plane) % 32);  // same height bin
+    EXPECT_EQ((v.cells.data()[k] / plane) / 32, k);                                 // its own sweep's channels
   }
   fs::remove_all(root);
 }
@@ -369,7 +362,8 @@ TEST(SynthDataset, SameSeedSameBytes) {
     return std::string(std::istreambuf_iterator<char>(in), {});
   };
   for (const std::string& table : nuscenes_table_names())
-    EXPECT_EQ(slurp(other + "/" + kVersion + "/" + table + ".json"), slurp(generated().root + "/" + kVersion + "/" + table + ".json")) << table;
+    EXPECT_EQ(slurp(other + "/" + kVersion + "/" + table + ".json"), slurp(generated().root + "/" + kVersion + "/" + table + ".json"))
+        << table;
   const NuScenes ns(other, kVersion);
   for (Row sd = 0; sd < Row(ns.tables().sample_data.size()); sd += 17)
     EXPECT_EQ(slurp(ns.path_of(sd)), slurp(generated().root + "/" + std::string(ns.filename(sd))));

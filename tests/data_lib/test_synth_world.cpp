@@ -56,10 +56,9 @@ bool footprints_intersect(const Box& a, const Box& b) {
     return out;
   };
   const auto ca = corners(a), cb = corners(b);
-  const std::array<Eigen::Vector2d, 4> axes = {Eigen::Vector2d(std::cos(a.yaw), std::sin(a.yaw)),
-                                               Eigen::Vector2d(-std::sin(a.yaw), std::cos(a.yaw)),
-                                               Eigen::Vector2d(std::cos(b.yaw), std::sin(b.yaw)),
-                                               Eigen::Vector2d(-std::sin(b.yaw), std::cos(b.yaw))};
+  const std::array<Eigen::Vector2d, 4> axes = {
+      Eigen::Vector2d(std::cos(a.yaw), std::sin(a.yaw)), Eigen::Vector2d(-std::sin(a.yaw), std::cos(a.yaw)),
+      Eigen::Vector2d(std::cos(b.yaw), std::sin(b.yaw)), Eigen::Vector2d(-std::sin(b.yaw), std::cos(b.yaw))};
   for (const Eigen::Vector2d& axis : axes) {
     double a_min = 1e18, a_max = -1e18, b_min = 1e18, b_max = -1e18;
     for (const auto& c : ca) a_min = std::min(a_min, c.dot(axis)), a_max = std::max(a_max, c.dot(axis));
@@ -73,8 +72,8 @@ double box_distance(const Box& a, const Box& b) { return std::hypot(a.x - b.x, a
 
 bool same_actor(const ActorState& a, const ActorState& b) {
   return a.actor_id == b.actor_id && a.kind == b.kind && a.box.x == b.box.x && a.box.y == b.box.y && a.box.z == b.box.z &&
-         a.box.yaw == b.box.yaw && a.box.width == b.box.width && a.box.length == b.box.length &&
-         a.box.height == b.box.height && a.vx == b.vx && a.vy == b.vy && std::strcmp(a.attribute, b.attribute) == 0;
+         a.box.yaw == b.box.yaw && a.box.width == b.box.width && a.box.length == b.box.length && a.box.height == b.box.height &&
+         a.vx == b.vx && a.vy == b.vy && std::strcmp(a.attribute, b.attribute) == 0;
 }
 
 // Distance from p to the surface of a box (3-D, global frame).

@@ -4,12 +4,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-
 #include <filesystem>
 
 #include "autograd/error.h"
-#include "data/pointcloud.h"
 #include "autograd/rng.h"
+#include "data/pointcloud.h"
 #include "data/voxelize.h"
 
 using namespace pnp;
@@ -30,14 +29,13 @@ TEST(Voxelize, HandPlacedPoints) {
   c.x_min = 0, c.x_max = 4, c.y_min = -2, c.y_max = 2, c.z_min = 0, c.z_max = 2;
   c.voxel_x = c.voxel_y = 1, c.voxel_z = 1, c.sweeps = 2;
   // x, y, z, intensity
-  const Tensor<float> pts = Tensor<float>::from_data(
-      {7, 4}, {0.0f, -2.0f, 0.0f, 1,    // the lower corner: cell (0, 0, 0)
-               3.99f, 1.99f, 1.99f, 1,  // the far corner: channel 1, row 3, column 3
-               4.0f, 0.0f, 0.0f, 1,     // x_max is outside
-               1.5f, 0.5f, 0.5f, 1,     // row 2, column 1, bin 0
-               1.6f, 0.6f, 0.4f, 1,     // same cell: merges
-               1.5f, 0.5f, 0.5f, 1,     // same cell in sweep 1: channel 2
-               1.0f, 0.0f, -0.1f, 1});  // below z_min: outside
+  const Tensor<float> pts = Tensor<float>::from_data({7, 4}, {0.0f,  -2.0f, 0.0f,  1,    // the lower corner: cell (0, 0, 0)
+                                                              3.99f, 1.99f, 1.99f, 1,    // the far corner: channel 1, row 3, column 3
+                                                              4.0f,  0.0f,  0.0f,  1,    // x_max is outside
+                                                              1.5f,  0.5f,  0.5f,  1,    // row 2, column 1, bin 0
+                                                              1.6f,  0.6f,  0.4f,  1,    // same cell: merges
+                                                              1.5f,  0.5f,  0.5f,  1,    // same cell in sweep 1: channel 2
+                                                              1.0f,  0.0f,  -0.1f, 1});  // below z_min: outside
   const IndexTensor sweep = IndexTensor::from_data({7}, {0, 0, 0, 0, 0, 1, 0});
   const OccupiedVoxels v = voxelize(pts, sweep, c);
   ASSERT_EQ(v.channels, 4);
@@ -50,8 +48,8 @@ TEST(Voxelize, HandPlacedPoints) {
 }
 
 TEST(Voxelize, RealSweepAtPaperResolution) {
-  const std::string path = std::string(PNP_SHARED_DATA_DIR) +
-                           "/nuscenes-real/n015-2018-07-24-11-22-45+0800__LIDAR_TOP__1532402927647951.pcd.bin";
+  const std::string path =
+      std::string(PNP_SHARED_DATA_DIR) + "/nuscenes-real/n015-2018-07-24-11-22-45+0800__LIDAR_TOP__1532402927647951.pcd.bin";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "the real nuScenes sweep is not here (" << path << ")";
   const PointCloud cloud = remove_close(read_pcd_bin(path), 1.0);
   const IndexTensor sweep = IndexTensor::zeros({cloud.size()});
@@ -88,7 +86,8 @@ TEST(Voxelize, LargeCloudsGiveTheSortedUniqueCells) {
   for (int64_t i = 0; i < n; ++i) {
     const double x = points.data()[i * 3], y = points.data()[i * 3 + 1], z = points.data()[i * 3 + 2];
     if (x < c.x_min || x >= c.x_max || y < c.y_min || y >= c.y_max || z < c.z_min || z >= c.z_max) continue;
-    const int64_t col = int64_t((x - c.x_min) / c.voxel_x), row = int64_t((y - c.y_min) / c.voxel_y), bin = int64_t((z - c.z_min) / c.voxel_z);
+    const int64_t col = int64_t((x - c.x_min) / c.voxel_x), row = int64_t((y - c.y_min) / c.voxel_y),
+                  bin = int64_t((z - c.z_min) / c.voxel_z);
     expected.push_back(((sweep.data()[i] * 32 + bin) * 640 + row) * 640 + col);
   }
   std::sort(expected.begin(), expected.end());

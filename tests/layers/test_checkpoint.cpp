@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "autograd/atomic_file.h"
 #include "autograd/autograd.h"
 #include "layers/checkpoint.h"
 #include "layers/conv2d.h"
@@ -35,8 +36,8 @@ struct TinyModel : Module<float> {
   // frames [B * T, 2, 6, 6] -> [B, 1]
   Var<float> forward(const Var<float>& frames, int64_t b, int64_t t) {
     Var<float> f = relu(norm->forward(conv->forward(frames)));  // [B*T, 4, 6, 6]
-    Var<float> pooled = mean(reshape(f, {b, t, 4, 36}), -1);       // [B, T, 4]
-    return head->forward(lstm->forward(pooled).last_h);            // [B, 1]
+    Var<float> pooled = mean(reshape(f, {b, t, 4, 36}), -1);    // [B, T, 4]
+    return head->forward(lstm->forward(pooled).last_h);         // [B, 1]
   }
   std::shared_ptr<Conv2d<float>> conv;
   std::shared_ptr<BatchNorm2d<float>> norm;
@@ -48,9 +49,7 @@ struct Batch {
   Tensor<float> frames, target;
 };
 
-Batch make_batch(Rng& rng) {
-  return {Tensor<float>::normal({3 * 4, 2, 6, 6}, rng), Tensor<float>::normal({3, 1}, rng)};
-}
+Batch make_batch(Rng& rng) { return {Tensor<float>::normal({3 * 4, 2, 6, 6}, rng), Tensor<float>::normal({3, 1}, rng)}; }
 
 // `steps` Adam steps from `start`, drawing batches from `rng`.
 void train(TinyModel& model, Adam<float>& opt, Rng& rng, int64_t start, int64_t steps) {
@@ -118,7 +117,9 @@ TEST(Checkpoint, RoundTripRestoresModelOptimizerAndMeta) {
     EXPECT_EQ(a[i].first, b[i].first);
     EXPECT_EQ(a[i].second->to_vector(), b[i].second->to_vector()) << a[i].first;
   }
-  EXPECT_FALSE(fs::exists(path + ".tmp." + std::to_string(::getpid())));
+  int files = 0;  // nothing but the checkpoints of this directory: no temporary left
+  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path())) files += e.path().extension() == ".tmp";
+  EXPECT_EQ(files, 0);
 }
 
 TEST(Checkpoint, StrictLoadNamesEveryMismatch) {
@@ -139,8 +140,7 @@ TEST(Checkpoint, StrictLoadNamesEveryMismatch) {
   const CheckpointLoadReport report = load_checkpoint<float>(path, wider, nullptr, nullptr, false);
   EXPECT_FALSE(report.shape_mismatches.empty());
   EXPECT_NE(std::find(report.loaded.begin(), report.loaded.end(), "conv.weight"), report.loaded.end());
-  EXPECT_EQ(wider.conv->named_parameters()[0].second->value().to_vector(),
-            model.conv->named_parameters()[0].second->value().to_vector());
+  EXPECT_EQ(wider.conv->named_parameters()[0].second->value().to_vector(), model.conv->named_parameters()[0].second->value().to_vector());
   EXPECT_NE(report.summary().find("shape mismatch"), std::string::npos);
 }
 
@@ -185,8 +185,9 @@ TEST(Checkpoint, BadFilesAreClearErrors) {
 }
 
 TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
-  // A child saves a ~4 MB model over the same path again and again; we kill it at varying
-  // moments. Whatever the moment, the file at the path must load and be one complete version.
+  // A child saves a ~4 MB model over the same path again and again; after its first save we kill
+  // it at varying moments. Whatever the moment, the file at the path must load and be one
+  // complete version.
   struct Big : Module<float> {
     Big() { w = &register_parameter("w", Tensor<float>::zeros({1 << 20})); }
     Var<float>* w;
@@ -198,16 +199,25 @@ TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
   }
   int64_t newest = 0;
   for (int attempt = 0; attempt < 5; ++attempt) {
+    int saved[2];
+    ASSERT_EQ(::pipe(saved), 0);
     const pid_t child = fork();
     ASSERT_GE(child, 0);
     if (child == 0) {
+      ::close(saved[0]);
       Big big;
       for (int64_t version = 1;; ++version) {
         big.w->mutable_value().fill(float(version));
         save_checkpoint<float>(path, big, nullptr, {version, {}, "{}"});
+        const char done = 1;
+        if (version == 1 && ::write(saved[1], &done, 1) != 1) std::_Exit(2);
       }
     }
-    ::usleep(useconds_t(20000 + 37000 * attempt));
+    ::close(saved[1]);
+    char done = 0;
+    ASSERT_EQ(::read(saved[0], &done, 1), 1) << "the child died before its first save";  // one save completed: now kill mid-way
+    ::close(saved[0]);
+    ::usleep(useconds_t(3000 + 17000 * attempt));
     ::kill(child, SIGKILL);
     ::waitpid(child, nullptr, 0);
     Big loaded;
@@ -219,6 +229,71 @@ TEST(Checkpoint, CrashMidWriteNeverBreaksTheCheckpoint) {
     newest = std::max(newest, meta.step);
   }
   EXPECT_GT(newest, 0) << "the child never completed a save: the kills tested nothing";
+}
+
+// A model with a distinctive weight pattern (to find its bytes in the file) and a scalar parameter.
+struct Marked : Module<float> {
+  Marked() {
+    Tensor<float> w = Tensor<float>::zeros({64, 16});
+    for (int64_t i = 0; i < w.numel(); ++i) w[i] = 1000.0f + float(i) * 0.125f;
+    weight = &register_parameter("weight", w);
+    Tensor<float> s = Tensor<float>::zeros({});
+    s.data()[0] = 3.5f;
+    scale = &register_parameter("scale", s);
+  }
+  Var<float>* weight;
+  Var<float>* scale;
+};
+
+TEST(Checkpoint, FlippedBytesInAWeightAreAnErrorNamingTheDataset) {
+  const std::string path = temp_path("marked.h5"), bad = temp_path("marked_flipped.h5");
+  Marked model;
+  save_checkpoint<float>(path, model, nullptr, {});
+  {
+    Marked back;  // a round trip first, the scalar included
+    back.scale->mutable_value().data()[0] = 0;
+    load_checkpoint<float>(path, back, nullptr, nullptr);
+    EXPECT_EQ(back.scale->value().shape(), Shape{});
+    EXPECT_EQ(back.scale->value().data()[0], 3.5f);
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const float marker = 1000.0f + 500 * 0.125f;  // element 500 of weight
+  const size_t at = bytes.find(std::string(reinterpret_cast<const char*>(&marker), sizeof marker));
+  ASSERT_NE(at, std::string::npos) << "the weight's bytes are not in the file as written";
+  for (size_t k = 0; k < 4; ++k) bytes[at + k] = char(bytes[at + k] ^ 0x5a);
+  std::ofstream(bad, std::ios::binary).write(bytes.data(), std::streamsize(bytes.size()));
+  Marked target;
+  target.weight->mutable_value().fill(-1.0f);
+  try {
+    load_checkpoint<float>(bad, target, nullptr, nullptr);
+    FAIL() << "a checkpoint with flipped bytes loaded without a word";
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(bad), std::string::npos) << msg;
+    EXPECT_NE(msg.find("dataset weight fails its checksum"), std::string::npos) << msg;
+  }
+  // Nothing was loaded: the model is as it was.
+  for (int64_t i = 0; i < target.weight->numel(); ++i) ASSERT_EQ(target.weight->value()[i], -1.0f);
+}
+
+TEST(Checkpoint, ACrashBetweenWriteAndRenameKeepsTheOldCheckpoint) {
+  const std::string path = temp_path("crash_rename.h5");
+  Marked old_model;
+  save_checkpoint<float>(path, old_model, nullptr, {1, {}, "{}"});
+  EXPECT_EXIT(
+      {
+        detail::set_before_rename_hook([](const std::string&, const std::string&) { std::_Exit(9); });
+        Marked changed;
+        changed.weight->mutable_value().fill(7.0f);
+        save_checkpoint<float>(path, changed, nullptr, {2, {}, "{}"});
+      },
+      ::testing::ExitedWithCode(9), "");
+  Marked loaded;
+  CheckpointMeta meta;
+  load_checkpoint<float>(path, loaded, nullptr, &meta);
+  EXPECT_EQ(meta.step, 1);
+  EXPECT_EQ(loaded.weight->value()[500], 1000.0f + 500 * 0.125f);
 }
 
 TEST(Checkpoint, PartialLoadWithOptimizerSkipsWhatDoesNotFit) {

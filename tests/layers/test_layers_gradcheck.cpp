@@ -1,8 +1,8 @@
 // Every layer's gradient, with respect to its input and each of its parameters, in double.
 #include <gtest/gtest.h>
 
-#include "autograd/gradcheck.h"
 #include "autograd/autograd.h"
+#include "autograd/gradcheck.h"
 #include "layers/conv2d.h"
 #include "layers/linear.h"
 #include "layers/lstm.h"
@@ -48,30 +48,39 @@ T randn(const Shape& s, uint64_t seed) {
 TEST(GradcheckLayers, LinearAndMlp) {
   Rng rng(1);
   Linear<double> lin(LinearOptions(4, 3), &rng);
-  check_module("Linear", lin, [&](const V& x) { return lin(x); }, randn({5, 4}, 2));
+  check_module(
+      "Linear", lin, [&](const V& x) { return lin(x); }, randn({5, 4}, 2));
   MLP<double> mlp(MLPOptions({4, 6, 5, 2}).activation(Activation::Tanh), &rng);
-  check_module("MLP tanh", mlp, [&](const V& x) { return mlp(x); }, randn({3, 4}, 3));
+  check_module(
+      "MLP tanh", mlp, [&](const V& x) { return mlp(x); }, randn({3, 4}, 3));
   MLP<double> mlp_bn(MLPOptions({3, 5, 2}).activation(Activation::Sigmoid).norm(Norm::Batch), &rng);
-  check_module("MLP with batch norm", mlp_bn, [&](const V& x) { return mlp_bn(x); }, randn({6, 3}, 4));
+  check_module(
+      "MLP with batch norm", mlp_bn, [&](const V& x) { return mlp_bn(x); }, randn({6, 3}, 4));
   MLP<double> mlp_gn(MLPOptions({3, 4, 2}).activation(Activation::Tanh).norm(Norm::Group).norm_groups(2), &rng);
-  check_module("MLP with group norm", mlp_gn, [&](const V& x) { return mlp_gn(x); }, randn({3, 3}, 5));
+  check_module(
+      "MLP with group norm", mlp_gn, [&](const V& x) { return mlp_gn(x); }, randn({3, 3}, 5));
 }
 
 TEST(GradcheckLayers, ConvNormsSequential) {
   Rng rng(6);
   Conv2d<double> conv(Conv2dLayerOptions(2, 3, 3).stride(2).padding(1), &rng);
-  check_module("Conv2d", conv, [&](const V& x) { return conv(x); }, randn({1, 2, 5, 5}, 7));
+  check_module(
+      "Conv2d", conv, [&](const V& x) { return conv(x); }, randn({1, 2, 5, 5}, 7));
   BatchNorm2d<double> bn(BatchNormOptions(3));
-  check_module("BatchNorm2d train", bn, [&](const V& x) { return bn(x); }, randn({2, 3, 2, 3}, 8));
+  check_module(
+      "BatchNorm2d train", bn, [&](const V& x) { return bn(x); }, randn({2, 3, 2, 3}, 8));
   bn.eval();
-  check_module("BatchNorm2d eval", bn, [&](const V& x) { return bn(x); }, randn({2, 3, 2, 3}, 9));
+  check_module(
+      "BatchNorm2d eval", bn, [&](const V& x) { return bn(x); }, randn({2, 3, 2, 3}, 9));
   GroupNorm<double> gn(GroupNormOptions(2, 4));
-  check_module("GroupNorm", gn, [&](const V& x) { return gn(x); }, randn({2, 4, 2, 2}, 10));
+  check_module(
+      "GroupNorm", gn, [&](const V& x) { return gn(x); }, randn({2, 4, 2, 2}, 10));
   Sequential<double> seq;
   seq.push_back(std::make_shared<Conv2d<double>>(Conv2dLayerOptions(2, 2, 1), &rng));
   seq.push_back(std::make_shared<ActivationLayer<double>>(Activation::Tanh));
   seq.push_back(std::make_shared<GroupNorm<double>>(GroupNormOptions(1, 2)));
-  check_module("Sequential", seq, [&](const V& x) { return seq(x); }, randn({1, 2, 3, 3}, 11));
+  check_module(
+      "Sequential", seq, [&](const V& x) { return seq(x); }, randn({1, 2, 3, 3}, 11));
 }
 
 TEST(GradcheckLayers, LstmWithRaggedLengths) {

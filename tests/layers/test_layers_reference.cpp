@@ -23,8 +23,7 @@ void load_params(Module<double>& m, const json& c) {
 }
 
 void expect_param_grads(Module<double>& m, const json& c, const std::string& what) {
-  for (auto& [name, p] : m.named_parameters())
-    expect_close(p->grad(), reference_tensor<double>(c, "grad." + name), what + " grad." + name);
+  for (auto& [name, p] : m.named_parameters()) expect_close(p->grad(), reference_tensor<double>(c, "grad." + name), what + " grad." + name);
 }
 
 std::string case_name(const json& c) { return c.at("op").get<std::string>() + "/" + c.at("name").get<std::string>(); }
@@ -47,9 +46,8 @@ TEST(ReferenceLayers, LinearMlpConvNorms) {
                                                 .activation(act == "relu" ? Activation::ReLU : Activation::LeakyReLU)
                                                 .negative_slope(a.value("negative_slope", 0.01)));
     } else if (op == "conv2d_layer") {
-      layer = std::make_unique<Conv2d<double>>(Conv2dLayerOptions(a.at("in"), a.at("out"), a.at("kernel"))
-                                                   .stride(a.at("stride"))
-                                                   .padding(a.at("padding")));
+      layer = std::make_unique<Conv2d<double>>(
+          Conv2dLayerOptions(a.at("in"), a.at("out"), a.at("kernel")).stride(a.at("stride")).padding(a.at("padding")));
     } else if (op == "batchnorm2d") {
       auto bn = std::make_unique<BatchNorm2d<double>>(
           BatchNormOptions(reference_tensor<double>(c, "param.weight").numel()).eps(a.at("eps")).momentum(a.at("momentum")));
@@ -94,8 +92,8 @@ TEST(ReferenceLayers, LstmRaggedAndFull) {
     LSTMOutput<double> out = lstm.forward(x, a.value("packed", true) ? lengths : IndexTensor());
     expect_close(out.outputs.value(), reference_tensor<double>(c, "out"), what + " out");
     expect_close(out.last_h.value(), reference_tensor<double>(c, "h_last"), what + " h_last");
-    V loss = sum(out.outputs * V(reference_tensor<double>(c, "grad_out"))) +
-             sum(out.last_h * V(reference_tensor<double>(c, "grad_h_last")));
+    V loss =
+        sum(out.outputs * V(reference_tensor<double>(c, "grad_out"))) + sum(out.last_h * V(reference_tensor<double>(c, "grad_h_last")));
     if (has_tensor(c, "c_last")) {
       expect_close(out.last_c.value(), reference_tensor<double>(c, "c_last"), what + " c_last");
       loss = loss + sum(out.last_c * V(reference_tensor<double>(c, "grad_c_last")));

@@ -38,13 +38,11 @@ TEST(Module, DottedNamesInRegistrationOrder) {
   Net net;
   std::vector<std::string> names;
   for (auto& [name, p] : net.named_parameters()) names.push_back(name);
-  EXPECT_EQ(names, (std::vector<std::string>{"scale", "block1.conv.weight", "block1.conv.bias", "block1.norm.weight",
-                                             "block1.norm.bias", "head.fc0.weight", "head.fc0.bias", "head.fc1.weight",
-                                             "head.fc1.bias"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"scale", "block1.conv.weight", "block1.conv.bias", "block1.norm.weight", "block1.norm.bias",
+                                             "head.fc0.weight", "head.fc0.bias", "head.fc1.weight", "head.fc1.bias"}));
   std::vector<std::string> buffers;
   for (auto& [name, b] : net.named_buffers()) buffers.push_back(name);
-  EXPECT_EQ(buffers, (std::vector<std::string>{"block1.norm.running_mean", "block1.norm.running_var",
-                                               "block1.norm.num_batches_tracked"}));
+  EXPECT_EQ(buffers, (std::vector<std::string>{"block1.norm.running_mean", "block1.norm.running_var", "block1.norm.num_batches_tracked"}));
   EXPECT_EQ(net.parameter_count(), 1 + (4 * 3 * 9 + 4) + (4 + 4) + (8 * 4 + 8) + (2 * 8 + 2));
 }
 

@@ -25,7 +25,7 @@ OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, u
 BackboneConfig small_config() {
   BackboneConfig c;
   c.input_channels = 6;
-  c.stem_channels = {8, 8, 16};
+  c.stem_channels = {8, 8};
   c.scale_channels = {16, 16, 16};
   c.cross_scale_modules = 2;
   c.output_channels = 16;
@@ -88,4 +88,30 @@ TEST(Backbone, ConfigErrorsNameTheField) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("backbone.stem_channels"), std::string::npos) << e.what();
   }
+}
+
+TEST(Backbone, EveryCellOfTheQuarterMapReachesTheSixteenthScale) {
+  // The 1/4 -> 1/16 branch of a cross-scale module is two stride-2 convs: every cell of the finer
+  // map, rows and columns 2 mod 4 included, moves the coarser one (one 3x3 conv at stride 4
+  // would never read them).
+  Rng rng(6);
+  CrossScaleModule<double> module({16, 16, 16}, 0, rng);  // 16 channels: the middle ReLU is never shut in all
+  Rng data(7);
+  Tensor<double> coarse = Tensor<double>::normal({1, 16, 4, 4}, data);
+  coarse.array() += 50.0;  // keeps the output ReLU open
+  std::array<Var<double>, 3> x = {Var<double>::parameter(Tensor<double>::normal({1, 16, 16, 16}, data)),
+                                  Var<double>(Tensor<double>::normal({1, 16, 8, 8}, data)), Var<double>(coarse)};
+  const std::array<Var<double>, 3> y = module.forward(x);
+  sum(y[2]).backward();
+  const Tensor<double>& g = x[0].grad();  // [1, 16, 16, 16]
+  for (int64_t r = 0; r < 16; ++r)
+    for (int64_t c = 0; c < 16; ++c) {
+      double reach = 0;
+      for (int64_t k = 0; k < 16; ++k) reach += std::abs(g.data()[(k * 16 + r) * 16 + c]);
+      EXPECT_GT(reach, 0) << "cell (" << r << ", " << c << ") of the 1/4 map does not reach the 1/16 map";
+    }
+  // PyTorch-style names of the two steps.
+  bool found = false;
+  for (auto& [name, p] : module.named_parameters()) found |= name == "t20.1.conv.weight";
+  EXPECT_TRUE(found);
 }

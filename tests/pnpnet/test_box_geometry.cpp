@@ -13,7 +13,7 @@ BevBox box(double x, double y, double w, double l, double yaw) { return BevBox{x
 
 TEST(BoxGeometry, CornersAreCounterClockwise) {
   const auto c = box_corners(box(1, 2, 2, 4, M_PI / 2));  // length along +y
-  EXPECT_NEAR(c[0][0], 0, 1e-12);  // front-left: 2 m ahead (+y), 1 m left (-x)
+  EXPECT_NEAR(c[0][0], 0, 1e-12);                         // front-left: 2 m ahead (+y), 1 m left (-x)
   EXPECT_NEAR(c[0][1], 4, 1e-12);
   double twice = 0;
   for (int i = 0; i < 4; ++i) twice += c[size_t(i)][0] * c[size_t((i + 1) % 4)][1] - c[size_t(i)][1] * c[size_t((i + 1) % 4)][0];

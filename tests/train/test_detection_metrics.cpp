@@ -15,12 +15,12 @@ ScoredBox at(int64_t frame, double x, double y, double score = 0, double w = 2, 
 
 TEST(NuscDetectionAp, NumpyInterpSemantics) {
   const std::vector<double> xp = {0.0, 0.5, 0.5, 1.0}, fp = {0.2, 0.4, 0.8, 1.0};
-  EXPECT_DOUBLE_EQ(numpy_interp(-1, xp, fp, 0), 0.2);    // left = fp[0]
+  EXPECT_DOUBLE_EQ(numpy_interp(-1, xp, fp, 0), 0.2);  // left = fp[0]
   EXPECT_DOUBLE_EQ(numpy_interp(0.25, xp, fp, 0), 0.3);
-  EXPECT_DOUBLE_EQ(numpy_interp(0.5, xp, fp, 0), 0.8);   // a repeated xp: the last of the ties
+  EXPECT_DOUBLE_EQ(numpy_interp(0.5, xp, fp, 0), 0.8);  // a repeated xp: the last of the ties
   EXPECT_DOUBLE_EQ(numpy_interp(0.75, xp, fp, 0), 0.9);
   EXPECT_DOUBLE_EQ(numpy_interp(1.0, xp, fp, 0), 1.0);
-  EXPECT_DOUBLE_EQ(numpy_interp(1.5, xp, fp, 0), 0.0);   // right
+  EXPECT_DOUBLE_EQ(numpy_interp(1.5, xp, fp, 0), 0.0);  // right
 }
 
 TEST(NuscDetectionAp, PerfectDetectionsGiveOne) {

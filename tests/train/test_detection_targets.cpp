@@ -1,20 +1,15 @@
 // Detection targets (Appendix B's IoU rule with hand-worked IoUs), decoding the targets back into
-// the boxes, the hard-negative loss, and a tiny detector overfitting one synthetic clip.
+// the boxes (in float and double alike), the hard-negative loss, and its gradient in double.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <filesystem>
 
 #include "autograd/autograd.h"
+#include "autograd/gradcheck.h"
 #include "data/clips.h"
-#include "data/synth/dataset_writer.h"
-#include "layers/optim.h"
-#include "pnpnet/backbone.h"
 #include "train/detection_targets.h"
 
 using namespace pnp;
-namespace fs = std::filesystem;
 
 namespace {
 
@@ -51,7 +46,7 @@ TEST(DetectionTargets, IouRuleAroundABox) {
   EXPECT_EQ(label_at(t, g, 0.3125, 0.3125 + 1.25), 0);
   EXPECT_EQ(label_at(t, g, 5, 5), 0);
   // The regression target of the positive: zero offset, log sizes, heading 0.
-  const float* reg = &t.regression[size_t((16 * g.columns + 16) * kBoxParams)];
+  const double* reg = &t.regression[size_t((16 * g.columns + 16) * kBoxParams)];
   EXPECT_NEAR(reg[0], 0, 1e-6);
   EXPECT_NEAR(reg[2], std::log(1.9), 1e-6);
   EXPECT_NEAR(reg[3], std::log(4.5), 1e-6);
@@ -86,10 +81,21 @@ TEST(DetectionTargets, DecodingTheTargetsGivesTheBoxesBack) {
   Tensor<float> header = Tensor<float>::zeros({1, 7, g.rows, g.columns});
   for (int64_t p = 0; p < pixels; ++p) {
     header.data()[6 * pixels + p] = t.label[size_t(p)] == 1 ? 8.f : -8.f;
-    for (int k = 0; k < 6; ++k) header.data()[k * pixels + p] = t.regression[size_t(p * 6 + k)];
+    for (int k = 0; k < 6; ++k) header.data()[k * pixels + p] = float(t.regression[size_t(p * 6 + k)]);
   }
   const std::vector<Detection> d = decode_detections(header, g, DecodeConfig{});
   ASSERT_EQ(d.size(), 3u);
+  // The double decoding of the same values gives the same detections.
+  Tensor<double> header_d = Tensor<double>::empty(header.shape());
+  for (int64_t i = 0; i < header.numel(); ++i) header_d.data()[i] = double(header.data()[i]);
+  const std::vector<Detection> dd = decode_detections(header_d, g, DecodeConfig{});
+  ASSERT_EQ(dd.size(), d.size());
+  for (size_t k = 0; k < d.size(); ++k) {
+    EXPECT_EQ(dd[k].row, d[k].row);
+    EXPECT_EQ(dd[k].column, d[k].column);
+    EXPECT_DOUBLE_EQ(dd[k].box.x, d[k].box.x);
+    EXPECT_DOUBLE_EQ(dd[k].score, d[k].score);
+  }
   for (const Detection& det : d) {
     const BoxLabel* nearest = &cars[0];
     for (const BoxLabel& c : cars)
@@ -109,11 +115,11 @@ TEST(DetectionLoss, HardNegativesAndTerms) {
   DetectionLossConfig config;
   config.min_negatives = 10;
   config.negative_ratio = 3.0;
-  const DetectionLoss loss = detection_loss(header, t, config);
+  const DetectionLoss<float> loss = detection_loss(header, t, config);
   EXPECT_EQ(loss.positives, 1);
   EXPECT_EQ(loss.negatives, 10);
-  EXPECT_GT(loss.classification.value().data()[0], 0);
-  EXPECT_GT(loss.regression.value().data()[0], 0);
+  EXPECT_GT(loss.classification.item(), 0);
+  EXPECT_GT(loss.regression.item(), 0);
   loss.total.backward();
   // Only the positive's box terms and the selected cells' logits get gradients.
   int64_t logit_grads = 0, box_grads = 0;
@@ -126,57 +132,22 @@ TEST(DetectionLoss, HardNegativesAndTerms) {
   EXPECT_EQ(box_grads, 6);
 }
 
-TEST(DetectionTraining, ATinyModelOverfitsOneClip) {
-  const std::string root = (fs::temp_directory_path() / ("pnp_overfit_" + std::to_string(::getpid()))).string();
-  fs::remove_all(root);
-  synth::SynthOptions o;
-  o.out = root, o.scenes = 1, o.seed = 2, o.scene_seconds = 2, o.quiet = true;
-  synth::write_synthetic_dataset(o);
-  const NuScenes ns(root, "v1.0-synth");
-  const DatasetIndex index(ns, {0});
-  LoaderConfig lc;
-  lc.voxels.x_min = lc.voxels.y_min = -20, lc.voxels.x_max = lc.voxels.y_max = 20;
-  lc.voxels.voxel_x = lc.voxels.voxel_y = 0.3125, lc.voxels.voxel_z = 1.0;
-  lc.voxels.sweeps = lc.sweeps.sweeps = 2;
-  lc.labels.x_min = lc.labels.y_min = -20, lc.labels.x_max = lc.labels.y_max = 20;
-  const FrameLoader loader(ns, index, lc);
-  const Clip clip = loader.load(ClipSpec{0, 2, 3, {}});  // a clip of 3 consecutive frames, one backward over all of them
-  const DetectionGrid grid = DetectionGrid::from_voxels(lc.voxels);
-  std::vector<DetectionTargets> targets;
-  for (const ClipFrame& f : clip.frames) {
-    targets.push_back(make_detection_targets(f.labels, grid, 1));
-    ASSERT_GT(targets.back().positives, 3);
-  }
-
-  Rng rng(4);
-  BackboneConfig bc;
-  bc.input_channels = lc.voxels.channels();
-  bc.stem_channels = {16, 16, 32};
-  bc.scale_channels = {32, 32, 32};
-  bc.cross_scale_modules = 1;
-  bc.output_channels = 32;
-  bc.norm_groups = 4;
-  HeaderConfig hc;
-  hc.layers = 2, hc.channels = 32, hc.norm_groups = 4;
-  Backbone<float> backbone(bc, rng);
-  DetectionHeader<float> header(32, hc, rng);
-  auto params = backbone.named_parameters();
-  for (auto& p : header.named_parameters()) params.push_back({"header." + p.first, p.second});
-  Adam<float> adam(params, AdamOptions(5e-3));
-  double first = 0, last = 0;
-  for (int step = 0; step < 300; ++step) {
-    adam.zero_grad();
-    Var<float> total;
-    for (size_t k = 0; k < clip.frames.size(); ++k) {
-      const DetectionLoss loss = detection_loss(header.forward(backbone.forward(clip.frames[k].voxels)), targets[k]);
-      total = total.defined() ? total + loss.total : loss.total;
-    }
-    last = total.value().data()[0] / double(clip.frames.size());
-    if (step == 0) first = last;
-    total.backward();
-    adam.step();
-  }
-  // Measured: ~124 -> ~1.4 (1.1%) a frame; the remainder is the 2000 mined negatives' cross-entropy.
-  EXPECT_LT(last, 0.02 * first) << "loss " << first << " -> " << last;
-  fs::remove_all(root);
+TEST(DetectionLoss, GradientInDouble) {
+  // Two classes on a small grid; hard-negative selection and the positives fixed by the values.
+  DetectionGrid g = small_grid();
+  g.rows = g.columns = 12, g.x_min = g.y_min = -3.75;
+  BoxLabel a = car(0.3125, 0.3125, 0.3), b = car(-1.9, 1.2, -1.0);
+  b.class_index = 1;
+  const DetectionTargets t = make_detection_targets({a, b}, g, 2);
+  ASSERT_EQ(t.positives, 2);
+  DetectionLossConfig config;
+  config.min_negatives = 30;
+  Rng rng(5);
+  const Tensor<double> header = Tensor<double>::normal({1, 14, g.rows, g.columns}, rng, 0, 1);
+  GradcheckOptions options;
+  options.input_names = {"header"};
+  const GradcheckResult r = gradcheck(
+      "detection_loss", [&](const std::vector<Var<double>>& v) { return detection_loss(v[0], t, config).total; }, {header}, options);
+  EXPECT_TRUE(r.ok) << r.message;
+  EXPECT_GE(r.comparisons, header.numel());
 }

@@ -1,6 +1,7 @@
 // Scoring results files on a generated dataset: the ground truth written as results scores 1,
-// shifted boxes fail exactly the thresholds they should, and malformed or incomplete results are
-// refused with a message.
+// shifted boxes fail exactly the thresholds they should, every class is scored in its own range,
+// and malformed or incomplete results (or names the devkit does not know) are refused with a
+// message. Writes a dataset: labelled slow.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -8,12 +9,14 @@
 #include <fstream>
 
 #include "autograd/error.h"
+#include "common/errors.h"
 #include "data/frames.h"
 #include "data/splits.h"
 #include "data/synth/dataset_writer.h"
 #include "train/nusc_eval.h"
 
 using namespace pnp;
+using pnp::testing::error_of;
 namespace fs = std::filesystem;
 
 namespace {
@@ -67,15 +70,6 @@ DetectionResults ground_truth_as_results(const NuScenes& ns, const std::string& 
   return r;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "";
-}
-
 }  // namespace
 
 TEST(NuscEval, GroundTruthAsResultsScoresOne) {
@@ -84,7 +78,8 @@ TEST(NuscEval, GroundTruthAsResultsScoresOne) {
   // The boxes with points: a perfect nuScenes AP. The system metric counts every object in range,
   // so its recall is the fraction of them with points.
   const auto m = evaluate_detection_results(ns, "synth_val", scenes, ground_truth_as_results(ns, "synth_val", 0.0, false));
-  for (const char* key : {"AP@0.5", "AP@1.0", "AP@2.0", "AP@4.0", "AP"}) EXPECT_NEAR(m["nusc_detection"]["car"][key].get<double>(), 1.0, 1e-12) << key;
+  for (const char* key : {"AP@0.5", "AP@1.0", "AP@2.0", "AP@4.0", "AP"})
+    EXPECT_NEAR(m["nusc_detection"]["car"][key].get<double>(), 1.0, 1e-12) << key;
   const double recall = m["system"]["car"]["max_recall@IoU0.5"].get<double>();
   EXPECT_LT(recall, 1.0);
   EXPECT_GT(recall, 0.2);
@@ -103,7 +98,8 @@ TEST(NuscEval, ShiftedBoxesFailTheTightThresholds) {
   const NuScenes ns(dataset(), "v1.0-synth");
   // Every box 1.5 m off: misses at 0.5 and 1 m, hits at 2 and 4 m. (Boxes near the 50 m range
   // edge can cross it when moved, so AP at 2 / 4 m is close to, not exactly, 1.)
-  const auto m = evaluate_detection_results(ns, "synth_val", split_scenes(ns, "synth_val"), ground_truth_as_results(ns, "synth_val", 1.5, false));
+  const auto m =
+      evaluate_detection_results(ns, "synth_val", split_scenes(ns, "synth_val"), ground_truth_as_results(ns, "synth_val", 1.5, false));
   const auto& d = m["nusc_detection"]["car"];
   EXPECT_EQ(d["AP@0.5"].get<double>(), 0.0);
   EXPECT_EQ(d["AP@1.0"].get<double>(), 0.0);
@@ -145,4 +141,65 @@ TEST(NuscEval, ResultsFilesRoundTripAndBadOnesAreRefused) {
   EXPECT_NE(e.find("sample abc box 0: field 'translation' must be a list of 3 numbers"), std::string::npos) << e;
   std::ofstream(dataset() + "/bad3.json") << R"({"meta": {}, "results": {"abc": [)";
   EXPECT_NE(error_of([&] { read_detection_results(dataset() + "/bad3.json"); }).find("malformed JSON at byte"), std::string::npos);
+  // Names the devkit does not know are refused, as the devkit refuses them; attribute_name is
+  // required ("" allowed).
+  const std::string box = R"("sample_token": "abc", "translation": [1, 2, 3], "size": [1, 2, 3], "rotation": [1, 0, 0, 0],
+      "velocity": [0, 0], "detection_score": 0.5)";
+  std::ofstream(dataset() + "/bad4.json") << R"({"meta": {}, "results": {"abc": [{)" << box
+                                          << R"(, "detection_name": "cat", "attribute_name": ""}]}})";
+  e = error_of([&] { read_detection_results(dataset() + "/bad4.json"); });
+  EXPECT_NE(e.find("box 0: unknown detection_name 'cat' (the devkit knows car, truck"), std::string::npos) << e;
+  std::ofstream(dataset() + "/bad5.json") << R"({"meta": {}, "results": {"abc": [{)" << box
+                                          << R"(, "detection_name": "car", "attribute_name": "vehicle.flying"}]}})";
+  e = error_of([&] { read_detection_results(dataset() + "/bad5.json"); });
+  EXPECT_NE(e.find("unknown attribute_name 'vehicle.flying'"), std::string::npos) << e;
+  std::ofstream(dataset() + "/bad6.json") << R"({"meta": {}, "results": {"abc": [{)" << box << R"(, "detection_name": "car"}]}})";
+  e = error_of([&] { read_detection_results(dataset() + "/bad6.json"); });
+  EXPECT_NE(e.find("missing attribute_name"), std::string::npos) << e;
+  std::ofstream(dataset() + "/good.json") << R"({"meta": {}, "results": {"abc": [{)" << box
+                                          << R"(, "detection_name": "pedestrian", "attribute_name": ""}]}})";
+  EXPECT_EQ(read_detection_results(dataset() + "/good.json").boxes.at("abc")[0].detection_name, "pedestrian");
+}
+
+TEST(NuscEval, EveryClassIsScoredWithinItsDevkitRange) {
+  const NuScenes ns(dataset(), "v1.0-synth");
+  const std::vector<Row> scenes = split_scenes(ns, "synth_val");
+  // Cars written as results, and the same boxes once more named "bicycle": scored as a class
+  // of its own; with no bicycle in the world they are all false positives.
+  DetectionResults r = ground_truth_as_results(ns, "synth_val", 0.0, false);
+  for (auto& [token, boxes] : r.boxes) {
+    const size_t n = boxes.size();
+    for (size_t k = 0; k < n; ++k) {
+      ResultBox b = boxes[k];
+      b.detection_name = "bicycle";
+      b.detection_score *= 0.5;
+      boxes.push_back(b);
+    }
+  }
+  DetectionEvalConfig config;
+  config.classes = {"car", "bicycle"};
+  const auto m = evaluate_detection_results(ns, "synth_val", scenes, r, config);
+  EXPECT_NEAR(m["nusc_detection"]["car"]["AP"].get<double>(), 1.0, 1e-12);
+  EXPECT_EQ(m["nusc_detection"]["bicycle"]["AP"].get<double>(), 0.0);
+  EXPECT_TRUE(m["system"].contains("bicycle"));
+  // The bicycle class range is 40 m, the car's 50 m: fewer bicycle predictions pass the filter.
+  const auto cars_only = evaluate_detection_results(ns, "synth_val", scenes, ground_truth_as_results(ns, "synth_val", 0.0, false));
+  EXPECT_LT(m["counts"]["nusc_predictions"].get<int64_t>(), 2 * cars_only["counts"]["nusc_predictions"].get<int64_t>());
+  EXPECT_GT(m["counts"]["nusc_predictions"].get<int64_t>(), cars_only["counts"]["nusc_predictions"].get<int64_t>());
+}
+
+TEST(NuscEval, AttributesFollowTheEstimatedSpeed) {
+  EXPECT_EQ(attribute_for_speed("car", 3.0, 0.2), "vehicle.moving");
+  EXPECT_EQ(attribute_for_speed("car", 0.1, 0.2), "vehicle.parked");
+  EXPECT_EQ(attribute_for_speed("truck", 0.2, 0.2), "vehicle.parked");  // strictly above the threshold moves
+  EXPECT_EQ(attribute_for_speed("bicycle", 1.0, 0.2), "cycle.with_rider");
+  EXPECT_EQ(attribute_for_speed("motorcycle", 0.0, 0.2), "cycle.without_rider");
+  EXPECT_EQ(attribute_for_speed("pedestrian", 1.0, 0.2), "pedestrian.moving");
+  EXPECT_EQ(attribute_for_speed("pedestrian", 0.0, 0.2), "pedestrian.standing");
+  EXPECT_EQ(attribute_for_speed("barrier", 5.0, 0.2), "");
+  for (const std::string& name : detection_names())
+    for (double speed : {0.0, 5.0}) {
+      const std::string a = attribute_for_speed(name, speed, 0.2);
+      EXPECT_TRUE(a.empty() || is_attribute_name(a)) << name << " " << a;
+    }
 }

@@ -2,19 +2,38 @@
 //   pnp_eval --config C --checkpoint CK --out DIR [--split S]
 //       runs the trained detector over every frame of the split (default: the config's val_split),
 //       writes DIR/results_nusc_det.json and scores it (see train/detector_eval.h);
-//   pnp_eval --results FILE.json --dataroot D --version V --split S --out DIR
-//       scores a nuScenes detection results file from any detector (train/nusc_eval.h).
+//   pnp_eval --results FILE.json --dataroot D --version V --split S --out DIR [--classes car,pedestrian]
+//       scores a nuScenes detection results file from any detector (train/nusc_eval.h): the
+//       classes given, or else every class the file has boxes of (car when it has none).
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
 #include "autograd/runtime.h"
+#include "data/devkit_names.h"
 #include "data/splits.h"
 #include "train/detector_eval.h"
 #include "train/nusc_eval.h"
+
+namespace {
+
+// The detection classes a results file has boxes of, in the devkit's order; car when it has none.
+std::vector<std::string> classes_in(const pnp::DetectionResults& results) {
+  std::vector<std::string> out;
+  for (const std::string& name : pnp::detection_names()) {
+    bool found = false;
+    for (const auto& [token, boxes] : results.boxes)
+      for (const pnp::ResultBox& b : boxes) found |= b.detection_name == name;
+    if (found) out.push_back(name);
+  }
+  if (out.empty()) out.push_back("car");
+  return out;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"pnp_eval: nuScenes detection metrics of a results file"};
@@ -26,6 +45,8 @@ int main(int argc, char** argv) {
   app.add_option("--version", version, "VERSION folder, e.g. v1.0-trainval or v1.0-synth (with --results)");
   app.add_option("--split", split, "split name (VERSION/splits.json or the official lists)");
   app.add_option("--out", out, "folder for metrics.json")->required();
+  std::vector<std::string> classes;
+  app.add_option("--classes", classes, "detection classes to score (with --results; default: those in the file)")->delimiter(',');
   results_opt->excludes(config_opt);
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
@@ -46,19 +67,16 @@ int main(int argc, char** argv) {
     const auto t1 = std::chrono::steady_clock::now();
     const pnp::DetectionResults results = pnp::read_detection_results(results_path);
     const auto t2 = std::chrono::steady_clock::now();
-    nlohmann::ordered_json metrics = pnp::evaluate_detection_results(ns, split, pnp::split_scenes(ns, split), results);
+    pnp::DetectionEvalConfig eval;
+    eval.classes = classes.empty() ? classes_in(results) : classes;
+    for (const std::string& c : eval.classes) pnp::class_range_m(c);  // an unknown name stops here, listing the known ones
+    nlohmann::ordered_json metrics = pnp::evaluate_detection_results(ns, split, pnp::split_scenes(ns, split), results, eval);
     const auto t3 = std::chrono::steady_clock::now();
     auto seconds = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };
     metrics["seconds"] = {{"load_dataset", seconds(t0, t1)}, {"read_results", seconds(t1, t2)}, {"evaluate", seconds(t2, t3)}};
     std::filesystem::create_directories(out);
-    const std::string path = out + "/metrics.json", tmp = path + ".tmp";
-    {
-      std::ofstream f(tmp);
-      f << metrics.dump(2) << "\n";
-      f.close();
-      PNP_CHECK(f, "cannot write ", tmp);
-    }
-    std::filesystem::rename(tmp, path);
+    const std::string path = out + "/metrics.json";
+    pnp::write_file_atomic(path, metrics.dump(2) + "\n");
     std::printf("%s", pnp::format_detection_table(metrics, std::filesystem::path(results_path).stem().string()).c_str());
     std::printf("wrote %s (dataset %.1f s, results %.1f s, evaluation %.1f s)\n", path.c_str(), seconds(t0, t1), seconds(t1, t2),
                 seconds(t2, t3));

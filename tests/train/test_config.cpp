@@ -1,0 +1,102 @@
+// Configs: the defaults come from the config structs (one home), a file lists only what it
+// changes, and every mistake stops with a message naming the file and the dotted key.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "autograd/error.h"
+#include "common/errors.h"
+#include "train/config.h"
+
+using namespace pnp;
+using pnp::testing::error_of;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string temp_dir() {
+  static const std::string dir = [] {
+    const std::string d = (fs::temp_directory_path() / ("pnp_config_test_" + std::to_string(::getpid()))).string();
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+std::string write_json(const std::string& name, const std::string& text) {
+  const std::string path = temp_dir() + "/" + name + ".json";
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::string load_error(const std::string& name, const std::string& text) {
+  return error_of([&] { run_config(load_config(write_json(name, text))); });
+}
+
+}  // namespace
+
+TEST(Config, DefaultsAreTheStructs) {
+  const Json d = default_config();
+  const RunConfig r;
+  EXPECT_EQ(d["model"]["backbone"]["stem_channels"], Json::array({r.model.backbone.stem_channels[0], r.model.backbone.stem_channels[1]}));
+  EXPECT_EQ(d["voxels"]["size"][0].get<double>(), 0.15625);  // the paper's nuScenes voxel
+  EXPECT_EQ(d["model"]["header"]["channels"].get<int64_t>(), 128);
+  EXPECT_EQ(d["train"]["augment"]["scale"][1].get<double>(), 1.05);
+  EXPECT_EQ(d["results"]["box_height_m"]["car"].get<double>(), 1.72);
+  EXPECT_FALSE(d["model"]["backbone"].contains("input_channels"));  // derived, not a key
+  EXPECT_FALSE(d["model"]["header"].contains("classes"));
+  // The typed config of the defaults writes back the same JSON.
+  EXPECT_EQ(Json(run_config(d)), d);
+  const RunConfig c = run_config(d);
+  EXPECT_EQ(c.backbone().input_channels, 320);  // 32 height bins x 10 sweeps
+  EXPECT_EQ(c.voxel_grid().rows(), 640);
+  EXPECT_EQ(c.detection_grid().rows, 160);
+}
+
+TEST(Config, AFileListsOnlyWhatItChanges) {
+  const Json merged = load_config(write_json("small", R"({"_comment": "x", "train": {"steps": 7}, "model": {"header": {"layers": 2}}})"));
+  EXPECT_EQ(merged["train"]["steps"].get<int64_t>(), 7);
+  EXPECT_EQ(merged["train"]["lr"].get<double>(), 1e-3);  // untouched default
+  EXPECT_EQ(merged["model"]["header"]["layers"].get<int64_t>(), 2);
+  EXPECT_EQ(merged["model"]["header"]["channels"].get<int64_t>(), 128);
+  EXPECT_FALSE(merged.contains("_comment"));
+  // The synthetic config: the CPU-sized grid and widths over the paper's defaults.
+  const RunConfig s = run_config(load_config(std::string(PNP_SOURCE_DIR) + "/configs/synthetic_det.json"));
+  EXPECT_EQ(s.voxel_grid().rows(), 400);
+  EXPECT_EQ(s.backbone().input_channels, 160);
+  EXPECT_EQ(s.model.backbone.scale_channels[0], 64);
+  EXPECT_EQ(s.train.steps, 3600);
+  EXPECT_EQ(s.train.lr_milestones, (std::vector<double>{0.7, 0.9}));
+}
+
+TEST(Config, ErrorsNameTheFileAndTheKey) {
+  std::string e = load_error("unknown", R"({"train": {"stpes": 5}})");
+  EXPECT_NE(e.find("unknown.json: unknown key 'train.stpes'"), std::string::npos) << e;
+  e = load_error("wrong", R"({"train": {"lr": "fast"}})");
+  EXPECT_NE(e.find("'train.lr' must be a number, got a string"), std::string::npos) << e;
+  e = load_error("not_int", R"({"train": {"steps": 2.5}})");
+  EXPECT_NE(e.find("'train.steps' must be an integer"), std::string::npos) << e;
+  e = load_error("bad_list", R"({"model": {"classes": [1]}})");
+  EXPECT_NE(e.find("'model.classes' must be a list of a strings"), std::string::npos) << e;
+  e = load_error("short_list", R"({"voxels": {"size": [0.25, 0.25]}})");
+  EXPECT_NE(e.find("'voxels.size' must have 3 entries, got 2"), std::string::npos) << e;
+  e = load_error("old_stem", R"({"model": {"backbone": {"stem_channels": [32, 32, 64]}}})");
+  EXPECT_NE(e.find("'model.backbone.stem_channels' must have 2 entries"), std::string::npos) << e;
+  e = load_error("not_object", R"({"train": 3})");
+  EXPECT_NE(e.find("'train' must be an object"), std::string::npos) << e;
+  e = load_error("class", R"({"model": {"classes": ["car", "cat"]}})");
+  EXPECT_NE(e.find("model.classes names 'cat', which the nuScenes devkit does not know"), std::string::npos) << e;
+  e = load_error("height", R"({"results": {"box_height_m": {"cat": 1.0}}})");
+  EXPECT_NE(e.find("unknown key 'results.box_height_m.cat'"), std::string::npos) << e;
+  e = load_error("range", R"({"train": {"log_every": 7, "checkpoint_every": 10}})");
+  EXPECT_NE(e.find("must be a multiple of train.log_every"), std::string::npos) << e;
+  e = load_error("grid", R"({"voxels": {"size": [0.5, 0.5, 0.25]}})");  // 200 x 200
+  EXPECT_NE(e.find("divisible by 16"), std::string::npos) << e;
+  e = load_error("malformed", R"({"train": )");
+  EXPECT_NE(e.find("malformed.json: malformed JSON at byte"), std::string::npos) << e;
+  EXPECT_NE(error_of([&] { load_config(temp_dir() + "/none.json"); }).find("config file not found"), std::string::npos);
+  // Variable-length lists may change length.
+  EXPECT_EQ(load_error("milestones", R"({"train": {"lr_milestones": [0.5]}, "model": {"classes": ["car", "pedestrian"]}})"), "");
+}
