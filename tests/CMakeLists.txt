@@ -28,6 +28,7 @@ pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_da
 
 set(P ${CMAKE_CURRENT_SOURCE_DIR}/pnpnet)
 pnp_add_test(NAME test_box_geometry SOURCES ${P}/test_box_geometry.cpp LIBS pnp_pnpnet LABELS unit)
+pnp_add_test(NAME test_assignment SOURCES ${P}/test_assignment.cpp LIBS pnp_pnpnet nlohmann_json::nlohmann_json LABELS unit reference)
 
 set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)
 pnp_add_test(NAME test_detection_metrics SOURCES ${T}/test_detection_metrics.cpp LIBS pnp_train LABELS unit)
