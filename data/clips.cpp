@@ -104,6 +104,24 @@ void Augmentation::apply_box(BoxLabel& b) const {
   const double vx = b.vx, vy = f * b.vy;
   b.vx = scale * (c * vx - s * vy);
   b.vy = scale * (s * vx + c * vy);
+  for (auto& p : b.future) {
+    const double px = p[0], py = f * p[1];
+    p = {scale * (c * px - s * py) + tx, scale * (s * px + c * py) + ty};
+  }
+}
+
+RigidTransform Augmentation::conjugate(const RigidTransform& m) const {
+  // A(p) = s R F p + t and A^-1(q) = (R F)^-1 (q - t) / s, so A M A^-1 (q) = Q (q - t) + s R F m_t + t
+  // with Q = (R F) M_R (R F)^-1: a rotation (F is its own inverse), the scale cancels.
+  const double c = std::cos(rotation), s = std::sin(rotation);
+  Eigen::Matrix3d rf;
+  rf << c, -s, 0, s, c, 0, 0, 0, 1;
+  if (flip) rf.col(1) = -rf.col(1);
+  const Eigen::Vector3d t(tx, ty, tz);
+  RigidTransform out;
+  out.rotation = rf * m.rotation * rf.transpose();
+  out.translation = -out.rotation * t + scale * (rf * m.translation) + t;
+  return out;
 }
 
 DatasetIndex::DatasetIndex(const NuScenes& ns, const std::vector<Row>& scene_rows, const FrameConfig& config) {
@@ -240,7 +258,48 @@ ClipFrame FrameLoader::load(int32_t scene, int32_t frame, const Augmentation& au
     augmentation.apply_box(b);
     b.in_range = b.x >= config_.labels.x_min && b.x < config_.labels.x_max && b.y >= config_.labels.y_min && b.y < config_.labels.y_max;
   }
+  if (frame > 0) out.dt_s = 1e-6 * double(out.frame.timestamp - s.frames[size_t(frame - 1)].timestamp);
+  set_ego_motion(s, out, augmentation);
   return out;
+}
+
+void FrameLoader::set_ego_motion(const SceneFrames& s, ClipFrame& out, const Augmentation& augmentation) const {
+  const int32_t k = out.frame.sweep, n = int32_t(s.sweeps.size());
+  const int32_t other = k > 0 ? k - 1 : k + 1;  // the sweep before (after, at the chain's start)
+  if (other >= n) return;                       // a chain of one sweep: no motion known
+  const NuScenesTables& t = ns_.tables();
+  const double dt =
+      1e-6 * double(t.sample_data[size_t(s.sweeps[size_t(k)])].timestamp - t.sample_data[size_t(s.sweeps[size_t(other)])].timestamp);
+  if (dt == 0) return;
+  const RigidTransform other_pose = ego_to_global(ns_, s.sweeps[size_t(other)]);
+  const Eigen::Vector3d v = out.ego_to_global.rotation.transpose() * (out.ego_to_global.translation - other_pose.translation) / dt;
+  const double yaw_rate = std::remainder(out.ego_to_global.yaw() - other_pose.yaw(), 2 * kPi) / dt;
+  // In augmented axes: the linear part s R F of the augmentation; a flip reverses the turning.
+  const double c = std::cos(augmentation.rotation), sn = std::sin(augmentation.rotation), f = augmentation.flip ? -1 : 1;
+  out.ego_vx = augmentation.scale * (c * v.x() - sn * f * v.y());
+  out.ego_vy = augmentation.scale * (sn * v.x() + c * f * v.y());
+  out.ego_yaw_rate = f * yaw_rate;
+}
+
+RigidTransform Clip::transform(int32_t from, int32_t to) const {
+  PNP_CHECK(from >= 0 && to >= 0 && from < int32_t(frames.size()) && to < int32_t(frames.size()), "Clip::transform: frames ", from, " -> ",
+            to, " outside a clip of ", frames.size());
+  const RigidTransform ego = frames[size_t(to)].ego_to_global.inverse() * frames[size_t(from)].ego_to_global;
+  return spec.augmentation.conjugate(ego);
+}
+
+BoxLabel transform_box(const BoxLabel& box, const RigidTransform& m) {
+  BoxLabel b = box;
+  const Eigen::Vector3d c = m.apply(Eigen::Vector3d(box.x, box.y, box.z));
+  b.x = c.x(), b.y = c.y(), b.z = c.z();
+  b.yaw = std::remainder(box.yaw + m.yaw(), 2 * kPi);
+  const Eigen::Vector3d v = m.rotation * Eigen::Vector3d(box.vx, box.vy, 0);
+  b.vx = v.x(), b.vy = v.y();
+  for (auto& p : b.future) {
+    const Eigen::Vector3d q = m.apply(Eigen::Vector3d(p[0], p[1], c.z()));
+    p = {q.x(), q.y()};
+  }
+  return b;
 }
 
 Clip FrameLoader::load(const ClipSpec& spec) const {
@@ -256,7 +315,8 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
   AtomicFile atomic(path);
   const std::string& tmp = atomic.temp_path();
   H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
-  PNP_CHECK(file.id >= 0, "pnp_data prepare: cannot create ", tmp);
+  PNP_CHECK(file.id >= 0, "pnp_data prepare: cannot create ", path, " (its temporary ", tmp,
+            ": does the folder exist and is it writable?)");
   {
     H5 scalar(H5Screate(H5S_SCALAR), H5Sclose);
     H5 a(H5Acreate2(file, "sweeps", H5T_NATIVE_INT, scalar, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
@@ -268,7 +328,7 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
   ProgressBar progress("prepare", index.frame_count(), "frames", quiet);
   for (const SceneFrames& s : index.scenes) {
     H5 scene_group(H5Gcreate2(file, ("/" + s.name).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-    PNP_CHECK(scene_group.id >= 0, "pnp_data prepare: cannot create group ", s.name, " in ", tmp);
+    PNP_CHECK(scene_group.id >= 0, "pnp_data prepare: cannot create group ", s.name, " in ", path);
     for (int32_t f = 0; f < int32_t(s.frames.size()); ++f) {
       const SweepCloud cloud = aggregate_sweeps(ns, s.sweeps, s.frames[size_t(f)].sweep, sweeps);
       const hsize_t n = hsize_t(cloud.points.size(0));
@@ -287,14 +347,14 @@ void write_frame_cache(const NuScenes& ns, const DatasetIndex& index, const Swee
       PNP_CHECK(d.id >= 0 && e.id >= 0 &&
                     (n == 0 || (H5Dwrite(d, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, pts.data()) >= 0 &&
                                 H5Dwrite(e, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, sw.data()) >= 0)),
-                "pnp_data prepare: writing ", frame_key(s.name, f), " to ", tmp, " failed (disk full?)");
+                "pnp_data prepare: writing ", frame_key(s.name, f), " to ", path, " failed (disk full?)");
       progress.tick();
     }
   }
-  PNP_CHECK(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "pnp_data prepare: flushing ", tmp, " failed");
+  PNP_CHECK(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "pnp_data prepare: flushing ", path, " failed");
   const hid_t id = file.id;
   file.id = -1;
-  PNP_CHECK(H5Fclose(id) >= 0, "pnp_data prepare: closing ", tmp, " failed (disk full?)");
+  PNP_CHECK(H5Fclose(id) >= 0, "pnp_data prepare: closing ", path, " failed (disk full?)");
   atomic.commit();
 }
 

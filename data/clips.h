@@ -40,7 +40,11 @@ struct Augmentation {
   static Augmentation sample(Rng& rng, const AugmentConfig& config);  // identity when !enabled
   bool is_identity() const { return scale == 1 && rotation == 0 && tx == 0 && ty == 0 && tz == 0 && !flip; }
   void apply_points(Tensor<float>& points) const;  // [N, >= 3] x, y, z in place
-  void apply_box(BoxLabel& box) const;             // centre, yaw, size, velocity
+  void apply_box(BoxLabel& box) const;             // centre, yaw, size, velocity, future centres
+  // A M A^-1: the rigid motion M of the ego frames (frame tau -> frame t) seen in augmented
+  // coordinates. Rigid even under scale and flip: the scale cancels, and a flip conjugates a
+  // rotation into a rotation.
+  RigidTransform conjugate(const RigidTransform& m) const;
 };
 
 // The scenes of a split with their frames.
@@ -80,12 +84,24 @@ struct ClipFrame {
   std::vector<BoxLabel> labels;  // augmented like the points
   RigidTransform ego_to_global;  // of the frame (not augmented)
   int64_t points = 0;
+  double dt_s = 0;  // seconds since the scene's previous frame, from timestamps (0 at its first frame)
+  // The ego's motion at the frame, in its augmented axes (Note [Labels over time]): velocity from
+  // the poses of the frame's sweep and the sweep before it (the one after it at a chain's start),
+  // m/s, and yaw rate, rad/s.
+  double ego_vx = 0, ego_vy = 0, ego_yaw_rate = 0;
 };
 
 struct Clip {
   ClipSpec spec;
   std::vector<ClipFrame> frames;
+  // Augmented coordinates of frame `from` -> those of frame `to` (indices into frames): the ego
+  // motion between them with the clip's augmentation, so a parked car's box of `from` moved by it
+  // is its box in `to`.
+  RigidTransform transform(int32_t from, int32_t to) const;
 };
+
+// A box moved by a rigid transform of the ego plane (centre, heading, velocity, future centres).
+BoxLabel transform_box(const BoxLabel& box, const RigidTransform& m);
 
 struct LoaderConfig {
   SweepConfig sweeps;
@@ -108,6 +124,7 @@ class FrameLoader {
   const DatasetIndex& index() const { return index_; }
 
  private:
+  void set_ego_motion(const SceneFrames& scene, ClipFrame& frame, const Augmentation& augmentation) const;
   const NuScenes& ns_;
   const DatasetIndex& index_;
   LoaderConfig config_;

@@ -109,10 +109,37 @@ Eigen::Vector3d annotation_velocity(const NuScenes& ns, Row annotation, double m
          dt;
 }
 
+int64_t LabelConfig::future_waypoints() const {
+  PNP_CHECK(future_step_s > 0 && future_horizon_s >= 0, "LabelConfig: the future step must be > 0 and the horizon >= 0");
+  return int64_t(std::lround(future_horizon_s / future_step_s));
+}
+
+namespace {
+
+// The instance's centre (global) at `t_us` from its annotation chain, starting at annotation
+// `from` (annotated at or before t_us); false past its last annotation.
+bool centre_at(const NuScenesTables& t, Row from, int64_t t_us, Eigen::Vector3d& centre) {
+  Row cur = from;
+  auto stamp = [&](Row a) { return t.sample[size_t(t.sample_annotation[size_t(a)].sample)].timestamp; };
+  while (t.sample_annotation[size_t(cur)].next != kNone && stamp(t.sample_annotation[size_t(cur)].next) <= t_us)
+    cur = t.sample_annotation[size_t(cur)].next;
+  const SampleAnnotationRow& a = t.sample_annotation[size_t(cur)];
+  const Eigen::Vector3d pa(a.translation[0], a.translation[1], a.translation[2]);
+  if (stamp(cur) == t_us) return centre = pa, true;
+  if (a.next == kNone || stamp(cur) > t_us) return false;
+  const SampleAnnotationRow& n = t.sample_annotation[size_t(a.next)];
+  const double w = double(t_us - stamp(cur)) / double(stamp(a.next) - stamp(cur));
+  centre = (1 - w) * pa + w * Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
+  return true;
+}
+
+}  // namespace
+
 std::vector<BoxLabel> frame_labels(const NuScenes& ns, const Frame& frame, const LabelConfig& config) {
   const NuScenesTables& t = ns.tables();
   const RigidTransform global_to_ego = ego_to_global(ns, frame.sample_data).inverse();
   const double ego_yaw = global_to_ego.inverse().yaw();
+  const int64_t waypoints = config.future_waypoints();
   std::vector<BoxLabel> out;
 
   auto make = [&](const SampleAnnotationRow& a, Row ann_row) {
@@ -144,6 +171,16 @@ std::vector<BoxLabel> frame_labels(const NuScenes& ns, const Frame& frame, const
     b.vy = v.y();
     b.in_range = b.x >= config.x_min && b.x < config.x_max && b.y >= config.y_min && b.y < config.y_max;
     b.has_points = b.num_lidar_pts > 0;
+    b.future.assign(size_t(waypoints), {0.0, 0.0});
+    b.future_valid.assign(size_t(waypoints), 0);
+    for (int64_t k = 0; k < waypoints; ++k) {
+      Eigen::Vector3d centre;
+      const int64_t t_us = frame.timestamp + std::llround(double(k + 1) * config.future_step_s * 1e6);
+      if (!centre_at(t, b.annotation, t_us, centre)) continue;
+      const Eigen::Vector3d local = global_to_ego.apply(centre);
+      b.future[size_t(k)] = {local.x(), local.y()};
+      b.future_valid[size_t(k)] = 1;
+    }
     out.push_back(b);
   };
 

@@ -8,6 +8,7 @@
 //     keeping the sweep index (0 = the frame's own sweep) of every point.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,8 @@ SceneFrames scene_frames(const NuScenes& ns, Row scene, const FrameConfig& confi
 struct LabelConfig {
   std::vector<std::string> classes = {"car"};               // class index = position here; others get class -1
   double x_min = -50, x_max = 50, y_min = -50, y_max = 50;  // the in_range flag
+  double future_horizon_s = 3.0, future_step_s = 0.5;       // BoxLabel::future: +0.5 ... +3.0 s, 6 waypoints
+  int64_t future_waypoints() const;                         // round(horizon / step)
 };
 
 struct BoxLabel {
@@ -62,10 +65,28 @@ struct BoxLabel {
   bool interpolated = false;
   bool in_range = false;    // centre inside the LabelConfig range
   bool has_points = false;  // num_lidar_pts > 0
+  // The object's centre at +step, +2 step, ... +horizon seconds from the frame (Note [Labels over
+  // time]): from its annotations ahead, interpolated, in this frame's ego coordinates (augmented
+  // like the box). future_valid[k] is 0 where the object is not annotated that far ahead (the
+  // scene ends, or its annotations do).
+  std::vector<std::array<double, 2>> future;  // [waypoints] x, y
+  std::vector<uint8_t> future_valid;          // [waypoints]
 };
 
-// The labels of one frame, sorted by instance row. Between keyframes only instances annotated
-// at both keyframes are present (as the devkit interpolates tracks).
+// The labels of one frame, sorted by instance row (an object's identity over its scene). Between
+// keyframes only instances annotated at both keyframes are present (as the devkit interpolates
+// tracks).
+//
+// Note [Labels over time]
+//   * Identity: BoxLabel::instance, the nuScenes instance (one object within one scene).
+//   * Futures are read from the annotations alone (no points of later frames are loaded): the
+//     centre at t + k step is the linear interpolation of the instance's two annotations around
+//     that time (sample timestamps), moved into the frame's ego coordinates; past the instance's
+//     last annotation it is invalid.
+//   * Time: frames are every stride-th sweep restarting at each keyframe, so their spacing is not
+//     constant when keyframes are not a whole number of strides apart; everything over time
+//     (finite differences, search radii, forecast times) uses the real timestamps (ClipFrame::dt_s),
+//     never a nominal 0.1 s.
 std::vector<BoxLabel> frame_labels(const NuScenes& ns, const Frame& frame, const LabelConfig& config = {});
 
 // nuScenes' velocity of an annotation (the devkit's box_velocity): centre difference over the

@@ -186,31 +186,31 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
   {
     Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
     // (closed explicitly below, so a failing close is an error and not a silent bad file)
-    check(file >= 0, tmp, "cannot create the file (does the directory exist and is it writable?)");
-    write_string_attr(file, "format", "pnpnet-cpp checkpoint", tmp);
-    write_scalar_attr<int64_t>(file, "format_version", H5T_NATIVE_INT64, kCheckpointFormatVersion, tmp);
-    write_scalar_attr<int64_t>(file, "step", H5T_NATIVE_INT64, meta.step, tmp);
+    check(file >= 0, path, "cannot create its temporary file " + tmp + " (does the directory exist and is it writable?)");
+    write_string_attr(file, "format", "pnpnet-cpp checkpoint", path);
+    write_scalar_attr<int64_t>(file, "format_version", H5T_NATIVE_INT64, kCheckpointFormatVersion, path);
+    write_scalar_attr<int64_t>(file, "step", H5T_NATIVE_INT64, meta.step, path);
     {
       const hsize_t four = 4;
       Handle space(H5Screate_simple(1, &four, nullptr), H5Sclose);
       Handle attr(H5Acreate2(file, "rng_state", H5T_NATIVE_UINT64, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-      check(attr >= 0 && H5Awrite(attr, H5T_NATIVE_UINT64, meta.rng_state.data()) >= 0, tmp, "cannot write rng_state");
+      check(attr >= 0 && H5Awrite(attr, H5T_NATIVE_UINT64, meta.rng_state.data()) >= 0, path, "cannot write rng_state");
     }
-    write_string_attr(file, "config", meta.config_json, tmp);
+    write_string_attr(file, "config", meta.config_json, path);
     Handle model_group(H5Gcreate2(file, "model", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-    for (auto& [name, p] : model.named_parameters()) write_tensor(model_group, name, p->value(), tmp);
-    for (auto& [name, b] : model.named_buffers()) write_tensor(model_group, name, *b, tmp);
+    for (auto& [name, p] : model.named_parameters()) write_tensor(model_group, name, p->value(), path);
+    for (auto& [name, b] : model.named_buffers()) write_tensor(model_group, name, *b, path);
     if (optimizer) {
       Handle opt_group(H5Gcreate2(file, "optimizer", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-      write_string_attr(opt_group, "type", optimizer->type(), tmp);
-      write_scalar_attr<double>(opt_group, "lr", H5T_NATIVE_DOUBLE, optimizer->lr(), tmp);
-      write_scalar_attr<int64_t>(opt_group, "step_count", H5T_NATIVE_INT64, optimizer->step_count(), tmp);
-      for (auto& [key, t] : optimizer->named_state()) write_tensor(opt_group, key, *t, tmp);
+      write_string_attr(opt_group, "type", optimizer->type(), path);
+      write_scalar_attr<double>(opt_group, "lr", H5T_NATIVE_DOUBLE, optimizer->lr(), path);
+      write_scalar_attr<int64_t>(opt_group, "step_count", H5T_NATIVE_INT64, optimizer->step_count(), path);
+      for (auto& [key, t] : optimizer->named_state()) write_tensor(opt_group, key, *t, path);
     }
-    check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, tmp, "cannot flush");
+    check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, path, "cannot flush");
     const hid_t id = file.id;
     file.id = -1;
-    check(H5Fclose(id) >= 0, tmp, "cannot close (disk full?)");
+    check(H5Fclose(id) >= 0, path, "cannot close (disk full?)");
   }
   atomic.commit();
 }

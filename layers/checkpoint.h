@@ -1,7 +1,7 @@
 // HDF5 checkpoints: a model's parameters and buffers under their dotted names, the optimizer's
 // state, the training step, the RNG state and the run's config, with a format version. Plain
 // HDF5, so h5py reads one with no project code:
-//   /                 attrs: format = "pnpnet-cpp checkpoint", format_version = 1, step,
+//   /                 attrs: format = "pnpnet-cpp checkpoint", format_version = 2, step,
 //                            rng_state (uint64 x 4), config (the run's JSON)
 //   /model/<name>     one dataset per parameter and buffer (float32 for a float model), each
 //                     with HDF5's Fletcher32 checksum (chunked storage; h5py reads it as any

@@ -24,6 +24,7 @@ pnp_add_test(NAME test_voxelize SOURCES ${D}/test_voxelize.cpp LIBS pnp_data LAB
 pnp_add_test(NAME test_json_rows SOURCES ${D}/test_json_rows.cpp LIBS pnp_data LABELS unit)
 pnp_add_test(NAME test_synth_dataset SOURCES ${D}/test_synth_dataset.cpp LIBS pnp_data nlohmann_json::nlohmann_json LABELS slow)
 pnp_add_test(NAME test_clips SOURCES ${D}/test_clips.cpp LIBS pnp_data LABELS slow)
+pnp_add_test(NAME test_labels_over_time SOURCES ${D}/test_labels_over_time.cpp LIBS pnp_data LABELS slow)
 pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_data LABELS slow)
 
 set(P ${CMAKE_CURRENT_SOURCE_DIR}/pnpnet)

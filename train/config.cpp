@@ -1,6 +1,7 @@
 // Config defaults, checking and merging; see Note [One home for config defaults] in config.h.
 #include "train/config.h"
 
+#include <cmath>
 #include <fstream>
 #include <set>
 
@@ -31,10 +32,11 @@ PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)
 PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_weight, smooth_l1_beta)
 PNP_CONFIG_KEYS(DecodeConfig, score_threshold, top_k, nms_iou, max_per_class)
 PNP_CONFIG_KEYS(AugmentConfig, enabled, scale, translate_xy_m, translate_z_m, rotate_deg, flip)
+PNP_CONFIG_KEYS(PredictConfig, horizon_s, step_s)
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
                 augment)
-PNP_CONFIG_KEYS(ResultsConfig, box_height_m, moving_speed_mps)
-PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, train, results)
+PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps)
+PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, train, results)
 
 Json default_config() { return Json(RunConfig{}); }
 
@@ -48,6 +50,7 @@ const std::set<std::string>& variable_length_lists() {
 
 std::string kind(const Json& v) {
   if (v.is_boolean()) return "a boolean";
+  if (v.is_number_unsigned()) return "a non-negative integer";
   if (v.is_number_integer()) return "an integer";
   if (v.is_number()) return "a number";
   if (v.is_string()) return "a string";
@@ -58,6 +61,7 @@ std::string kind(const Json& v) {
 
 bool same_kind(const Json& d, const Json& v) {
   if (d.is_boolean()) return v.is_boolean();
+  if (d.is_number_unsigned()) return v.is_number_unsigned() || (v.is_number_integer() && v.get<int64_t>() >= 0);  // seeds
   if (d.is_number_integer()) return v.is_number_integer();
   if (d.is_number()) return v.is_number();  // an integer is a number too
   if (d.is_string()) return v.is_string();
@@ -93,31 +97,58 @@ void merge(const Json& schema, const Json& user, Json& out, const std::string& p
   }
 }
 
-void validate(const RunConfig& c) {
-  const TrainConfig& t = c.train;
-  PNP_CHECK(t.steps >= 1 && t.clip_length >= 1 && t.log_every >= 1 && t.checkpoint_every >= 1,
-            "config: train.steps, clip_length, log_every and checkpoint_every must be >= 1");
-  PNP_CHECK(t.checkpoint_every % t.log_every == 0, "config: train.checkpoint_every (", t.checkpoint_every,
-            ") must be a multiple of train.log_every (", t.log_every, ") so that a resumed run logs the same windows");
+// Runs a library struct's own validate(), naming the config file and the section of its keys.
+template <class F>
+void checked(const std::string& where, const std::string& section, F&& validate_section) {
+  try {
+    validate_section();
+  } catch (const Error& e) {
+    throw Error(detail::concat(where, ": ", section, ": ", e.what()));
+  }
+}
+
+void validate_train(const TrainConfig& t, const std::string& where) {
+  for (const auto& [key, value] : {std::pair<const char*, int64_t>{"steps", t.steps},
+                                   {"clip_length", t.clip_length},
+                                   {"log_every", t.log_every},
+                                   {"checkpoint_every", t.checkpoint_every}})
+    PNP_CHECK(value >= 1, where, ": 'train.", key, "' must be >= 1, got ", value);
+  PNP_CHECK(t.checkpoint_every % t.log_every == 0, where, ": 'train.checkpoint_every' (", t.checkpoint_every,
+            ") must be a multiple of 'train.log_every' (", t.log_every, ") so that a resumed run logs the same windows");
   for (double milestone : t.lr_milestones)
-    PNP_CHECK(milestone > 0 && milestone < 1, "config: train.lr_milestones are fractions of the run in (0, 1), got ", milestone);
-  PNP_CHECK(t.augment.scale[0] > 0 && t.augment.scale[0] <= t.augment.scale[1],
-            "config: train.augment.scale must be [low, high] with 0 < low <= high");
-  PNP_CHECK(c.data.sweeps >= 1, "config: data.sweeps must be >= 1");
-  PNP_CHECK(!c.model.classes.empty(), "config: 'model.classes' must name at least one class");
-  for (const std::string& name : c.model.classes)
-    PNP_CHECK(is_detection_name(name), "config: model.classes names '", name, "', which the nuScenes devkit does not know (it knows ",
+    PNP_CHECK(milestone > 0 && milestone < 1, where, ": 'train.lr_milestones' are fractions of the run in (0, 1), got ", milestone);
+  PNP_CHECK(t.augment.scale[0] > 0 && t.augment.scale[0] <= t.augment.scale[1], where,
+            ": 'train.augment.scale' must be [low, high] with 0 < low <= high");
+}
+
+void validate_model(const RunConfig& c, const std::string& where) {
+  PNP_CHECK(!c.model.classes.empty(), where, ": 'model.classes' must name at least one class");
+  for (size_t i = 0; i < c.model.classes.size(); ++i) {
+    const std::string& name = c.model.classes[i];
+    PNP_CHECK(is_detection_name(name), where, ": 'model.classes' names '", name, "', which the nuScenes devkit does not know (it knows ",
               joined(detection_names()), ")");
-  PNP_CHECK(c.targets.negative_iou <= c.targets.positive_iou, "config: targets.negative_iou must not exceed targets.positive_iou");
-  PNP_CHECK(c.decode.top_k >= 1 && c.decode.max_per_class >= 1, "config: decode.top_k and decode.max_per_class must be >= 1");
-  PNP_CHECK(c.decode.score_threshold > 0 && c.decode.score_threshold < 1, "config: decode.score_threshold must be in (0, 1)");
-  for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, "config: results.box_height_m.", name, " must be > 0");
+    for (size_t j = 0; j < i; ++j) PNP_CHECK(c.model.classes[j] != name, where, ": 'model.classes' names '", name, "' twice");
+  }
+  checked(where, "model.backbone", [&] { c.backbone().validate(); });
+  checked(where, "model.header", [&] { c.header().validate(); });
+}
+
+void validate(const RunConfig& c, const std::string& where) {
+  validate_train(c.train, where);
+  PNP_CHECK(c.data.sweeps >= 1, where, ": 'data.sweeps' must be >= 1");
+  validate_model(c, where);
+  PNP_CHECK(c.targets.negative_iou <= c.targets.positive_iou, where, ": 'targets.negative_iou' must not exceed 'targets.positive_iou'");
+  PNP_CHECK(c.decode.top_k >= 1, where, ": 'decode.top_k' must be >= 1");
+  PNP_CHECK(c.decode.max_per_class >= 1, where, ": 'decode.max_per_class' must be >= 1");
+  PNP_CHECK(c.decode.score_threshold > 0 && c.decode.score_threshold < 1, where, ": 'decode.score_threshold' must be in (0, 1)");
+  const double waypoints = c.predict.horizon_s / c.predict.step_s;
+  PNP_CHECK(c.predict.step_s > 0 && waypoints >= 1 && std::abs(waypoints - std::round(waypoints)) < 1e-9, where,
+            ": 'predict.horizon_s' must be a whole number (>= 1) of 'predict.step_s'");
+  for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, where, ": 'results.box_height_m.", name, "' must be > 0");
   const VoxelGridConfig g = c.voxel_grid();
-  g.validate();
-  PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, "config: the voxel grid (", g.rows(), " x ", g.columns(),
-            ") must be divisible by 16; adjust voxels.x_range / y_range / size");
-  c.backbone().validate();
-  c.header().validate();
+  checked(where, "voxels", [&] { g.validate(); });
+  PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, where, ": the voxel grid (", g.rows(), " x ", g.columns(),
+            ") must be divisible by 16; adjust 'voxels.x_range' / 'y_range' / 'size'");
 }
 
 }  // namespace
@@ -142,9 +173,9 @@ Json load_config(const std::string& path) {
   return merge_config(user, path);
 }
 
-RunConfig run_config(const Json& merged) {
+RunConfig run_config(const Json& merged, const std::string& where) {
   RunConfig c = merged.get<RunConfig>();
-  validate(c);
+  validate(c, where);
   return c;
 }
 
@@ -172,6 +203,7 @@ LoaderConfig RunConfig::loader() const {
   l.labels.classes = model.classes;
   l.labels.x_min = voxels.x_range[0], l.labels.x_max = voxels.x_range[1];
   l.labels.y_min = voxels.y_range[0], l.labels.y_max = voxels.y_range[1];
+  l.labels.future_horizon_s = predict.horizon_s, l.labels.future_step_s = predict.step_s;
   l.cache_path = data.cache;
   return l;
 }

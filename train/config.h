@@ -36,21 +36,28 @@ struct DataConfig {
   std::string train_split = "train", val_split = "val";
   int64_t synth_scenes = 0;  // > 0: generate a synthetic world there with pnp_synth when dataroot is missing
   uint64_t synth_seed = 0;
-  double frame_rate_hz = 10;    // [10 Hz]
-  int64_t sweeps = 10;          // [1 + 9 earlier: 0.5 s at 20 Hz]
-  double min_distance_m = 1.0;  // points closer to the sensor are dropped (the ego's roof)
-  std::string cache;            // an HDF5 frame cache from `pnp_data prepare`; "" = raw sweeps
+  double frame_rate_hz = FrameConfig{}.frame_rate_hz;    // [10 Hz]
+  int64_t sweeps = SweepConfig{}.sweeps;                 // [1 + 9 earlier: 0.5 s at 20 Hz]
+  double min_distance_m = SweepConfig{}.min_distance_m;  // points closer to the sensor are dropped (the ego's roof)
+  std::string cache;                                     // an HDF5 frame cache from `pnp_data prepare`; "" = raw sweeps
 };
 
-struct VoxelsConfig {  // [Appendix B]
-  std::array<double, 2> x_range{-50, 50}, y_range{-50, 50}, z_range{-3, 5};
-  std::array<double, 3> size{0.15625, 0.15625, 0.25};
+// The grid of data/voxelize.h as [low, high] ranges and a voxel size (its defaults: Appendix B).
+struct VoxelsConfig {
+  std::array<double, 2> x_range{VoxelGridConfig{}.x_min, VoxelGridConfig{}.x_max};
+  std::array<double, 2> y_range{VoxelGridConfig{}.y_min, VoxelGridConfig{}.y_max};
+  std::array<double, 2> z_range{VoxelGridConfig{}.z_min, VoxelGridConfig{}.z_max};
+  std::array<double, 3> size{VoxelGridConfig{}.voxel_x, VoxelGridConfig{}.voxel_y, VoxelGridConfig{}.voxel_z};
 };
 
 struct ModelConfig {
-  std::vector<std::string> classes{"car"};  // nuScenes detection names; the header has one output group each
+  std::vector<std::string> classes = LabelConfig{}.classes;  // nuScenes detection names; the header has one output group each
   BackboneConfig backbone;
   HeaderConfig header;
+};
+
+struct PredictConfig {  // the forecast horizon [3 s at 0.5 s steps: 6 waypoints]; also the labels' futures
+  double horizon_s = 3.0, step_s = 0.5;
 };
 
 struct TrainConfig {
@@ -74,6 +81,7 @@ struct RunConfig {
   TargetConfig targets;
   DetectionLossConfig loss;
   DecodeConfig decode;
+  PredictConfig predict;
   TrainConfig train;
   ResultsConfig results;
 
@@ -99,7 +107,8 @@ Json load_config(const std::string& path);
 // The same on an in-memory object (`where` names it in messages).
 Json merge_config(const Json& user, const std::string& where);
 
-// The typed config of a merged one, with its ranges checked (messages name the dotted key).
-RunConfig run_config(const Json& merged);
+// The typed config of a merged one, with its ranges checked; messages name `where` (the file)
+// and the dotted key.
+RunConfig run_config(const Json& merged, const std::string& where = "config");
 
 }  // namespace pnp

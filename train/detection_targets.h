@@ -12,6 +12,8 @@
 //   float for training, double for its gradient check (and the whole-loop checks that use it).
 #pragma once
 
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "autograd/var.h"
@@ -52,6 +54,15 @@ struct DetectionLoss {
   // The regression split by box term (values only, for the log): centre (dx, dy), size (log w, log l), heading (sin, cos).
   double position = 0, size = 0, heading = 0;
   int64_t positives = 0, negatives = 0;
+  // The values the trainer logs, by name (a new term is one line here).
+  std::vector<std::pair<std::string, double>> log_terms() const {
+    return {{"classification", double(classification.item())},
+            {"regression", double(regression.item())},
+            {"regression_position", position},
+            {"regression_size", size},
+            {"regression_heading", heading},
+            {"positives", double(positives)}};
+  }
 };
 
 // header [1, 7 C, H, W] (the detection header's output for one frame).

@@ -29,7 +29,8 @@ void check_trained_config(const CheckpointMeta& meta, const Json& config, const 
             " was trained with data.sweeps = ", trained["data"]["sweeps"].dump(), ", the config says ", config["data"]["sweeps"].dump());
 }
 
-// A detection in the submission format (Note [Honest results files]): no velocity estimate.
+// A detection in the submission format (Note [Honest results files]): no velocity estimate, so the
+// velocity prior and no attribute.
 ResultBox result_box(const Detection& d, const RigidTransform& ego_to_global, const std::string& name, const ResultsConfig& priors) {
   const double height = priors.box_height_m.at(name);
   const Eigen::Vector3d g = ego_to_global.apply(Eigen::Vector3d(d.box.x, d.box.y, height / 2));
@@ -38,7 +39,7 @@ ResultBox result_box(const Detection& d, const RigidTransform& ego_to_global, co
   r.translation = {g.x(), g.y(), g.z()};
   r.size = {d.box.width, d.box.length, height};
   r.rotation = {std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)};
-  r.velocity = {0, 0};
+  r.velocity = priors.velocity_prior_mps;
   r.detection_name = name;
   r.detection_score = d.score;
   r.attribute_name = "";
@@ -49,7 +50,7 @@ ResultBox result_box(const Detection& d, const RigidTransform& ego_to_global, co
 
 Json evaluate_detector(const DetectorEvalOptions& options) {
   const Json config = load_config(options.config_path);
-  const RunConfig rc = run_config(config);
+  const RunConfig rc = run_config(config, options.config_path);
   const std::string split = options.split.empty() ? rc.data.val_split : options.split;
   Rng rng(0);
   Detector<float> model(rc.backbone(), rc.header(), rng);

@@ -105,34 +105,76 @@ void write_detection_results(const std::string& path, const DetectionResults& re
 
 std::string attribute_for_speed(const std::string& name, double speed_mps, double moving_speed_mps) {
   const bool moving = speed_mps > moving_speed_mps;
-  if (name == "car" || name == "truck" || name == "bus" || name == "trailer" || name == "construction_vehicle")
+  if (name == "bus") return moving ? "vehicle.moving" : "vehicle.stopped";  // mmdetection3d's exception
+  if (name == "car" || name == "truck" || name == "trailer" || name == "construction_vehicle")
     return moving ? "vehicle.moving" : "vehicle.parked";
   if (name == "bicycle" || name == "motorcycle") return moving ? "cycle.with_rider" : "cycle.without_rider";
   if (name == "pedestrian") return moving ? "pedestrian.moving" : "pedestrian.standing";
   return "";
 }
 
-nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
-                                                  const DetectionResults& results, const DetectionEvalConfig& config) {
-  const NuScenesTables& t = ns.tables();
-  // The split's samples, which the results must match exactly.
+std::vector<Row> split_samples_checked(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
+                                       const std::vector<std::string>& result_samples) {
   std::vector<Row> samples;
   for (Row s : scenes)
     for (Row sample : ns.scene_samples(s)) samples.push_back(sample);
-  std::set<std::string> expected;
+  std::set<std::string> expected, given(result_samples.begin(), result_samples.end());
   for (Row s : samples) expected.insert(ns.token("sample", s));
   int64_t missing = 0;
   std::string first_missing;
   for (const std::string& token : expected)
-    if (!results.boxes.count(token)) {
-      if (missing++ == 0) first_missing = token;
-    }
+    if (!given.count(token) && missing++ == 0) first_missing = token;
   PNP_CHECK(missing == 0, "the results lack ", missing, " of the ", expected.size(), " samples of split '", split,
             "' (first: ", first_missing, "); every sample needs an entry, an empty list when it has no boxes");
-  for (const std::string& token : results.sample_order)
+  for (const std::string& token : result_samples)
     PNP_CHECK(expected.count(token), "the results hold sample ", token, ", which is not in split '", split, "' of ", ns.dataroot(), "/",
               ns.version());
+  return samples;
+}
 
+BikeRacks::BikeRacks(const NuScenes& ns, Row sample) {
+  const NuScenesTables& t = ns.tables();
+  for (Row a : ns.sample_annotations(sample)) {
+    const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
+    if (t.category[size_t(t.instance[size_t(ann.instance)].category)].name != "static_object.bicycle_rack") continue;
+    racks_.push_back({RigidTransform::from_pose(ann.translation, ann.rotation).inverse(), ann.size});
+  }
+}
+
+bool BikeRacks::filters(const std::string& name, const std::array<double, 3>& translation) const {
+  if (name != "bicycle" && name != "motorcycle") return false;
+  for (const Rack& r : racks_) {
+    const Eigen::Vector3d p = r.global_to_box.apply(Eigen::Vector3d(translation[0], translation[1], translation[2]));
+    // The devkit's points_in_box: inside or on the faces; x along the length, y along the width.
+    if (std::abs(p.x()) <= r.size[1] / 2 && std::abs(p.y()) <= r.size[0] / 2 && std::abs(p.z()) <= r.size[2] / 2) return true;
+  }
+  return false;
+}
+
+namespace {
+
+// The devkit's AP of one class at every distance threshold, and their mean.
+nlohmann::ordered_json class_ap(const std::vector<ScoredBox>& pred, const std::vector<ScoredBox>& gt,
+                                const std::vector<double>& thresholds) {
+  nlohmann::ordered_json nusc;
+  double sum = 0;
+  for (double th : thresholds) {
+    char key[32];
+    std::snprintf(key, sizeof key, "AP@%.1f", th);
+    const double ap = nusc_detection_ap(pred, gt, th);
+    nusc[key] = ap;
+    sum += ap;
+  }
+  nusc["AP"] = sum / double(thresholds.size());
+  return nusc;
+}
+
+}  // namespace
+
+nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
+                                                  const DetectionResults& results, const DetectionEvalConfig& config) {
+  const NuScenesTables& t = ns.tables();
+  const std::vector<Row> samples = split_samples_checked(ns, split, scenes, results.sample_order);
   // Per class (index into config.classes): the devkit's boxes and the system metrics' boxes.
   const size_t classes = config.classes.size();
   std::vector<std::vector<ScoredBox>> nusc_pred(classes), nusc_gt(classes), sys_pred(classes), sys_gt(classes);
@@ -146,12 +188,13 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
   struct FrameGeometry {
     int64_t index;
     RigidTransform ego, to_ego;
+    BikeRacks racks;
   };
   std::map<std::string, FrameGeometry> frames;
   auto add = [&](size_t c, const FrameGeometry& fg, const std::array<double, 3>& tr, const std::array<double, 3>& size,
                  const std::array<double, 4>& rot, double score, bool nusc_keep, bool prediction) {
     const double dist = std::hypot(tr[0] - fg.ego.translation.x(), tr[1] - fg.ego.translation.y());
-    if (nusc_keep && dist < range[c])
+    if (nusc_keep && dist < range[c] && !fg.racks.filters(config.classes[c], tr))
       (prediction ? nusc_pred : nusc_gt)[c].push_back({fg.index, BevBox{tr[0], tr[1], size[0], size[1], quaternion_yaw(rot)}, score});
     const Eigen::Vector3d local = fg.to_ego.apply(Eigen::Vector3d(tr[0], tr[1], tr[2]));
     if (std::abs(local.x()) < config.bev_range_m && std::abs(local.y()) < config.bev_range_m)
@@ -164,7 +207,8 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
     const Row lidar = ns.keyframe_of(sample, "LIDAR_TOP");
     PNP_CHECK(lidar != kNone, "sample ", ns.token("sample", sample), " has no LIDAR_TOP keyframe");
     const RigidTransform ego = ego_to_global(ns, lidar);
-    const FrameGeometry& fg = frames.emplace(ns.token("sample", sample), FrameGeometry{f, ego, ego.inverse()}).first->second;
+    const FrameGeometry& fg =
+        frames.emplace(ns.token("sample", sample), FrameGeometry{f, ego, ego.inverse(), BikeRacks(ns, sample)}).first->second;
     for (Row a : ns.sample_annotations(sample)) {
       const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
       const int64_t c = class_of(detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name));
@@ -182,17 +226,7 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
   out["split"] = split;
   int64_t n_nusc_gt = 0, n_nusc_pred = 0, n_sys_gt = 0, n_sys_pred = 0;
   for (size_t c = 0; c < classes; ++c) {
-    nlohmann::ordered_json nusc;
-    double sum = 0;
-    for (double th : config.distance_thresholds) {
-      char key[32];
-      std::snprintf(key, sizeof key, "AP@%.1f", th);
-      const double ap = nusc_detection_ap(nusc_pred[c], nusc_gt[c], th);
-      nusc[key] = ap;
-      sum += ap;
-    }
-    nusc["AP"] = sum / double(config.distance_thresholds.size());
-    out["nusc_detection"][config.classes[c]] = nusc;
+    out["nusc_detection"][config.classes[c]] = class_ap(nusc_pred[c], nusc_gt[c], config.distance_thresholds);
     out["system"][config.classes[c]] = system_metrics(sys_pred[c], sys_gt[c], config.iou_thresholds);
     n_nusc_gt += int64_t(nusc_gt[c].size()), n_nusc_pred += int64_t(nusc_pred[c].size());
     n_sys_gt += int64_t(sys_gt[c].size()), n_sys_pred += int64_t(sys_pred[c].size());

@@ -3,7 +3,8 @@
 //   * nusc_detection: the devkit's detection AP for each class at 0.5 / 1 / 2 / 4 m and their
 //     mean, on keyframes, with the devkit's filters (boxes within the class range of the
 //     keyframe's LIDAR_TOP ego pose, strictly; ground truth with num_lidar_pts + num_radar_pts
-//     == 0 dropped; class ranges in data/devkit_names.h);
+//     == 0 dropped; bicycles and motorcycles in bike racks dropped; class ranges in
+//     data/devkit_names.h);
 //   * system: AP and maximum recall at BEV IoU 0.1 and 0.5 on all objects (no point filter) whose
 //     centre lies in the BEV range of the frame's ego coordinates; a results file holds keyframes
 //     only, so here these use the keyframes (the detector's own evaluation adds every 10 Hz frame).
@@ -17,9 +18,9 @@
 //   * translation x, y, size w, l, rotation (yaw): the model's box;
 //   * size h: the prior results.box_height_m[class] (the detector is BEV-only), and translation z
 //     = h / 2 above the ego frame's ground plane (the box stands on the road);
-//   * velocity: the model's estimate when it has one (a tracker); without one, [0, 0]: the format
-//     requires two numbers, so a detector alone carries the stationary prior and its devkit mAVE
-//     means nothing;
+//   * velocity: the model's estimate when it has one (a tracker); without one, the prior
+//     results.velocity_prior_mps ([0, 0]): the format requires two numbers, so a detector alone
+//     carries the stationary prior and its devkit mAVE means nothing;
 //   * attribute_name: from the estimated speed (attribute_for_speed, results.moving_speed_mps,
 //     mmdetection3d's convention; the devkit defines none) when a velocity is estimated, else ""
 //     (allowed by the devkit; its attribute error then counts the box as wrong).
@@ -31,6 +32,7 @@
 #include <vector>
 
 #include "data/nuscenes.h"
+#include "data/pointcloud.h"
 #include "train/detection_metrics.h"
 
 namespace pnp {
@@ -63,9 +65,11 @@ struct ResultsConfig {
   std::map<std::string, double> box_height_m{
       {"car", 1.72},        {"truck", 2.73},      {"bus", 3.47},     {"trailer", 3.82},      {"construction_vehicle", 3.13},
       {"pedestrian", 1.76}, {"motorcycle", 1.44}, {"bicycle", 1.27}, {"traffic_cone", 1.06}, {"barrier", 0.98}};
-  // Above this estimated speed a vehicle is "vehicle.moving", else "vehicle.parked" (a cycle
-  // "cycle.with_rider" / "cycle.without_rider", a pedestrian "pedestrian.moving" /
-  // "pedestrian.standing"); traffic cones and barriers get "".
+  // The velocity of a box whose model estimates none (x, y in the global frame, m/s).
+  std::array<double, 2> velocity_prior_mps{0, 0};
+  // Above this estimated speed a vehicle is "vehicle.moving", else "vehicle.parked" ("vehicle.stopped"
+  // for a bus), a cycle "cycle.with_rider" / "cycle.without_rider", a pedestrian
+  // "pedestrian.moving" / "pedestrian.standing"; traffic cones and barriers get "".
   double moving_speed_mps = 0.2;
 };
 
@@ -75,6 +79,27 @@ std::string attribute_for_speed(const std::string& name, double speed_mps, doubl
 // Reads and validates a results file; errors name the file, sample token, box index and field.
 DetectionResults read_detection_results(const std::string& path);
 void write_detection_results(const std::string& path, const DetectionResults& results);
+
+// The split's samples in order, checked against the samples a results file holds: every one must
+// be there, and no other (errors name the first missing or foreign token).
+std::vector<Row> split_samples_checked(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
+                                       const std::vector<std::string>& result_samples);
+
+// The devkit's bike-rack filter (eval/common/loaders.py filter_eval_boxes): a bicycle or
+// motorcycle whose centre lies inside (or on) a static_object.bicycle_rack box of the sample is
+// left out, ground truth and predictions alike.
+class BikeRacks {
+ public:
+  BikeRacks(const NuScenes& ns, Row sample);
+  bool filters(const std::string& name, const std::array<double, 3>& translation) const;
+
+ private:
+  struct Rack {
+    RigidTransform global_to_box;
+    std::array<double, 3> size;  // w, l, h
+  };
+  std::vector<Rack> racks_;
+};
 
 // metrics.json's layout: {"split", "nusc_detection": {CLASS: {"AP@0.5", ..., "AP"}},
 // "system": {CLASS: {"AP@IoU0.1", "AP@IoU0.5", "max_recall@IoU0.1", "max_recall@IoU0.5"}}} plus

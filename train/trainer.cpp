@@ -68,8 +68,8 @@ void ensure_dataset(const RunConfig& rc, bool quiet) {
   synth::write_synthetic_dataset(so);
 }
 
-// Named values summed over a logging window, logged as their means in first-seen order.
-class WindowMeans {
+// Named values summed over steps (or frames), in first-seen order.
+class NamedSums {
  public:
   void add(const std::string& name, double value) {
     for (auto& [n, sum] : sums_)
@@ -81,8 +81,10 @@ class WindowMeans {
   }
   void end_step() { ++steps_; }
   int64_t steps() const { return steps_; }
-  void write(Json& line) const {
-    for (const auto& [name, sum] : sums_) line[name] = sum / double(steps_);
+  std::vector<std::pair<std::string, double>> means() const {
+    std::vector<std::pair<std::string, double>> out;
+    for (const auto& [name, sum] : sums_) out.emplace_back(name, sum / double(steps_));
+    return out;
   }
   void reset() { sums_.clear(), steps_ = 0; }
 
@@ -94,29 +96,28 @@ class WindowMeans {
 // One clip through the detector: the loss (the mean over its frames) and its terms for the log.
 struct ClipLoss {
   Var<float> total;                                   // scalar, on the tape
-  std::vector<std::pair<std::string, double>> terms;  // per frame means, values only
+  std::vector<std::pair<std::string, double>> terms;  // "loss", then DetectionLoss::log_terms, per-frame means
+  double term(const std::string& name) const {
+    for (const auto& [n, v] : terms)
+      if (n == name) return v;
+    throw Error("ClipLoss: no term '" + name + "'");
+  }
 };
 
 ClipLoss clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc, const DetectionGrid& grid) {
-  Var<float> total, cls, reg;
-  int64_t positives = 0;
-  double position = 0, size = 0, heading = 0;
+  Var<float> total;
+  NamedSums frames;
   for (const ClipFrame& frame : clip.frames) {
     const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
     const DetectionLoss<float> loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
     total = total.defined() ? total + loss.total : loss.total;
-    cls = cls.defined() ? cls + loss.classification : loss.classification;
-    reg = reg.defined() ? reg + loss.regression : loss.regression;
-    positives += loss.positives;
-    position += loss.position, size += loss.size, heading += loss.heading;
+    for (const auto& [name, value] : loss.log_terms()) frames.add(name, value);
+    frames.end_step();
   }
-  const double frames = double(clip.frames.size());
   ClipLoss out;
-  out.total = total / frames;
-  out.terms = {{"loss", double(out.total.item())},          {"classification", double(cls.item()) / frames},
-               {"regression", double(reg.item()) / frames}, {"regression_position", position / frames},
-               {"regression_size", size / frames},          {"regression_heading", heading / frames},
-               {"positives", double(positives) / frames}};
+  out.total = total / double(clip.frames.size());
+  out.terms = {{"loss", double(out.total.item())}};
+  for (const auto& term : frames.means()) out.terms.push_back(term);
   return out;
 }
 
@@ -143,12 +144,45 @@ int64_t resume_run(const fs::path& checkpoints, const fs::path& metrics_path, De
   return meta.step;
 }
 
+// Resumes from the newest checkpoint, or starts afresh in an empty run folder; the step to start at.
+int64_t start_or_resume(const TrainOptions& options, const fs::path& run, Detector<float>& model, Adam<float>& adam, TrainResult& result) {
+  const fs::path checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
+  if (options.resume) {
+    const int64_t step = resume_run(checkpoints, metrics_path, model, adam, result);
+    std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", result.last_checkpoint.c_str(), (long long)step);
+    return step;
+  }
+  PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(),
+            " already holds checkpoints of another run: continue it with --resume, or give another --out (nothing is deleted)");
+  write_file_atomic(metrics_path.string(), "");
+  return 0;
+}
+
+// One optimizer step on one clip: forward, the NaN checks (naming the step, counted from 1, and
+// the clip), backward, clipping, Adam. Returns the clip's loss terms and sets grad_norm.
+ClipLoss train_step(Detector<float>& model, Adam<float>& adam, const Clip& clip, const RunConfig& rc, const DetectionGrid& grid,
+                    const DatasetIndex& index, int64_t step, const std::string& last_checkpoint, double& grad_norm) {
+  const ClipLoss loss = clip_loss(model, clip, rc, grid);
+  const double loss_value = loss.term("loss");
+  PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip.spec),
+            "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
+            ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
+  loss.total.backward();
+  grad_norm = clip_grad_norm(model.parameters(), rc.train.grad_clip);
+  PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1,
+            " (clip: ", describe_clip(index, clip.spec), ", loss ", loss_value,
+            "); stopping before the weights are touched. The last good checkpoint is ", last_good(last_checkpoint),
+            ". Lower train.lr or raise train.warmup_steps.");
+  adam.step();
+  return loss;
+}
+
 }  // namespace
 
 TrainResult run_training(const TrainOptions& options) {
   const auto t_start = std::chrono::steady_clock::now();
   const Json config = load_config(options.config_path);
-  RunConfig rc = run_config(config);
+  RunConfig rc = run_config(config, options.config_path);
   if (options.steps_override > 0) rc.train.steps = options.steps_override;
   const TrainConfig& tc = rc.train;
   TrainResult result;
@@ -162,50 +196,27 @@ TrainResult run_training(const TrainOptions& options) {
   const FrameLoader loader(ns, index, rc.loader());
   const ClipSampler sampler(index, int32_t(tc.clip_length), tc.seed, tc.augment);
   const DetectionGrid grid = rc.detection_grid();
-
   Rng init_rng(tc.seed);
   Detector<float> model(rc.backbone(), rc.header(), init_rng);
   Adam<float> adam(model.named_parameters(), AdamOptions(tc.lr));
   StepDecaySchedule schedule;
   schedule.base_lr = tc.lr, schedule.total_steps = tc.steps, schedule.milestones = tc.lr_milestones, schedule.gamma = tc.lr_decay;
   schedule.warmup_steps = tc.warmup_steps;
-  std::vector<Var<float>*> params = model.parameters();
 
-  int64_t step = 0;
-  if (options.resume) {
-    step = resume_run(checkpoints, metrics_path, model, adam, result);
-    if (step >= tc.steps) {
-      std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
-                   (long long)step, (long long)tc.steps);
-      result.first_step = result.last_step = step;
-      result.already_complete = true;
-      return result;
-    }
-    std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", result.last_checkpoint.c_str(), (long long)step);
-  } else {
-    PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(),
-              " already holds checkpoints of another run: continue it with --resume, "
-              "or give another --out (nothing is deleted)");
-    write_file_atomic(metrics_path.string(), "");
+  int64_t step = start_or_resume(options, run, model, adam, result);
+  result.first_step = result.last_step = step;
+  if (step >= tc.steps) {
+    std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
+                 (long long)step, (long long)tc.steps);
+    result.already_complete = true;
+    return result;
   }
   write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
-  result.first_step = step;
-
   std::ofstream metrics(metrics_path, std::ios::app);
   const int64_t end = options.stop_after >= 0 ? std::min(tc.steps, options.stop_after) : tc.steps;
   ProgressBar progress("pnp_train", tc.steps, "steps", options.quiet);
   progress.tick(step);
-  auto save = [&](int64_t at) {
-    CheckpointMeta meta;
-    meta.step = at;
-    meta.config_json = config.dump();
-    const std::string path = (checkpoints / checkpoint_name(at)).string();
-    save_checkpoint(path, model, &adam, meta);
-    result.last_checkpoint = path;
-    plot_run(metrics_path, run / "loss.png");
-  };
-
-  WindowMeans window;
+  NamedSums window;  // over the logging window
   auto window_start = std::chrono::steady_clock::now();
   const int64_t first_step = step;  // by value: the worker must not see `step` move
   BackgroundLoader background(
@@ -215,40 +226,35 @@ TrainResult run_training(const TrainOptions& options) {
     PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
     adam.set_lr(schedule.lr(step));
     adam.zero_grad();
-    if (step + 1 == options.nan_weight_at_step) params.back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
-    const ClipLoss loss = clip_loss(model, *clip, rc, grid);
-    const double loss_value = loss.terms[0].second;
-    PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip->spec),
-              "); stopping. The last good checkpoint is ", last_good(result.last_checkpoint),
-              ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
-    loss.total.backward();
-    const double grad_norm = clip_grad_norm(params, tc.grad_clip);
-    PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1,
-              " (clip: ", describe_clip(index, clip->spec), ", loss ", loss_value,
-              "); stopping before the weights are touched. The last good checkpoint is ", last_good(result.last_checkpoint),
-              ". Lower train.lr or raise train.warmup_steps.");
-    adam.step();
+    if (step + 1 == options.nan_weight_at_step)
+      model.parameters().back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
+    double grad_norm = 0;
+    const ClipLoss loss = train_step(model, adam, *clip, rc, grid, index, step, result.last_checkpoint, grad_norm);
     ++step;
     for (const auto& [name, value] : loss.terms) window.add(name, value);
     window.add("grad_norm", grad_norm);
     window.end_step();
     char status[160];
-    std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss_value, loss.terms[1].second, loss.terms[2].second);
+    std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss.term("loss"), loss.term("classification"),
+                  loss.term("regression"));
     progress.tick(1, status);
     if (step % tc.log_every == 0 || step == end) {
-      const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
       Json line{{"step", step}};
-      window.write(line);
+      for (const auto& [name, mean] : window.means()) line[name] = mean;
       line["lr"] = schedule.lr(step - 1);
-      line["steps_per_s"] = double(window.steps()) / dt;
+      line["steps_per_s"] = double(window.steps()) / std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
       line["loader_wait_s"] = background.wait_seconds();
-      metrics << line.dump() << "\n";
-      metrics.flush();
+      metrics << line.dump() << "\n" << std::flush;
       window.reset();
       window_start = std::chrono::steady_clock::now();
     }
-    result.final_loss = loss_value;
-    if (step % tc.checkpoint_every == 0 || step == tc.steps) save(step);
+    result.final_loss = loss.term("loss");
+    if (step % tc.checkpoint_every == 0 || step == tc.steps) {
+      const std::string path = (checkpoints / checkpoint_name(step)).string();
+      save_checkpoint(path, model, &adam, CheckpointMeta{step, {}, config.dump()});
+      result.last_checkpoint = path;
+      plot_run(metrics_path, run / "loss.png");
+    }
   }
   progress.finish();
   metrics.close();

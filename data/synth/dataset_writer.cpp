@@ -159,7 +159,8 @@ class DatasetWriter {
   std::vector<std::string> write_calibrated_sensors(int s);
   SceneClock make_clock(int s) const;
   KeyframeActors keyframe_actors(const Scene& scene, const SceneClock& clock) const;
-  std::vector<KeyframeCast> cast_lidar(const Town& town, const Scene& scene, int s, const SceneClock& clock, ProgressBar& progress);
+  std::vector<KeyframeCast> cast_lidar(const Town& town, const Scene& scene, int s, const SceneClock& clock, ProgressBar& progress,
+                                       std::vector<uint8_t>& ever_hit);
   void write_samples(const SceneClock& clock, const std::string& scene_token);
   SensorReadings sensor_readings(size_t k, const SceneClock& clock) const;
   void write_sample_data(const Scene& scene, const SceneClock& clock, const std::vector<std::string>& calib_tokens);
@@ -275,8 +276,12 @@ void DatasetWriter::write_scene(int s, ProgressBar& progress) {
 
   const std::vector<std::string> calib_tokens = write_calibrated_sensors(s);
   const SceneClock clock = make_clock(s);
-  const KeyframeActors key = keyframe_actors(scene, clock);
-  const std::vector<KeyframeCast> casts = cast_lidar(town, scene, s, clock, progress);
+  KeyframeActors key = keyframe_actors(scene, clock);
+  std::vector<uint8_t> ever_hit(size_t(scene.actor_count()), 0);
+  const std::vector<KeyframeCast> casts = cast_lidar(town, scene, s, clock, progress, ever_hit);
+  if (!opt_.metadata_only)  // as nuScenes annotates: only objects some ray of some sweep of the scene hits
+    for (int32_t a = 0; a < scene.actor_count(); ++a)
+      if (!ever_hit[size_t(a)]) key.first_key[size_t(a)] = key.last_key[size_t(a)] = -1;
   write_samples(clock, scene_token);
   write_sample_data(scene, clock, calib_tokens);
   int annotated_cars = 0, annotated_peds = 0;
@@ -351,9 +356,10 @@ KeyframeActors DatasetWriter::keyframe_actors(const Scene& scene, const SceneClo
 }
 
 // Ray-cast every LiDAR sweep (in parallel, one RNG stream per sweep) and write its file; returns
-// what the annotations need of the keyframe sweeps. Nothing in metadata-only mode.
+// what the annotations need of the keyframe sweeps, and marks in ever_hit the actors any ray of
+// any sweep hits. Nothing in metadata-only mode.
 std::vector<KeyframeCast> DatasetWriter::cast_lidar(const Town& town, const Scene& scene, int s, const SceneClock& clock,
-                                                    ProgressBar& progress) {
+                                                    ProgressBar& progress, std::vector<uint8_t>& ever_hit) {
   std::vector<KeyframeCast> casts(static_cast<size_t>(keyframes_));
   if (opt_.metadata_only) return casts;
   const LidarConfig lidar_config;
@@ -372,6 +378,8 @@ std::vector<KeyframeCast> DatasetWriter::cast_lidar(const Town& town, const Scen
       write_file_atomic((root_ / clock.lidar_filename(k)).string(),
                         std::string_view(reinterpret_cast<const char*>(sweep.points.data()), sweep.points.size() * sizeof(float)));
       scene_points += int64_t(sweep.points.size() / 5);
+#pragma omp critical(pnp_synth_ever_hit)
+      for (size_t a = 0; a < sweep.actor_hits.size() && a < ever_hit.size(); ++a) ever_hit[a] |= uint8_t(sweep.actor_hits[a] > 0);
       const int rel = k - kHistorySweeps;
       if (rel >= 0 && rel % kSweepsPerKeyframe == 0)
         casts[size_t(rel / kSweepsPerKeyframe)] = {std::move(sweep.actor_hits), std::move(sweep.visible_fraction)};

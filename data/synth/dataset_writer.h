@@ -7,12 +7,15 @@
 // Each scene: 20 s of LiDAR at 20 Hz (400 sweeps), the first keyframe after 9 sweeps (so every
 // keyframe has 0.5 s of history), a keyframe every 10 sweeps (40 samples), annotations at the
 // keyframes for every actor within annotation_range_m of the ego over a contiguous span of
-// keyframes, num_lidar_pts = ray-cast returns on the object in the keyframe sweep, visibility
-// from the visible fraction (v0-40 ... v80-100).
+// keyframes, as nuScenes annotates: only actors that at least one ray of some sweep of the scene
+// hits (an object no sweep ever sees is not annotated; a seen one keeps its fully occluded
+// keyframes, with 0 points), num_lidar_pts = ray-cast returns on the object in the keyframe
+// sweep, visibility from the visible fraction (v0-40 ... v80-100).
 //
 // metadata_only writes the tables of a full sensor suite (LIDAR_TOP, 6 cameras at 12 Hz, 5 radars
 // at 13 Hz, like the real trainval) and no sensor files; num_lidar_pts is then modelled from the
-// distance (no ray-cast). It exists to test the reader at the real dataset's scale.
+// distance (no ray-cast) and every actor in range is annotated. It exists to test the reader at
+// the real dataset's scale.
 #pragma once
 
 #include <array>

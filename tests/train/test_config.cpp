@@ -32,7 +32,8 @@ std::string write_json(const std::string& name, const std::string& text) {
 }
 
 std::string load_error(const std::string& name, const std::string& text) {
-  return error_of([&] { run_config(load_config(write_json(name, text))); });
+  const std::string path = write_json(name, text);
+  return error_of([&] { run_config(load_config(path), path); });
 }
 
 }  // namespace
@@ -47,8 +48,15 @@ TEST(Config, DefaultsAreTheStructs) {
   EXPECT_EQ(d["results"]["box_height_m"]["car"].get<double>(), 1.72);
   EXPECT_FALSE(d["model"]["backbone"].contains("input_channels"));  // derived, not a key
   EXPECT_FALSE(d["model"]["header"].contains("classes"));
-  // The typed config of the defaults writes back the same JSON.
-  EXPECT_EQ(Json(run_config(d)), d);
+  // A key changed in the JSON reaches its struct member, whatever the section.
+  Json changed = d;
+  changed["train"]["augment"]["rotate_deg"] = 10.0;
+  changed["predict"]["horizon_s"] = 2.0;
+  changed["results"]["box_height_m"]["car"] = 1.5;
+  const RunConfig r2 = run_config(changed);
+  EXPECT_EQ(r2.train.augment.rotate_deg, 10.0);
+  EXPECT_EQ(r2.loader().labels.future_waypoints(), 4);
+  EXPECT_EQ(r2.results.box_height_m.at("car"), 1.5);
   const RunConfig c = run_config(d);
   EXPECT_EQ(c.backbone().input_channels, 320);  // 32 height bins x 10 sweeps
   EXPECT_EQ(c.voxel_grid().rows(), 640);
@@ -87,11 +95,19 @@ TEST(Config, ErrorsNameTheFileAndTheKey) {
   e = load_error("not_object", R"({"train": 3})");
   EXPECT_NE(e.find("'train' must be an object"), std::string::npos) << e;
   e = load_error("class", R"({"model": {"classes": ["car", "cat"]}})");
-  EXPECT_NE(e.find("model.classes names 'cat', which the nuScenes devkit does not know"), std::string::npos) << e;
+  EXPECT_NE(e.find("class.json: 'model.classes' names 'cat', which the nuScenes devkit does not know"), std::string::npos) << e;
+  e = load_error("twice", R"({"model": {"classes": ["car", "car"]}})");
+  EXPECT_NE(e.find("'model.classes' names 'car' twice"), std::string::npos) << e;
+  e = load_error("seed", R"({"train": {"seed": -1}})");
+  EXPECT_NE(e.find("'train.seed' must be a non-negative integer, got an integer (-1)"), std::string::npos) << e;
+  e = load_error("groups", R"({"model": {"backbone": {"norm_groups": 3}}})");
+  EXPECT_NE(e.find("groups.json: model.backbone: backbone.stem_channels"), std::string::npos) << e;
+  e = load_error("steps0", R"({"train": {"steps": 0}})");
+  EXPECT_NE(e.find("steps0.json: 'train.steps' must be >= 1, got 0"), std::string::npos) << e;
   e = load_error("height", R"({"results": {"box_height_m": {"cat": 1.0}}})");
   EXPECT_NE(e.find("unknown key 'results.box_height_m.cat'"), std::string::npos) << e;
   e = load_error("range", R"({"train": {"log_every": 7, "checkpoint_every": 10}})");
-  EXPECT_NE(e.find("must be a multiple of train.log_every"), std::string::npos) << e;
+  EXPECT_NE(e.find("range.json: 'train.checkpoint_every' (10) must be a multiple of 'train.log_every' (7)"), std::string::npos) << e;
   e = load_error("grid", R"({"voxels": {"size": [0.5, 0.5, 0.25]}})");  // 200 x 200
   EXPECT_NE(e.find("divisible by 16"), std::string::npos) << e;
   e = load_error("malformed", R"({"train": )");

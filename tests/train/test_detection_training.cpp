@@ -65,7 +65,8 @@ TEST(DetectionTraining, ATinyModelOverfitsOneClip) {
     total.backward();
     adam.step();
   }
-  // Measured: ~124 -> ~1.4 (1.1%) a frame; the remainder is the 2000 mined negatives' cross-entropy.
+  // Measured with the earlier backbone (a stride-4 1/4 -> 1/16 branch): ~124 -> ~1.4 (1.1%) a frame;
+  // the remainder is the 2000 mined negatives' cross-entropy.
   EXPECT_LT(last, 0.02 * first) << "loss " << first << " -> " << last;
   fs::remove_all(root);
 }

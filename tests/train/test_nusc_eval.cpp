@@ -192,6 +192,7 @@ TEST(NuscEval, AttributesFollowTheEstimatedSpeed) {
   EXPECT_EQ(attribute_for_speed("car", 3.0, 0.2), "vehicle.moving");
   EXPECT_EQ(attribute_for_speed("car", 0.1, 0.2), "vehicle.parked");
   EXPECT_EQ(attribute_for_speed("truck", 0.2, 0.2), "vehicle.parked");  // strictly above the threshold moves
+  EXPECT_EQ(attribute_for_speed("bus", 0.0, 0.2), "vehicle.stopped");
   EXPECT_EQ(attribute_for_speed("bicycle", 1.0, 0.2), "cycle.with_rider");
   EXPECT_EQ(attribute_for_speed("motorcycle", 0.0, 0.2), "cycle.without_rider");
   EXPECT_EQ(attribute_for_speed("pedestrian", 1.0, 0.2), "pedestrian.moving");

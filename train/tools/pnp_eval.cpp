@@ -69,7 +69,9 @@ int main(int argc, char** argv) {
     const auto t2 = std::chrono::steady_clock::now();
     pnp::DetectionEvalConfig eval;
     eval.classes = classes.empty() ? classes_in(results) : classes;
-    for (const std::string& c : eval.classes) pnp::class_range_m(c);  // an unknown name stops here, listing the known ones
+    for (const std::string& c : eval.classes)
+      PNP_CHECK(pnp::is_detection_name(c), "--classes: '", c, "' is not a nuScenes detection class (the devkit knows ",
+                pnp::joined(pnp::detection_names()), ")");
     nlohmann::ordered_json metrics = pnp::evaluate_detection_results(ns, split, pnp::split_scenes(ns, split), results, eval);
     const auto t3 = std::chrono::steady_clock::now();
     auto seconds = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };

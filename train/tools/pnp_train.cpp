@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   try {
     if (print_config) {
       const pnp::Json merged = pnp::load_config(options.config_path);
-      pnp::run_config(merged);  // the same checks a run makes
+      pnp::run_config(merged, options.config_path);  // the same checks a run makes
       std::printf("%s\n", merged.dump(2).c_str());
       return 0;
     }
