@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Installs the Debian packages PnPNet-C++ needs, when they are missing.
 #   scripts/setup.sh               build and test dependencies
-#   scripts/setup.sh --with-torch  also python3-torch (for scripts/make_reference.py and
-#                                  scripts/bench_vs_torch.py; the tests never need it)
+#   scripts/setup.sh --with-torch  also python3-torch, numpy and scipy (for scripts/make_reference.py,
+#                                  bench_vs_torch.py, make_assignment_reference.py and the numpy
+#                                  references nusc_ap_reference.py / nusc_track_reference.py; the
+#                                  tests never need them)
 set -euo pipefail
 
 packages=(cmake g++ make libeigen3-dev libhdf5-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev
           libcli11-dev libstb-dev clang-format)
 if [[ "${1:-}" == "--with-torch" ]]; then
   # OpenBLAS built on OpenMP: PyTorch then shares one thread pool (libgomp) instead of two.
-  packages+=(python3-torch python3-numpy libopenblas0-openmp)
+  packages+=(python3-torch python3-numpy python3-scipy libopenblas0-openmp)
 fi
 
 missing=()

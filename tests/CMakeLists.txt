@@ -34,6 +34,8 @@ pnp_add_test(NAME test_assignment SOURCES ${P}/test_assignment.cpp LIBS pnp_pnpn
 set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)
 pnp_add_test(NAME test_detection_metrics SOURCES ${T}/test_detection_metrics.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_nusc_eval SOURCES ${T}/test_nusc_eval.cpp LIBS pnp_train LABELS slow)
+pnp_add_test(NAME test_nusc_tracking SOURCES ${T}/test_nusc_tracking.cpp LIBS pnp_train LABELS slow)
+pnp_add_test(NAME test_clear_mot SOURCES ${T}/test_clear_mot.cpp LIBS pnp_train LABELS unit)
 
 # The sources follow .clang-format (checked where clang-format is installed; scripts/setup.sh installs it).
 find_program(PNP_CLANG_FORMAT NAMES clang-format clang-format-14)

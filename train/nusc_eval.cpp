@@ -35,15 +35,19 @@ double quaternion_yaw(const std::array<double, 4>& q) { return RigidTransform::f
 
 }  // namespace
 
-DetectionResults read_detection_results(const std::string& path) {
+json read_results_json(const std::string& path) {
   std::ifstream in(path);
   PNP_CHECK(in, "cannot open the results file ", path);
-  json j;
   try {
-    j = json::parse(in);
+    return json::parse(in);
   } catch (const json::parse_error& e) {
     throw Error(detail::concat(path, ": malformed JSON at byte ", e.byte, ": ", e.what()));
   }
+}
+
+DetectionResults read_detection_results(const std::string& path) { return detection_results_from_json(read_results_json(path), path); }
+
+DetectionResults detection_results_from_json(const json& j, const std::string& path) {
   PNP_CHECK(j.is_object() && j.contains("results") && j["results"].is_object(), path,
             ": a nuScenes results file is {\"meta\": {...}, \"results\": {SAMPLE_TOKEN: [boxes]}}");
   PNP_CHECK(j.contains("meta") && j["meta"].is_object(), path, ": missing the \"meta\" object (use_lidar, use_camera, ...)");

@@ -76,8 +76,11 @@ struct ResultsConfig {
 // The attribute of a box of class `name` moving at `speed_mps` (Note [Honest results files]).
 std::string attribute_for_speed(const std::string& name, double speed_mps, double moving_speed_mps);
 
-// Reads and validates a results file; errors name the file, sample token, box index and field.
+// A results file as JSON (errors name the file and, for malformed JSON, the byte).
+nlohmann::ordered_json read_results_json(const std::string& path);
+// Reads and validates a detection results file; errors name the file, sample token, box index and field.
 DetectionResults read_detection_results(const std::string& path);
+DetectionResults detection_results_from_json(const nlohmann::ordered_json& file, const std::string& path);
 void write_detection_results(const std::string& path, const DetectionResults& results);
 
 // The split's samples in order, checked against the samples a results file holds: every one must

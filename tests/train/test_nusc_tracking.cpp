@@ -1,0 +1,233 @@
+// nuScenes tracking metrics on hand-made cases with known answers: the ground truth as results
+// scores AMOTA 1 with no switch; one track renamed half way is one ID switch; one box moved away
+// in the middle of a track is one fragmentation; a dropped box is interpolated back (as the devkit
+// does); bad submissions are refused naming what is wrong; numpy's pairwise mean bit for bit.
+// (scripts/nusc_track_reference.py re-implements the devkit in numpy; pnp_eval agrees with it, and
+// with the devkit itself, to 1e-15: the note of the tracking issue has the commands.) Writes a
+// dataset: labelled slow.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "autograd/error.h"
+#include "common/errors.h"
+#include "data/devkit_names.h"
+#include "data/frames.h"
+#include "data/splits.h"
+#include "data/synth/dataset_writer.h"
+#include "train/nusc_tracking.h"
+
+using namespace pnp;
+using pnp::testing::error_of;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Dataset {
+  std::string root;
+  ~Dataset() { fs::remove_all(root); }
+};
+
+const std::string& dataset() {
+  static const Dataset d = [] {
+    Dataset out{(fs::temp_directory_path() / ("pnp_tracking_test_" + std::to_string(::getpid()))).string()};
+    fs::remove_all(out.root);
+    synth::SynthOptions o;
+    o.out = out.root, o.scenes = 2, o.seed = 5, o.scene_seconds = 8, o.quiet = true, o.val_fraction = 0.5;
+    synth::write_synthetic_dataset(o);
+    return out;
+  }();
+  return d.root;
+}
+
+// The split's annotations with LiDAR points as a tracking submission (score 1, id = instance token).
+TrackingResults ground_truth(const NuScenes& ns, const std::vector<Row>& scenes) {
+  TrackingResults r;
+  r.meta = {{"use_lidar", true}};
+  for (Row scene : scenes)
+    for (Row sample : ns.scene_samples(scene)) {
+      const std::string token = ns.token("sample", sample);
+      r.sample_order.push_back(token);
+      auto& boxes = r.boxes[token];
+      for (Row a : ns.sample_annotations(sample)) {
+        const SampleAnnotationRow& ann = ns.tables().sample_annotation[size_t(a)];
+        const std::string name = detection_name(ns.tables().category[size_t(ns.tables().instance[size_t(ann.instance)].category)].name);
+        if (!is_tracking_name(name) || ann.num_lidar_pts == 0) continue;
+        TrackingBox b;
+        b.translation = ann.translation, b.size = ann.size, b.rotation = ann.rotation;
+        b.tracking_id = ns.token("instance", ann.instance), b.tracking_name = name, b.tracking_score = 1.0;
+        boxes.push_back(b);
+      }
+    }
+  return r;
+}
+
+// A car track of the submission seen at >= 6 consecutive keyframes within 45 m of the ego (inside
+// the 50 m class range): (those samples in order, its id).
+std::pair<std::vector<std::string>, std::string> long_car_track(const NuScenes& ns, const TrackingResults& r) {
+  std::map<std::string, std::vector<std::string>> samples_of;
+  for (const std::string& s : r.sample_order) {
+    const Eigen::Vector3d ego = ego_to_global(ns, ns.keyframe_of(ns.find("sample", s), "LIDAR_TOP")).translation;
+    for (const TrackingBox& b : r.boxes.at(s))
+      if (b.tracking_name == "car" && std::hypot(b.translation[0] - ego.x(), b.translation[1] - ego.y()) < 45)
+        samples_of[b.tracking_id].push_back(s);
+  }
+  for (const auto& [id, samples] : samples_of) {
+    size_t run = 1;  // consecutive samples of the file's order
+    for (size_t k = 1; k < samples.size(); ++k) {
+      const auto a = std::find(r.sample_order.begin(), r.sample_order.end(), samples[k - 1]);
+      run = a + 1 != r.sample_order.end() && *(a + 1) == samples[k] ? run + 1 : 1;
+      if (run >= 6) return {std::vector<std::string>(samples.begin() + long(k - 5), samples.begin() + long(k + 1)), id};
+    }
+  }
+  return {{}, ""};
+}
+
+TrackingBox& box_of(TrackingResults& r, const std::string& sample, const std::string& id) {
+  for (TrackingBox& b : r.boxes.at(sample))
+    if (b.tracking_id == id) return b;
+  throw Error("no box " + id + " in sample " + sample);
+}
+
+struct Fixture {
+  NuScenes ns{dataset(), "v1.0-synth"};
+  std::vector<Row> scenes = split_scenes(ns, "synth_val");
+  TrackingResults truth = ground_truth(ns, scenes);
+  nlohmann::ordered_json car(const TrackingResults& r) const {
+    TrackingEvalConfig config;
+    config.classes = {"car", "pedestrian"};
+    return evaluate_tracking_results(ns, "synth_val", scenes, r, config)["nusc_tracking"]["car"];
+  }
+};
+
+}  // namespace
+
+TEST(NuscTracking, GroundTruthAsResultsScoresOne) {
+  const Fixture f;
+  const auto m = f.car(f.truth);
+  EXPECT_EQ(m["amota"].get<double>(), 1.0);
+  EXPECT_EQ(m["mota"].get<double>(), 1.0);
+  EXPECT_EQ(m["recall"].get<double>(), 1.0);
+  EXPECT_EQ(m["motp"].get<double>(), 0.0);
+  EXPECT_EQ(m["amotp"].get<double>(), 0.0);
+  EXPECT_EQ(m["ids"].get<int64_t>(), 0);
+  EXPECT_EQ(m["fp"].get<int64_t>(), 0);
+  EXPECT_EQ(m["fn"].get<int64_t>(), 0);
+  EXPECT_EQ(m["frag"].get<int64_t>(), 0);
+  EXPECT_EQ(m["tid"].get<double>(), 0.0);
+  EXPECT_EQ(m["lgd"].get<double>(), 0.0);
+  EXPECT_EQ(m["ml"].get<int64_t>(), 0);
+  EXPECT_GT(m["mt"].get<int64_t>(), 5);
+  EXPECT_GT(m["gt"].get<int64_t>(), 50);
+}
+
+TEST(NuscTracking, ATrackRenamedHalfWayIsOneSwitch) {
+  const Fixture f;
+  TrackingResults r = f.truth;
+  const auto [samples, id] = long_car_track(f.ns, r);
+  ASSERT_FALSE(id.empty());
+  // From the 4th keyframe of the run to the end of the scene, the track carries a new id.
+  bool renaming = false;
+  for (const std::string& s : r.sample_order) {
+    renaming |= s == samples[3];
+    for (TrackingBox& b : r.boxes.at(s))
+      if (renaming && b.tracking_id == id) b.tracking_id = id + "_renamed";
+  }
+  const auto m = f.car(r);
+  EXPECT_EQ(m["ids"].get<int64_t>(), 1);
+  EXPECT_EQ(m["fp"].get<int64_t>(), 0);
+  EXPECT_EQ(m["fn"].get<int64_t>(), 0);
+  EXPECT_EQ(m["frag"].get<int64_t>(), 0);
+  EXPECT_LT(m["amota"].get<double>(), 1.0);
+}
+
+TEST(NuscTracking, ABoxMovedAwayInATrackIsOneFragmentAndADroppedOneIsInterpolated) {
+  const Fixture f;
+  const auto [samples, id] = long_car_track(f.ns, f.truth);
+  ASSERT_FALSE(id.empty());
+  TrackingResults moved = f.truth;
+  box_of(moved, samples[2], id).translation[0] += 5.0;  // beyond the 2 m gate at one keyframe
+  const auto m = f.car(moved);
+  EXPECT_EQ(m["frag"].get<int64_t>(), 1);
+  EXPECT_EQ(m["ids"].get<int64_t>(), 0);
+  EXPECT_EQ(m["fn"].get<int64_t>(), 1);
+  EXPECT_EQ(m["fp"].get<int64_t>(), 1);
+  EXPECT_EQ(m["lgd"].get<double>() > 0, true);
+  // Dropped instead: the devkit interpolates the track over the gap, and the car is matched there.
+  TrackingResults dropped = f.truth;
+  auto& boxes = dropped.boxes.at(samples[2]);
+  boxes.erase(std::remove_if(boxes.begin(), boxes.end(), [&](const TrackingBox& b) { return b.tracking_id == id; }), boxes.end());
+  const auto d = f.car(dropped);
+  EXPECT_EQ(d["frag"].get<int64_t>(), 0);
+  EXPECT_EQ(d["fn"].get<int64_t>(), 0);
+}
+
+TEST(NuscTracking, UnreachableRecallLevelsCountAsWorst) {
+  const Fixture f;
+  // Only every fourth keyframe's boxes: recall stays near 0.25 (interpolation fills some gaps of
+  // a track, not the keyframes past its last box), levels above it are unreached.
+  TrackingResults sparse = f.truth;
+  for (size_t k = 0; k < sparse.sample_order.size(); ++k)
+    if (k % 4 != 0) sparse.boxes.at(sparse.sample_order[k]).clear();
+  const auto m = f.car(sparse);
+  EXPECT_LT(m["recall"].get<double>(), 1.0);
+  EXPECT_LT(m["amota"].get<double>(), m["recall"].get<double>() + 1e-12);
+  // No box at all: every level unreached, the config's worst values.
+  TrackingResults none = f.truth;
+  for (auto& [s, b] : none.boxes) b.clear();
+  const auto w = f.car(none);
+  EXPECT_EQ(w["amota"].get<double>(), 0.0);
+  EXPECT_EQ(w["amotp"].get<double>(), 2.0);
+  EXPECT_EQ(w["faf"].get<double>(), 500.0);
+  EXPECT_EQ(w["tid"].get<double>(), 20.0);
+  EXPECT_TRUE(w["ids"].is_null());
+  EXPECT_EQ(w["fn"], w["gt"]);
+}
+
+TEST(NuscTracking, BadSubmissionsAreRefused) {
+  const Fixture f;
+  const std::string path = dataset() + "/track.json";
+  write_tracking_results(path, f.truth);
+  nlohmann::ordered_json file;
+  std::ifstream(path) >> file;
+  ASSERT_TRUE(is_tracking_submission(file));
+  const TrackingResults back = tracking_results_from_json(file, path);
+  EXPECT_EQ(back.sample_order, f.truth.sample_order);
+  auto refuse = [&](const std::function<void(nlohmann::ordered_json&)>& edit, const std::string& expect) {
+    nlohmann::ordered_json bad = file;
+    edit(bad);
+    const std::string e = error_of([&] { evaluate_tracking_results(f.ns, "synth_val", f.scenes, tracking_results_from_json(bad, path)); });
+    EXPECT_NE(e.find(expect), std::string::npos) << e;
+  };
+  const std::string first = f.truth.sample_order[0];
+  nlohmann::ordered_json box = file["results"][first][0];
+  refuse([&](auto& j) { j["results"][first][0]["tracking_name"] = "car_x"; }, "unknown tracking_name 'car_x'");
+  refuse([&](auto& j) { j["results"][first][0]["tracking_name"] = "barrier"; }, "unknown tracking_name 'barrier'");
+  refuse([&](auto& j) { j["results"][first][0].erase("tracking_score"); }, "missing tracking_score");
+  refuse([&](auto& j) { j["results"][first][0].erase("velocity"); }, "field 'velocity' must be a list of 2 numbers");
+  refuse([&](auto& j) { j["results"].erase(first); }, "the results lack 1 of the");
+  refuse(
+      [&](auto& j) {
+        for (int k = 0; k < 501; ++k) j["results"][first].push_back(box);
+      },
+      "has 5");
+  refuse([&](auto& j) { j["results"]["not_a_sample"] = nlohmann::ordered_json::array(); }, "which is not in split 'synth_val'");
+}
+
+TEST(NuscTracking, NumpysPairwiseMeanBitForBit) {
+  // Values from numpy 1.24: np.mean(np.full(n, 0.4)) and np.mean(np.arange(n) * 0.1 + 0.3).
+  const std::vector<std::tuple<int, double, double>> cases = {
+      {3, 0x1.999999999999bp-2, 0x1.9999999999999p-2},   {7, 0x1.9999999999999p-2, 0x1.3333333333333p-1},
+      {8, 0x1.999999999999ap-2, 0x1.4cccccccccccdp-1},   {9, 0x1.999999999999ap-2, 0x1.6666666666667p-1},
+      {16, 0x1.999999999999ap-2, 0x1.0cccccccccccdp+0},  {100, 0x1.9999999999998p-2, 0x1.5000000000001p+2},
+      {129, 0x1.9999999999999p-2, 0x1.acccccccccccep+2}, {300, 0x1.9999999999999p-2, 0x1.e800000000000p+3}};
+  for (const auto& [n, constant, ramp] : cases) {
+    std::vector<double> c(size_t(n), 0.4), r(static_cast<size_t>(n));
+    for (int i = 0; i < n; ++i) r[size_t(i)] = i * 0.1 + 0.3;
+    EXPECT_EQ(numpy_mean(c), constant) << n;
+    EXPECT_EQ(numpy_mean(r), ramp) << n;
+  }
+}
