@@ -29,12 +29,14 @@ pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_da
 
 set(P ${CMAKE_CURRENT_SOURCE_DIR}/pnpnet)
 pnp_add_test(NAME test_box_geometry SOURCES ${P}/test_box_geometry.cpp LIBS pnp_pnpnet LABELS unit)
+pnp_add_test(NAME test_tracking SOURCES ${P}/test_tracking.cpp LIBS pnp_pnpnet LABELS unit)
 pnp_add_test(NAME test_assignment SOURCES ${P}/test_assignment.cpp LIBS pnp_pnpnet nlohmann_json::nlohmann_json LABELS unit reference)
 
 set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)
 pnp_add_test(NAME test_detection_metrics SOURCES ${T}/test_detection_metrics.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_nusc_eval SOURCES ${T}/test_nusc_eval.cpp LIBS pnp_train LABELS slow)
 pnp_add_test(NAME test_nusc_tracking SOURCES ${T}/test_nusc_tracking.cpp LIBS pnp_train LABELS slow)
+pnp_add_test(NAME test_tracker_eval SOURCES ${T}/test_tracker_eval.cpp LIBS pnp_train LABELS slow)
 pnp_add_test(NAME test_clear_mot SOURCES ${T}/test_clear_mot.cpp LIBS pnp_train LABELS unit)
 
 # The sources follow .clang-format (checked where clang-format is installed; scripts/setup.sh installs it).

@@ -33,10 +33,14 @@ PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_w
 PNP_CONFIG_KEYS(DecodeConfig, score_threshold, top_k, nms_iou, max_per_class)
 PNP_CONFIG_KEYS(AugmentConfig, enabled, scale, translate_xy_m, translate_z_m, rotate_deg, flip)
 PNP_CONFIG_KEYS(PredictConfig, horizon_s, step_s)
+PNP_CONFIG_KEYS(TrackLifecycleConfig, birth_hits, max_misses)
+PNP_CONFIG_KEYS(KalmanConfig, position_noise_m, heading_noise_rad, acceleration_noise, heading_rate_noise, initial_speed_std,
+                size_smoothing)
+PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast_score_decay)
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
                 augment)
-PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps)
-PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, train, results)
+PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks)
+PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracker, train, results)
 
 Json default_config() { return Json(RunConfig{}); }
 
@@ -145,6 +149,7 @@ void validate(const RunConfig& c, const std::string& where) {
   PNP_CHECK(c.predict.step_s > 0 && waypoints >= 1 && std::abs(waypoints - std::round(waypoints)) < 1e-9, where,
             ": 'predict.horizon_s' must be a whole number (>= 1) of 'predict.step_s'");
   for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, where, ": 'results.box_height_m.", name, "' must be > 0");
+  checked(where, "tracker", [&] { c.tracker.validate(); });
   const VoxelGridConfig g = c.voxel_grid();
   checked(where, "voxels", [&] { g.validate(); });
   PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, where, ": the voxel grid (", g.rows(), " x ", g.columns(),

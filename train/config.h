@@ -3,7 +3,7 @@
 // Note [One home for config defaults]
 //   Every config key and its default is a member initialiser of the structs below, or of the
 //   library structs they hold (BackboneConfig, HeaderConfig, TargetConfig, DetectionLossConfig,
-//   DecodeConfig, AugmentConfig, ResultsConfig); the JSON mapping of each struct is one line in
+//   DecodeConfig, KfTrackerConfig, AugmentConfig, ResultsConfig); the JSON mapping of each struct is one line in
 //   config.cpp. The defaults are the paper's values where the paper gives one (PnPNet, Appendix
 //   A-B: the nuScenes setup), and our measured decisions elsewhere; a config file lists only what
 //   it changes (configs/synthetic_det.json: the CPU-sized synthetic setup). `pnp_train --print-config`
@@ -23,6 +23,7 @@
 #include "data/clips.h"
 #include "pnpnet/backbone.h"
 #include "pnpnet/detection.h"
+#include "pnpnet/kf_tracker.h"
 #include "train/detection_targets.h"
 #include "train/nusc_eval.h"
 
@@ -82,6 +83,7 @@ struct RunConfig {
   DetectionLossConfig loss;
   DecodeConfig decode;
   PredictConfig predict;
+  KfTrackerConfig tracker;  // the KF baseline (pnp_eval --tracker kf)
   TrainConfig train;
   ResultsConfig results;
 

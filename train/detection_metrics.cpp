@@ -91,19 +91,16 @@ double nusc_detection_ap(const std::vector<ScoredBox>& predictions, const std::v
   return nusc_ap_from_curve(nusc_precision_curve(predictions, ground_truth, distance_threshold));
 }
 
-IouApResult iou_ap(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth, double iou_threshold) {
-  IouApResult out;
-  out.ground_truth = int64_t(ground_truth.size());
-  if (ground_truth.empty()) return out;
-  std::vector<int64_t> order(predictions.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
+IouMatching iou_matching(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth, double iou_threshold) {
+  IouMatching out;
+  out.order.resize(predictions.size());
+  out.match.assign(predictions.size(), -1);
+  std::iota(out.order.begin(), out.order.end(), 0);
+  std::stable_sort(out.order.begin(), out.order.end(),
                    [&](int64_t a, int64_t b) { return predictions[size_t(a)].score > predictions[size_t(b)].score; });
   const auto gt_of = by_frame(ground_truth);
   std::vector<bool> taken(ground_truth.size(), false);
-  std::vector<double> precision, recall;
-  int64_t tp = 0, fp = 0;
-  for (int64_t p : order) {
+  for (int64_t p : out.order) {
     const ScoredBox& pred = predictions[size_t(p)];
     double best = 0;
     int64_t match = -1;
@@ -119,10 +116,21 @@ IouApResult iou_ap(const std::vector<ScoredBox>& predictions, const std::vector<
       }
     if (match >= 0 && best >= iou_threshold) {
       taken[size_t(match)] = true;
-      ++tp;
-    } else {
-      ++fp;
+      out.match[size_t(p)] = match;
     }
+  }
+  return out;
+}
+
+IouApResult iou_ap(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth, double iou_threshold) {
+  IouApResult out;
+  out.ground_truth = int64_t(ground_truth.size());
+  if (ground_truth.empty()) return out;
+  const IouMatching m = iou_matching(predictions, ground_truth, iou_threshold);
+  std::vector<double> precision, recall;
+  int64_t tp = 0, fp = 0;
+  for (int64_t p : m.order) {
+    (m.match[size_t(p)] >= 0 ? tp : fp) += 1;
     precision.push_back(double(tp) / double(tp + fp));
     recall.push_back(double(tp) / double(out.ground_truth));
   }

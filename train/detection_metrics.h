@@ -34,6 +34,15 @@ std::vector<double> nusc_precision_curve(const std::vector<ScoredBox>& predictio
 double nusc_ap_from_curve(const std::vector<double>& precision, double min_recall = 0.1, double min_precision = 0.1);
 double nusc_detection_ap(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth, double distance_threshold);
 
+// Greedy BEV-IoU matching of the system metrics: predictions by descending score (stable), each
+// takes the untaken ground truth of its frame with the highest IoU, a true positive when that IoU
+// is >= the threshold.
+struct IouMatching {
+  std::vector<int64_t> order;  // prediction indices, best score first
+  std::vector<int64_t> match;  // [predictions] the ground truth each true positive took, -1 for a false positive
+};
+IouMatching iou_matching(const std::vector<ScoredBox>& predictions, const std::vector<ScoredBox>& ground_truth, double iou_threshold);
+
 struct IouApResult {
   double ap = 0, max_recall = 0;
   int64_t true_positives = 0, ground_truth = 0;

@@ -1,4 +1,4 @@
-// Evaluating a trained detector; see detector_eval.h.
+// Evaluating a trained detector, alone or with the KF tracker; see detector_eval.h.
 #include "train/detector_eval.h"
 
 #include <chrono>
@@ -12,7 +12,10 @@
 #include "data/splits.h"
 #include "layers/checkpoint.h"
 #include "train/detection_metrics.h"
+#include "train/forecast_metrics.h"
 #include "train/nusc_eval.h"
+#include "train/nusc_tracking.h"
+#include "train/plot.h"
 
 namespace pnp {
 
@@ -29,21 +32,121 @@ void check_trained_config(const CheckpointMeta& meta, const Json& config, const 
             " was trained with data.sweeps = ", trained["data"]["sweeps"].dump(), ", the config says ", config["data"]["sweeps"].dump());
 }
 
-// A detection in the submission format (Note [Honest results files]): no velocity estimate, so the
-// velocity prior and no attribute.
-ResultBox result_box(const Detection& d, const RigidTransform& ego_to_global, const std::string& name, const ResultsConfig& priors) {
+std::array<double, 4> yaw_quaternion(double yaw) { return {std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)}; }
+
+// A box in the submission format (Note [Honest results files]): global centre on the ground plane
+// of the ego at its height prior, the given velocity (or the prior) and the attribute of its speed.
+ResultBox result_box(const BevBox& global, double ego_z, const std::string& name, double score, const std::array<double, 2>* velocity,
+                     const ResultsConfig& priors) {
   const double height = priors.box_height_m.at(name);
-  const Eigen::Vector3d g = ego_to_global.apply(Eigen::Vector3d(d.box.x, d.box.y, height / 2));
-  const double yaw = d.box.yaw + ego_to_global.yaw();
   ResultBox r;
-  r.translation = {g.x(), g.y(), g.z()};
-  r.size = {d.box.width, d.box.length, height};
-  r.rotation = {std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)};
-  r.velocity = priors.velocity_prior_mps;
+  r.translation = {global.x, global.y, ego_z + height / 2};
+  r.size = {global.width, global.length, height};
+  r.rotation = yaw_quaternion(global.yaw);
+  r.velocity = velocity ? *velocity : priors.velocity_prior_mps;
   r.detection_name = name;
-  r.detection_score = d.score;
-  r.attribute_name = "";
+  r.detection_score = score;
+  r.attribute_name = velocity ? attribute_for_speed(name, std::hypot((*velocity)[0], (*velocity)[1]), priors.moving_speed_mps) : "";
   return r;
+}
+
+BevBox to_global(const BevBox& b, const RigidTransform& ego_to_global) {
+  const Eigen::Vector3d g = ego_to_global.apply(Eigen::Vector3d(b.x, b.y, 0));
+  return {g.x(), g.y(), b.width, b.length, std::remainder(b.yaw + ego_to_global.yaw(), 2 * M_PI)};
+}
+
+BevBox to_ego(const BevBox& b, const RigidTransform& global_to_ego) {
+  const Eigen::Vector3d e = global_to_ego.apply(Eigen::Vector3d(b.x, b.y, 0));
+  return {e.x(), e.y(), b.width, b.length, std::remainder(b.yaw + global_to_ego.yaw(), 2 * M_PI)};
+}
+
+// The detections of a frame: the detector's, or the ground truth with LiDAR points (score 1).
+std::vector<Detection> frame_detections(Detector<float>* model, const ClipFrame& frame, const RunConfig& rc) {
+  if (!model) {
+    std::vector<Detection> out;
+    for (const BoxLabel& b : frame.labels)
+      if (b.class_index >= 0 && b.in_range && b.has_points) {
+        Detection d;
+        d.class_index = b.class_index, d.box = {b.x, b.y, b.width, b.length, b.yaw}, d.score = 1.0;
+        out.push_back(d);
+      }
+    return out;
+  }
+  NoGradGuard no_grad;
+  return decode_detections(model->forward(frame.voxels).value(), rc.detection_grid(), rc.decode);
+}
+
+// What a run over the split collects, per class.
+struct SplitOutputs {
+  DetectionResults detections;
+  TrackingResults tracks;
+  std::vector<std::vector<ForecastBox>> predictions;  // [class] every frame's system boxes
+  std::vector<std::vector<FutureTruth>> truth;        // [class]
+  int64_t frames = 0;
+};
+
+// One frame's outputs: the system boxes (tracks with forecasts, or detections), and at keyframes
+// the submission boxes.
+void collect_frame(const ClipFrame& frame, const std::string& token, const std::vector<Detection>& detections,
+                   const std::vector<TrackOutput>* tracks, const std::string& scene, const RunConfig& rc, SplitOutputs& out) {
+  const RigidTransform global_to_ego = frame.ego_to_global.inverse();
+  const int64_t waypoints = rc.loader().labels.future_waypoints();
+  for (const BoxLabel& b : frame.labels)
+    if (b.class_index >= 0 && b.in_range)
+      out.truth[size_t(b.class_index)].push_back({{out.frames, {b.x, b.y, b.width, b.length, b.yaw}, 0}, b.future, b.future_valid});
+  std::vector<const TrackOutput*> track_of(detections.size(), nullptr);
+  if (tracks) {
+    for (const TrackOutput& t : *tracks) {
+      ForecastBox f{{out.frames, to_ego(t.state.box, global_to_ego), t.state.score}, {}};
+      for (const auto& p : KalmanTracker::forecast(t.state, rc.predict.step_s, waypoints)) {
+        const Eigen::Vector3d e = global_to_ego.apply(Eigen::Vector3d(p[0], p[1], 0));
+        f.future.push_back({e.x(), e.y()});
+      }
+      out.predictions[size_t(t.class_index)].push_back(f);
+      if (t.detection >= 0) track_of[size_t(t.detection)] = &t;
+    }
+  } else {
+    for (const Detection& d : detections) out.predictions[size_t(d.class_index)].push_back({{out.frames, d.box, d.score}, {}});
+  }
+  if (!frame.frame.is_keyframe) return;
+  out.detections.sample_order.push_back(token);
+  auto& det_boxes = out.detections.boxes[token];
+  const double ego_z = frame.ego_to_global.translation.z();
+  for (size_t i = 0; i < detections.size(); ++i) {
+    const std::array<double, 2> velocity =
+        track_of[i] ? std::array<double, 2>{track_of[i]->state.vx, track_of[i]->state.vy} : std::array<double, 2>{};
+    det_boxes.push_back(result_box(to_global(detections[i].box, frame.ego_to_global), ego_z,
+                                   rc.model.classes[size_t(detections[i].class_index)], detections[i].score,
+                                   track_of[i] ? &velocity : nullptr, rc.results));
+  }
+  if (!tracks) return;
+  out.tracks.sample_order.push_back(token);
+  auto& track_boxes = out.tracks.boxes[token];
+  for (const TrackOutput& t : *tracks) {
+    const std::string& name = rc.model.classes[size_t(t.class_index)];
+    if (!is_tracking_name(name) || (!t.state.observed && !rc.results.submit_coasted_tracks)) continue;
+    const std::array<double, 2> velocity{t.state.vx, t.state.vy};
+    const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, &velocity, rc.results);
+    TrackingBox b;
+    b.translation = r.translation, b.size = r.size, b.rotation = r.rotation, b.velocity = r.velocity;
+    b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name, b.tracking_score = t.state.score;
+    track_boxes.push_back(b);
+  }
+}
+
+void plot_fde(const std::string& path, const std::vector<ForecastBox>& predictions, const std::vector<FutureTruth>& truth,
+              const std::string& name) {
+  const FdeCurve curve = fde_against_recall(predictions, truth);
+  if (curve.recall.empty()) return;
+  const Rgb colours[] = {{40, 110, 220}, {220, 90, 40}, {20, 150, 60}};
+  std::vector<PlotSeries> series;
+  for (size_t h = 0; h < curve.fde.size(); ++h) {
+    PlotSeries s{"FDE at " + std::to_string(h + 1) + " s", colours[h % 3], {}};
+    for (size_t k = 0; k < curve.recall.size(); ++k)
+      if (!std::isnan(curve.fde[h][k])) s.points.push_back({100 * curve.recall[k], curve.fde[h][k]});
+    series.push_back(s);
+  }
+  plot_lines(path, "forecast error of the true positives at IoU 0.5, " + name, "recall at IoU 0.1 (%)", series, false);
 }
 
 }  // namespace
@@ -51,75 +154,107 @@ ResultBox result_box(const Detection& d, const RigidTransform& ego_to_global, co
 Json evaluate_detector(const DetectorEvalOptions& options) {
   const Json config = load_config(options.config_path);
   const RunConfig rc = run_config(config, options.config_path);
+  PNP_CHECK(options.tracker.empty() || options.tracker == "kf", "--tracker: '", options.tracker, "' is not a tracker here (kf)");
   const std::string split = options.split.empty() ? rc.data.val_split : options.split;
   Rng rng(0);
-  Detector<float> model(rc.backbone(), rc.header(), rng);
+  std::unique_ptr<Detector<float>> model;
   CheckpointMeta meta;
-  load_checkpoint<float>(options.checkpoint, model, nullptr, &meta, true);
-  check_trained_config(meta, config, options);
-  model.eval();
-
+  if (!options.oracle_detections) {
+    model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), rng);
+    load_checkpoint<float>(options.checkpoint, *model, nullptr, &meta, true);
+    check_trained_config(meta, config, options);
+    model->eval();
+  }
   const NuScenes ns(rc.data.dataroot, rc.data.version);
   const std::vector<Row> scenes = split_scenes(ns, split);
   const DatasetIndex index(ns, scenes, rc.frames());
   LoaderConfig loader_config = rc.loader();
   loader_config.cache_path = "";
   const FrameLoader loader(ns, index, loader_config);
-  const DetectionGrid grid = rc.detection_grid();
   const size_t classes = rc.model.classes.size();
 
-  DetectionResults results;
-  results.meta = {{"use_camera", false}, {"use_lidar", true}, {"use_radar", false}, {"use_map", false}, {"use_external", false}};
-  std::vector<std::vector<ScoredBox>> sys_pred(classes), sys_gt(classes);  // per class
-  int64_t frame_id = 0;
+  SplitOutputs out;
+  out.detections.meta = {{"use_camera", false}, {"use_lidar", true}, {"use_radar", false}, {"use_map", false}, {"use_external", false}};
+  out.tracks.meta = out.detections.meta;
+  out.predictions.resize(classes), out.truth.resize(classes);
   ProgressBar progress("pnp_eval", index.frame_count(), "frames", options.quiet);
   const auto t0 = std::chrono::steady_clock::now();
   for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s) {
-    for (int32_t f = 0; f < int32_t(index.scenes[size_t(s)].frames.size()); ++f, ++frame_id) {
+    KalmanTracker tracker(rc.tracker);
+    for (int32_t f = 0; f < int32_t(index.scenes[size_t(s)].frames.size()); ++f, ++out.frames) {
       const ClipFrame frame = loader.load(s, f, Augmentation{});
-      std::vector<Detection> detections;
-      {
-        NoGradGuard no_grad;
-        detections = decode_detections(model.forward(frame.voxels).value(), grid, rc.decode);
+      const std::string token = frame.frame.is_keyframe ? ns.token("sample", frame.frame.sample) : "";
+      const std::vector<Detection> detections = frame_detections(model.get(), frame, rc);
+      std::vector<TrackOutput> tracks;
+      if (!options.tracker.empty()) {
+        std::vector<GlobalDetection> global;
+        for (const Detection& d : detections) global.push_back({d.class_index, to_global(d.box, frame.ego_to_global), d.score});
+        tracks = tracker.step(global, frame.frame.timestamp);
       }
-      for (const Detection& d : detections) sys_pred[size_t(d.class_index)].push_back({frame_id, d.box, d.score});
-      for (const BoxLabel& b : frame.labels)
-        if (b.class_index >= 0 && b.in_range)
-          sys_gt[size_t(b.class_index)].push_back({frame_id, BevBox{b.x, b.y, b.width, b.length, b.yaw}, 0});
-      if (frame.frame.is_keyframe) {
-        const std::string token = ns.token("sample", frame.frame.sample);
-        results.sample_order.push_back(token);
-        std::vector<ResultBox>& boxes = results.boxes[token];
-        for (const Detection& d : detections)
-          boxes.push_back(result_box(d, frame.ego_to_global, rc.model.classes[size_t(d.class_index)], rc.results));
-      }
+      collect_frame(frame, token, detections, options.tracker.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
       progress.tick();
     }
   }
   progress.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::filesystem::create_directories(options.out_dir);
-  write_detection_results(options.out_dir + "/results_nusc_det.json", results);
 
+  std::filesystem::create_directories(options.out_dir);
+  write_detection_results(options.out_dir + "/results_nusc_det.json", out.detections);
   DetectionEvalConfig eval;
   eval.classes = rc.model.classes;
   const VoxelGridConfig& g = loader_config.voxels;
   eval.bev_range_m = std::min({std::abs(g.x_min), g.x_max, std::abs(g.y_min), g.y_max});
-  Json metrics = evaluate_detection_results(ns, split, scenes, results, eval);
+  Json metrics = evaluate_detection_results(ns, split, scenes, out.detections, eval);
+  if (!options.tracker.empty()) {
+    write_tracking_results(options.out_dir + "/results_nusc_track.json", out.tracks);
+    TrackingEvalConfig tracking;
+    tracking.classes.clear();
+    for (const std::string& name : rc.model.classes)
+      if (is_tracking_name(name)) tracking.classes.push_back(name);
+    metrics["nusc_tracking"] = evaluate_tracking_results(ns, split, scenes, out.tracks, tracking)["nusc_tracking"];
+    plot_fde(options.out_dir + "/fde_vs_recall.png", out.predictions[0], out.truth[0], rc.model.classes[0]);
+  }
   // The system metrics over every 10 Hz frame replace the keyframe-only ones.
   int64_t n_gt = 0, n_pred = 0;
   for (size_t c = 0; c < classes; ++c) {
-    metrics["system"][rc.model.classes[c]] = system_metrics(sys_pred[c], sys_gt[c], eval.iou_thresholds);
-    n_gt += int64_t(sys_gt[c].size()), n_pred += int64_t(sys_pred[c].size());
+    metrics["system"][rc.model.classes[c]] = forecast_system_metrics(out.predictions[c], out.truth[c]);
+    n_gt += int64_t(out.truth[c].size()), n_pred += int64_t(out.predictions[c].size());
   }
-  metrics["counts"]["frames_system"] = "every 10 Hz frame";
-  metrics["counts"]["frames"] = frame_id;
+  metrics["counts"]["frames_system"] = options.tracker.empty() ? "every 10 Hz frame, detections" : "every 10 Hz frame, tracks";
+  metrics["counts"]["frames"] = out.frames;
   metrics["counts"]["system_gt"] = n_gt;
   metrics["counts"]["system_predictions"] = n_pred;
-  metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
-  metrics["inference"] = {{"frames", frame_id}, {"seconds", seconds}, {"frames_per_s", double(frame_id) / seconds}};
+  metrics["method"] = {{"detections", options.oracle_detections ? "oracle (ground truth with points)" : "detector"},
+                       {"tracker", options.tracker.empty() ? "none" : options.tracker}};
+  if (model) metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
+  metrics["inference"] = {{"frames", out.frames}, {"seconds", seconds}, {"frames_per_s", double(out.frames) / seconds}};
   write_file_atomic(options.out_dir + "/metrics.json", metrics.dump(2) + "\n");
   return metrics;
+}
+
+std::string format_system_table(const Json& metrics, const std::string& method) {
+  std::string out;
+  char line[512];
+  auto cell = [](const Json& v, double scale, const char* format) {
+    if (v.is_null()) return std::string("-");
+    char buf[32];
+    std::snprintf(buf, sizeof buf, format, scale * v.get<double>());
+    return std::string(buf);
+  };
+  for (const auto& [name, s] : metrics["system"].items()) {
+    std::snprintf(line, sizeof line,
+                  "Table 3 (system metrics, %s, %s; AP and recall in %%, ADE / FDE in m)\n"
+                  "  %-24s %8s %8s %10s %10s %8s %8s %8s %8s\n"
+                  "  %-24s %8s %8s %10s %10s %8s %8s %8s %8s\n",
+                  name.c_str(), metrics["counts"]["frames_system"].get<std::string>().c_str(), "method", "AP@0.1", "AP@0.5", "recall@0.1",
+                  "recall@0.5", "ADE@60%", "ADE@90%", "FDE@60%", "FDE@90%", method.c_str(), cell(s["AP@IoU0.1"], 100, "%.1f").c_str(),
+                  cell(s["AP@IoU0.5"], 100, "%.1f").c_str(), cell(s["max_recall@IoU0.1"], 100, "%.1f").c_str(),
+                  cell(s["max_recall@IoU0.5"], 100, "%.1f").c_str(), cell(s.value("ADE@recall0.6", Json()), 1, "%.2f").c_str(),
+                  cell(s.value("ADE@recall0.9", Json()), 1, "%.2f").c_str(), cell(s.value("FDE@recall0.6", Json()), 1, "%.2f").c_str(),
+                  cell(s.value("FDE@recall0.9", Json()), 1, "%.2f").c_str());
+    out += line;
+  }
+  return out;
 }
 
 }  // namespace pnp

@@ -1,12 +1,21 @@
-// Running a trained detector over a split and scoring it (pnp_eval --config --checkpoint):
-//   * every 10 Hz frame of every scene of the split through the detector (no augmentation);
+// Running a trained detector, alone or with the KF tracker baseline, over a split and scoring it
+// (pnp_eval --config C --checkpoint K [--tracker kf] [--oracle-detections]):
+//   * every 10 Hz frame of every scene of the split through the detector (no augmentation), or,
+//     with oracle detections, the ground-truth boxes that have LiDAR points (score 1);
+//   * with a tracker, each scene's frames in order through it (pnpnet/kf_tracker.h);
 //   * DIR/results_nusc_det.json: the keyframes' detections in the nuScenes submission format
-//     (global coordinates; every keyframe present, empty lists included). The detector predicts
-//     BEV boxes only; height, z, velocity and attribute follow Note [Honest results files]
-//     (train/nusc_eval.h): the config's height prior, the ground plane, [0, 0], "";
-//   * DIR/metrics.json: the nuScenes detection AP on those keyframes (nusc_eval.h), and the system
-//     metrics over every 10 Hz frame on all objects (interpolated labels between keyframes), for
-//     every class of model.classes.
+//     (global coordinates; every keyframe present, empty lists included), fields by Note [Honest
+//     results files] (train/nusc_eval.h): with a tracker, a detection's velocity is that of the
+//     track it updated or started, and its attribute follows that speed;
+//   * DIR/results_nusc_track.json (with a tracker): the confirmed tracks at the keyframes. Coasted
+//     boxes (frames without a detection) are left out unless results.submit_coasted_tracks: the
+//     devkit gives every box its track's mean score, so no threshold would remove a coasted tail
+//     after an object is really gone, and it interpolates a track's gaps between observed boxes
+//     anyway;
+//   * DIR/metrics.json: nuScenes detection AP (nusc_eval.h), tracking metrics (nusc_tracking.h),
+//     and the system metrics over every 10 Hz frame on all objects (forecast_metrics.h: of the
+//     tracks, with their constant-velocity forecasts, or of the detections without forecasts),
+//     for every class of model.classes; DIR/fde_vs_recall.png (with a tracker).
 #pragma once
 
 #include <string>
@@ -17,9 +26,14 @@ namespace pnp {
 
 struct DetectorEvalOptions {
   std::string config_path, checkpoint, out_dir, split;  // split "" = the config's val_split
+  std::string tracker;                                  // "" (detections only) or "kf"
+  bool oracle_detections = false;                       // ground truth with points instead of the detector (no checkpoint)
   bool quiet = false;
 };
 
 Json evaluate_detector(const DetectorEvalOptions& options);
+
+// The paper's Table 3 layout (AP, max recall, ADE, FDE) of metrics.json's "system" as text.
+std::string format_system_table(const Json& metrics, const std::string& method);
 
 }  // namespace pnp

@@ -71,6 +71,8 @@ struct ResultsConfig {
   // for a bus), a cycle "cycle.with_rider" / "cycle.without_rider", a pedestrian
   // "pedestrian.moving" / "pedestrian.standing"; traffic cones and barriers get "".
   double moving_speed_mps = 0.2;
+  // Tracking submissions: also the boxes of frames a track coasted through (train/detector_eval.h).
+  bool submit_coasted_tracks = false;
 };
 
 // The attribute of a box of class `name` moving at `speed_mps` (Note [Honest results files]).

@@ -1,7 +1,8 @@
-// pnp_eval: the detection metrics, printed in the paper's Table 1 layout and written to DIR/metrics.json.
-//   pnp_eval --config C --checkpoint CK --out DIR [--split S]
-//       runs the trained detector over every frame of the split (default: the config's val_split),
-//       writes DIR/results_nusc_det.json and scores it (see train/detector_eval.h);
+// pnp_eval: the paper's metrics, printed in its Tables 1-3 layouts and written to DIR/metrics.json.
+//   pnp_eval --config C --checkpoint CK --out DIR [--split S] [--tracker kf] [--oracle-detections]
+//       runs the trained detector (or the ground truth with points) over every frame of the split
+//       (default: the config's val_split), with the KF tracker when asked, writes the results
+//       files and scores them (see train/detector_eval.h);
 //   pnp_eval --results FILE.json --dataroot D --version V --split S --out DIR [--classes car,pedestrian]
 //       scores a nuScenes results file from any method: a detection submission with the devkit's
 //       detection AP (train/nusc_eval.h), a tracking one (boxes with tracking_id) with its tracking
@@ -66,16 +67,26 @@ int main(int argc, char** argv) {
   bool fixed_interpolation = false;
   app.add_flag("--fixed-interpolation", fixed_interpolation,
                "tracking: interpolate missing keyframes with the corrected weights (the official numbers use the devkit's inverted ones)");
+  std::string tracker;
+  app.add_option("--tracker", tracker, "with --config: track the detections (kf: the Kalman-filter baseline)");
+  bool oracle = false;
+  app.add_flag("--oracle-detections", oracle, "with --config: the ground-truth boxes with LiDAR points (score 1) instead of the detector");
   results_opt->excludes(config_opt);
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
   try {
     if (!config.empty()) {
-      PNP_CHECK(!checkpoint.empty(), "--config needs --checkpoint");
-      pnp::DetectorEvalOptions o{config, checkpoint, out, split, false};
+      PNP_CHECK(!checkpoint.empty() || oracle, "--config needs --checkpoint (or --oracle-detections)");
+      pnp::DetectorEvalOptions o;
+      o.config_path = config, o.checkpoint = checkpoint, o.out_dir = out, o.split = split, o.tracker = tracker,
+      o.oracle_detections = oracle;
       const nlohmann::ordered_json metrics = pnp::evaluate_detector(o);
-      std::printf("%s", pnp::format_detection_table(metrics, "PnPNet detector (ours)").c_str());
-      std::printf("wrote %s/metrics.json and %s/results_nusc_det.json (%.1f frames/s)\n", out.c_str(), out.c_str(),
+      const std::string method = std::string(oracle ? "oracle detections" : "PnPNet detector") + (tracker.empty() ? "" : " + " + tracker);
+      std::printf("%s", pnp::format_detection_table(metrics, method).c_str());
+      if (metrics.contains("nusc_tracking")) std::printf("%s", pnp::format_tracking_table(metrics, method).c_str());
+      std::printf("%s", pnp::format_system_table(metrics, method).c_str());
+      std::printf("wrote %s/metrics.json, results_nusc_det.json%s (%.1f frames/s)\n", out.c_str(),
+                  tracker.empty() ? "" : ", results_nusc_track.json, fde_vs_recall.png",
                   metrics["inference"]["frames_per_s"].get<double>());
       return 0;
     }

@@ -1,0 +1,58 @@
+// pnp_eval's tracker path end to end with oracle detections (the ground truth with LiDAR points,
+// score 1) through the KF tracker on a small synthetic split: near-perfect tracking metrics, the
+// results files valid for the devkit's format, detections carrying their track's velocity and the
+// attribute of that speed, forecasts scored. Writes a dataset: labelled slow.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "data/synth/dataset_writer.h"
+#include "train/detector_eval.h"
+#include "train/nusc_eval.h"
+#include "train/nusc_tracking.h"
+
+using namespace pnp;
+namespace fs = std::filesystem;
+
+TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
+  const std::string root = (fs::temp_directory_path() / ("pnp_tracker_eval_" + std::to_string(::getpid()))).string();
+  fs::remove_all(root);
+  synth::SynthOptions o;
+  o.out = root + "/data", o.scenes = 2, o.seed = 9, o.scene_seconds = 8, o.quiet = true, o.val_fraction = 0.5;
+  synth::write_synthetic_dataset(o);
+  Json config = Json::parse(R"({"data": {"version": "v1.0-synth", "train_split": "synth_train", "val_split": "synth_val", "sweeps": 1},
+                                "voxels": {"size": [0.625, 0.625, 1.0]}})");
+  config["data"]["dataroot"] = root + "/data";
+  const std::string config_path = root + "/config.json";
+  std::ofstream(config_path) << config.dump();
+  DetectorEvalOptions options;
+  options.config_path = config_path, options.out_dir = root + "/eval", options.tracker = "kf", options.oracle_detections = true;
+  options.quiet = true;
+  const Json m = evaluate_detector(options);
+  const Json& t = m["nusc_tracking"]["car"];
+  EXPECT_GT(t["amota"].get<double>(), 0.9);
+  EXPECT_LE(t["ids"].get<int64_t>(), 1);
+  EXPECT_EQ(t["fp"].get<int64_t>(), 0);
+  EXPECT_NEAR(m["nusc_detection"]["car"]["AP"].get<double>(), 1.0, 1e-12);
+  const Json& s = m["system"]["car"];
+  EXPECT_TRUE(s.contains("ADE@recall0.6") && s.contains("FDE@recall0.9"));
+  EXPECT_TRUE(s["ADE@recall0.6"].is_number());
+  for (const char* f : {"results_nusc_det.json", "results_nusc_track.json", "metrics.json", "fde_vs_recall.png"})
+    EXPECT_TRUE(fs::exists(options.out_dir + "/" + f)) << f;
+  // The tracking file reads back as a submission; the detections carry velocities and attributes.
+  const Json track_file = read_results_json(options.out_dir + "/results_nusc_track.json");
+  EXPECT_TRUE(is_tracking_submission(track_file));
+  tracking_results_from_json(track_file, options.out_dir + "/results_nusc_track.json");
+  const DetectionResults det = read_detection_results(options.out_dir + "/results_nusc_det.json");
+  int64_t moving = 0, parked = 0;
+  for (const auto& [token, boxes] : det.boxes)
+    for (const ResultBox& b : boxes) {
+      moving += b.attribute_name == "vehicle.moving" && std::hypot(b.velocity[0], b.velocity[1]) > 0.2;
+      parked += b.attribute_name == "vehicle.parked" && std::hypot(b.velocity[0], b.velocity[1]) <= 0.2;
+    }
+  EXPECT_GT(moving, 5);
+  EXPECT_GT(parked, 5);
+  fs::remove_all(root);
+}
