@@ -18,14 +18,17 @@ double wrap(double a) { return std::remainder(a, 2 * kPi); }
 
 void KfTrackerConfig::validate() const {
   lifecycle.validate();
-  PNP_CHECK(cost == "center" || cost == "iou", "tracker.cost must be \"center\" or \"iou\", got \"", cost, "\"");
-  PNP_CHECK(gate_m > 0, "tracker.gate_m must be > 0");
-  PNP_CHECK(min_iou > 0 && min_iou <= 1, "tracker.min_iou must be in (0, 1]");
-  PNP_CHECK(coast_score_decay > 0 && coast_score_decay <= 1, "tracker.coast_score_decay must be in (0, 1]");
-  PNP_CHECK(kalman.position_noise_m > 0 && kalman.heading_noise_rad > 0 && kalman.acceleration_noise > 0 && kalman.heading_rate_noise > 0 &&
-                kalman.initial_speed_std > 0,
-            "tracker.kalman: every noise must be > 0");
-  PNP_CHECK(kalman.size_smoothing >= 0 && kalman.size_smoothing < 1, "tracker.kalman.size_smoothing must be in [0, 1)");
+  PNP_CHECK(cost == "center" || cost == "iou", "'tracker.cost' must be \"center\" or \"iou\", got \"", cost, "\"");
+  PNP_CHECK(gate_m > 0, "'tracker.gate_m' must be > 0");
+  PNP_CHECK(min_iou > 0 && min_iou <= 1, "'tracker.min_iou' must be in (0, 1]");
+  PNP_CHECK(coast_score_decay > 0 && coast_score_decay <= 1, "'tracker.coast_score_decay' must be in (0, 1]");
+  for (const auto& [key, value] : {std::pair<const char*, double>{"position_noise_m", kalman.position_noise_m},
+                                   {"heading_noise_rad", kalman.heading_noise_rad},
+                                   {"acceleration_noise", kalman.acceleration_noise},
+                                   {"heading_rate_noise", kalman.heading_rate_noise},
+                                   {"initial_speed_std", kalman.initial_speed_std}})
+    PNP_CHECK(value > 0, "'tracker.kalman.", key, "' must be > 0, got ", value);
+  PNP_CHECK(kalman.size_smoothing >= 0 && kalman.size_smoothing < 1, "'tracker.kalman.size_smoothing' must be in [0, 1)");
 }
 
 KalmanTracker::KalmanTracker(const KfTrackerConfig& config) : config_(config), tracks_(config.lifecycle) { config_.validate(); }
@@ -154,7 +157,7 @@ std::vector<TrackOutput> KalmanTracker::step(const std::vector<GlobalDetection>&
     if (j >= existing)  // a newborn: the detection it started from
       for (size_t i = 0, born = existing; i < detections.size(); ++i)
         if (track_of[i] < 0 && born++ == j) detection = int64_t(i);
-    out.push_back({t.id, t.class_index, t.last(), detection});
+    out.push_back({t.id, t.class_index, t.last(), detection, t.hits >= 2});
   }
   for (const Track& t : tracks_.prune()) filters_.erase(t.id);
   return out;

@@ -54,6 +54,7 @@ struct TrackOutput {
   int32_t class_index = 0;
   TrackState state;
   int64_t detection = -1;
+  bool velocity_estimated = false;  // false for a track seen once: its velocity is the filter's 0 prior
 };
 
 class KalmanTracker {

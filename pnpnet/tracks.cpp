@@ -15,8 +15,8 @@ int64_t Track::last_update_us() const {
 }
 
 void TrackLifecycleConfig::validate() const {
-  PNP_CHECK(birth_hits >= 1, "tracker: birth_hits must be >= 1, got ", birth_hits);
-  PNP_CHECK(max_misses >= 0, "tracker: max_misses must be >= 0, got ", max_misses);
+  PNP_CHECK(birth_hits >= 1, "'tracker.lifecycle.birth_hits' must be >= 1, got ", birth_hits);
+  PNP_CHECK(max_misses >= 0, "'tracker.lifecycle.max_misses' must be >= 0, got ", max_misses);
 }
 
 TrackSet::TrackSet(TrackLifecycleConfig config) : config_(config) { config_.validate(); }

@@ -149,7 +149,11 @@ void validate(const RunConfig& c, const std::string& where) {
   PNP_CHECK(c.predict.step_s > 0 && waypoints >= 1 && std::abs(waypoints - std::round(waypoints)) < 1e-9, where,
             ": 'predict.horizon_s' must be a whole number (>= 1) of 'predict.step_s'");
   for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, where, ": 'results.box_height_m.", name, "' must be > 0");
-  checked(where, "tracker", [&] { c.tracker.validate(); });
+  try {
+    c.tracker.validate();  // its messages name the keys ('tracker.gate_m')
+  } catch (const Error& e) {
+    throw Error(detail::concat(where, ": ", e.what()));
+  }
   const VoxelGridConfig g = c.voxel_grid();
   checked(where, "voxels", [&] { g.validate(); });
   PNP_CHECK(g.rows() % 16 == 0 && g.columns() % 16 == 0, where, ": the voxel grid (", g.rows(), " x ", g.columns(),

@@ -58,7 +58,7 @@ struct ModelConfig {
 };
 
 struct PredictConfig {  // the forecast horizon [3 s at 0.5 s steps: 6 waypoints]; also the labels' futures
-  double horizon_s = 3.0, step_s = 0.5;
+  double horizon_s = LabelConfig{}.future_horizon_s, step_s = LabelConfig{}.future_step_s;
 };
 
 struct TrainConfig {

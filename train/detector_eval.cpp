@@ -95,15 +95,18 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     if (b.class_index >= 0 && b.in_range)
       out.truth[size_t(b.class_index)].push_back({{out.frames, {b.x, b.y, b.width, b.length, b.yaw}, 0}, b.future, b.future_valid});
   std::vector<const TrackOutput*> track_of(detections.size(), nullptr);
+  const LabelConfig labels = rc.loader().labels;
   if (tracks) {
     for (const TrackOutput& t : *tracks) {
+      if (t.detection >= 0) track_of[size_t(t.detection)] = &t;
       ForecastBox f{{out.frames, to_ego(t.state.box, global_to_ego), t.state.score}, {}};
+      const BevBox& in_ego = f.box.box;  // a track coasting out of the labelled range is not a system box
+      if (in_ego.x < labels.x_min || in_ego.x >= labels.x_max || in_ego.y < labels.y_min || in_ego.y >= labels.y_max) continue;
       for (const auto& p : KalmanTracker::forecast(t.state, rc.predict.step_s, waypoints)) {
         const Eigen::Vector3d e = global_to_ego.apply(Eigen::Vector3d(p[0], p[1], 0));
         f.future.push_back({e.x(), e.y()});
       }
       out.predictions[size_t(t.class_index)].push_back(f);
-      if (t.detection >= 0) track_of[size_t(t.detection)] = &t;
     }
   } else {
     for (const Detection& d : detections) out.predictions[size_t(d.class_index)].push_back({{out.frames, d.box, d.score}, {}});
@@ -126,7 +129,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     const std::string& name = rc.model.classes[size_t(t.class_index)];
     if (!is_tracking_name(name) || (!t.state.observed && !rc.results.submit_coasted_tracks)) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
-    const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, &velocity, rc.results);
+    const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
     TrackingBox b;
     b.translation = r.translation, b.size = r.size, b.rotation = r.rotation, b.velocity = r.velocity;
     b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name, b.tracking_score = t.state.score;
@@ -135,8 +138,8 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
 }
 
 void plot_fde(const std::string& path, const std::vector<ForecastBox>& predictions, const std::vector<FutureTruth>& truth,
-              const std::string& name) {
-  const FdeCurve curve = fde_against_recall(predictions, truth);
+              const std::string& name, const ForecastMetricsConfig& config) {
+  const FdeCurve curve = fde_against_recall(predictions, truth, config);
   if (curve.recall.empty()) return;
   const Rgb colours[] = {{40, 110, 220}, {220, 90, 40}, {20, 150, 60}};
   std::vector<PlotSeries> series;
@@ -212,12 +215,16 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
     for (const std::string& name : rc.model.classes)
       if (is_tracking_name(name)) tracking.classes.push_back(name);
     metrics["nusc_tracking"] = evaluate_tracking_results(ns, split, scenes, out.tracks, tracking)["nusc_tracking"];
-    plot_fde(options.out_dir + "/fde_vs_recall.png", out.predictions[0], out.truth[0], rc.model.classes[0]);
   }
+  ForecastMetricsConfig forecast;
+  forecast.step_s = rc.predict.step_s;
   // The system metrics over every 10 Hz frame replace the keyframe-only ones.
   int64_t n_gt = 0, n_pred = 0;
   for (size_t c = 0; c < classes; ++c) {
-    metrics["system"][rc.model.classes[c]] = forecast_system_metrics(out.predictions[c], out.truth[c]);
+    metrics["system"][rc.model.classes[c]] = forecast_system_metrics(out.predictions[c], out.truth[c], forecast);
+    if (!options.tracker.empty())
+      plot_fde(options.out_dir + "/fde_vs_recall_" + rc.model.classes[c] + ".png", out.predictions[c], out.truth[c], rc.model.classes[c],
+               forecast);
     n_gt += int64_t(out.truth[c].size()), n_pred += int64_t(out.predictions[c].size());
   }
   metrics["counts"]["frames_system"] = options.tracker.empty() ? "every 10 Hz frame, detections" : "every 10 Hz frame, tracks";

@@ -15,7 +15,10 @@
 //   * DIR/metrics.json: nuScenes detection AP (nusc_eval.h), tracking metrics (nusc_tracking.h),
 //     and the system metrics over every 10 Hz frame on all objects (forecast_metrics.h: of the
 //     tracks, with their constant-velocity forecasts, or of the detections without forecasts),
-//     for every class of model.classes; DIR/fde_vs_recall.png (with a tracker).
+//     for every class of model.classes; DIR/fde_vs_recall_CLASS.png (with a tracker): the FDE at
+//     1, 2 and 3 s of the true positives against recall.
+//   A detection that updates a track takes its velocity once the track has one (seen twice); a
+//   newborn's detection keeps the velocity prior and no attribute.
 #pragma once
 
 #include <string>

@@ -13,7 +13,9 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "data/frames.h"
 #include "train/detection_metrics.h"
+#include "train/nusc_eval.h"
 
 namespace pnp {
 

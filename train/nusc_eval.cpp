@@ -52,6 +52,7 @@ DetectionResults detection_results_from_json(const json& j, const std::string& p
             ": a nuScenes results file is {\"meta\": {...}, \"results\": {SAMPLE_TOKEN: [boxes]}}");
   PNP_CHECK(j.contains("meta") && j["meta"].is_object(), path, ": missing the \"meta\" object (use_lidar, use_camera, ...)");
   DetectionResults out;
+  out.path = path;
   out.meta = j["meta"];
   for (auto it = j["results"].begin(); it != j["results"].end(); ++it) {
     const std::string& sample = it.key();
@@ -63,7 +64,8 @@ DetectionResults detection_results_from_json(const json& j, const std::string& p
       const json& b = it.value()[k];
       const std::string where = detail::concat(path, ": sample ", sample, " box ", k);
       PNP_CHECK(b.is_object(), where, " is not an object");
-      PNP_CHECK(b.value("sample_token", "") == sample, where, ": its sample_token differs from the key it is listed under");
+      PNP_CHECK(b.contains("sample_token") && b["sample_token"].is_string(), where, ": missing sample_token");
+      PNP_CHECK(b["sample_token"].get<std::string>() == sample, where, ": its sample_token differs from the key it is listed under");
       ResultBox r;
       r.translation = numbers<3>(b, "translation", where);
       r.size = numbers<3>(b, "size", where);
@@ -79,6 +81,10 @@ DetectionResults detection_results_from_json(const json& j, const std::string& p
       PNP_CHECK(b.contains("attribute_name") && b["attribute_name"].is_string(), where,
                 ": missing attribute_name (the devkit requires it; \"\" when there is none)");
       r.attribute_name = b["attribute_name"].get<std::string>();
+      if (b.contains("num_pts")) {
+        PNP_CHECK(b["num_pts"].is_number_integer(), where, ": num_pts must be an integer");
+        r.num_pts = b["num_pts"].get<int64_t>();
+      }
       PNP_CHECK(r.attribute_name.empty() || is_attribute_name(r.attribute_name), where, ": unknown attribute_name '", r.attribute_name,
                 "' (the devkit knows ", joined(attribute_names()), ", or \"\")");
       boxes.push_back(std::move(r));
@@ -118,7 +124,7 @@ std::string attribute_for_speed(const std::string& name, double speed_mps, doubl
 }
 
 std::vector<Row> split_samples_checked(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
-                                       const std::vector<std::string>& result_samples) {
+                                       const std::vector<std::string>& result_samples, const std::string& results_path) {
   std::vector<Row> samples;
   for (Row s : scenes)
     for (Row sample : ns.scene_samples(s)) samples.push_back(sample);
@@ -128,11 +134,11 @@ std::vector<Row> split_samples_checked(const NuScenes& ns, const std::string& sp
   std::string first_missing;
   for (const std::string& token : expected)
     if (!given.count(token) && missing++ == 0) first_missing = token;
-  PNP_CHECK(missing == 0, "the results lack ", missing, " of the ", expected.size(), " samples of split '", split,
+  PNP_CHECK(missing == 0, results_path, ": the results lack ", missing, " of the ", expected.size(), " samples of split '", split,
             "' (first: ", first_missing, "); every sample needs an entry, an empty list when it has no boxes");
   for (const std::string& token : result_samples)
-    PNP_CHECK(expected.count(token), "the results hold sample ", token, ", which is not in split '", split, "' of ", ns.dataroot(), "/",
-              ns.version());
+    PNP_CHECK(expected.count(token), results_path, ": the results hold sample ", token, ", which is not in split '", split, "' of ",
+              ns.dataroot(), "/", ns.version());
   return samples;
 }
 
@@ -178,7 +184,8 @@ nlohmann::ordered_json class_ap(const std::vector<ScoredBox>& pred, const std::v
 nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
                                                   const DetectionResults& results, const DetectionEvalConfig& config) {
   const NuScenesTables& t = ns.tables();
-  const std::vector<Row> samples = split_samples_checked(ns, split, scenes, results.sample_order);
+  const std::vector<Row> samples =
+      split_samples_checked(ns, split, scenes, results.sample_order, results.path.empty() ? "the results" : results.path);
   // Per class (index into config.classes): the devkit's boxes and the system metrics' boxes.
   const size_t classes = config.classes.size();
   std::vector<std::vector<ScoredBox>> nusc_pred(classes), nusc_gt(classes), sys_pred(classes), sys_gt(classes);
@@ -223,7 +230,7 @@ nlohmann::ordered_json evaluate_detection_results(const NuScenes& ns, const std:
   for (const std::string& token : results.sample_order)
     for (const ResultBox& r : results.boxes.at(token)) {
       const int64_t c = class_of(r.detection_name);
-      if (c >= 0) add(size_t(c), frames.at(token), r.translation, r.size, r.rotation, r.detection_score, true, true);
+      if (c >= 0) add(size_t(c), frames.at(token), r.translation, r.size, r.rotation, r.detection_score, r.num_pts != 0, true);
     }
 
   nlohmann::ordered_json out;

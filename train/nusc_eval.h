@@ -50,9 +50,11 @@ struct ResultBox {
   std::array<double, 2> velocity{};
   std::string detection_name, attribute_name;
   double detection_score = 0;
+  int64_t num_pts = -1;  // optional in the format; the devkit drops a box that carries 0
 };
 
 struct DetectionResults {
+  std::string path;  // the file it was read from (for messages)
   nlohmann::ordered_json meta;
   std::vector<std::string> sample_order;                // as in the file
   std::map<std::string, std::vector<ResultBox>> boxes;  // by sample token
@@ -88,7 +90,7 @@ void write_detection_results(const std::string& path, const DetectionResults& re
 // The split's samples in order, checked against the samples a results file holds: every one must
 // be there, and no other (errors name the first missing or foreign token).
 std::vector<Row> split_samples_checked(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
-                                       const std::vector<std::string>& result_samples);
+                                       const std::vector<std::string>& result_samples, const std::string& results_path = "the results");
 
 // The devkit's bike-rack filter (eval/common/loaders.py filter_eval_boxes): a bicycle or
 // motorcycle whose centre lies inside (or on) a static_object.bicycle_rack box of the sample is

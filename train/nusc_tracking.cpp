@@ -13,10 +13,11 @@
 //     1e-6 m of noise on map-frame coordinates, which MOTP and the 2 m gate see;
 //   * an interpolated box takes the class of its right neighbour (tracks join by id across classes);
 //   * FAF divides by the frames that have boxes of the class.
+//   * a prediction that carries a num_pts field of 0 is dropped, as the devkit's point filter drops it.
 //   Where we are stricter than the devkit: a results file must hold exactly the split's samples
-//   (the devkit ignores extra samples of a custom split), and every box needs a finite
-//   tracking_score (the devkit takes a missing one as -1). A box's num_pts field, which the devkit
-//   would use to drop predictions with 0 points, is not read.
+//   (the devkit ignores extra samples of a custom split), every box needs a finite tracking_score
+//   (the devkit takes a missing one as -1), and a box's sample_token must be the key it is listed
+//   under (the devkit files it under the key whatever its own token says).
 #include "train/nusc_tracking.h"
 
 #include <algorithm>
@@ -149,7 +150,9 @@ std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>&
       }
       auto& pred = st.pred.emplace_back();
       for (const TrackingBox& b : results.boxes.at(ns.token("sample", sample))) {
-        if (ego_distance(b.translation, ego) >= class_range_m(b.tracking_name) || racks.filters(b.tracking_name, b.translation)) continue;
+        if (ego_distance(b.translation, ego) >= class_range_m(b.tracking_name) || b.num_pts == 0 ||
+            racks.filters(b.tracking_name, b.translation))
+          continue;
         const int64_t id = pred_ids.try_emplace(b.tracking_id, int64_t(pred_ids.size())).first->second;
         pred.push_back({b.translation[0], b.translation[1], b.tracking_score, id, tracking_class(b.tracking_name)});
       }
@@ -319,6 +322,7 @@ TrackingResults tracking_results_from_json(const json& j, const std::string& pat
             ": a nuScenes results file is {\"meta\": {...}, \"results\": {SAMPLE_TOKEN: [boxes]}}");
   PNP_CHECK(j.contains("meta") && j["meta"].is_object(), path, ": missing the \"meta\" object (use_lidar, use_camera, ...)");
   TrackingResults out;
+  out.path = path;
   out.meta = j["meta"];
   for (auto it = j["results"].begin(); it != j["results"].end(); ++it) {
     const std::string& sample = it.key();
@@ -330,7 +334,8 @@ TrackingResults tracking_results_from_json(const json& j, const std::string& pat
       const json& b = it.value()[k];
       const std::string where = detail::concat(path, ": sample ", sample, " box ", k);
       PNP_CHECK(b.is_object(), where, " is not an object");
-      PNP_CHECK(b.value("sample_token", "") == sample, where, ": its sample_token differs from the key it is listed under");
+      PNP_CHECK(b.contains("sample_token") && b["sample_token"].is_string(), where, ": missing sample_token");
+      PNP_CHECK(b["sample_token"].get<std::string>() == sample, where, ": its sample_token differs from the key it is listed under");
       TrackingBox r;
       r.translation = numbers<3>(b, "translation", where);
       r.size = numbers<3>(b, "size", where);
@@ -346,6 +351,10 @@ TrackingResults tracking_results_from_json(const json& j, const std::string& pat
       PNP_CHECK(b.contains("tracking_score") && b["tracking_score"].is_number(), where, ": missing tracking_score (a number)");
       r.tracking_score = b["tracking_score"].get<double>();
       PNP_CHECK(std::isfinite(r.tracking_score), where, ": tracking_score is not finite");
+      if (b.contains("num_pts")) {
+        PNP_CHECK(b["num_pts"].is_number_integer(), where, ": num_pts must be an integer");
+        r.num_pts = b["num_pts"].get<int64_t>();
+      }
       boxes.push_back(std::move(r));
     }
   }
@@ -370,6 +379,21 @@ void write_tracking_results(const std::string& path, const TrackingResults& resu
     out["results"][sample] = std::move(list);
   }
   write_file_atomic(path, out.dump() + "\n");
+}
+
+std::vector<std::string> tracking_classes_present(const NuScenes& ns, const std::vector<Row>& scenes, const TrackingResults& results) {
+  const NuScenesTables& t = ns.tables();
+  std::unordered_set<std::string> present;
+  for (Row scene : scenes)
+    for (Row sample : ns.scene_samples(scene))
+      for (Row a : ns.sample_annotations(sample))
+        present.insert(detection_name(t.category[size_t(t.instance[size_t(t.sample_annotation[size_t(a)].instance)].category)].name));
+  for (const auto& [token, boxes] : results.boxes)
+    for (const TrackingBox& b : boxes) present.insert(b.tracking_name);
+  std::vector<std::string> out;
+  for (const std::string& name : tracking_names())
+    if (present.count(name)) out.push_back(name);
+  return out;
 }
 
 std::string format_tracking_table(const json& metrics, const std::string& method) {
@@ -399,7 +423,8 @@ std::string format_tracking_table(const json& metrics, const std::string& method
 
 json evaluate_tracking_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes, const TrackingResults& results,
                                const TrackingEvalConfig& config) {
-  const std::vector<Row> samples = split_samples_checked(ns, split, scenes, results.sample_order);
+  const std::vector<Row> samples =
+      split_samples_checked(ns, split, scenes, results.sample_order, results.path.empty() ? "the results" : results.path);
   for (const std::string& name : config.classes)
     PNP_CHECK(is_tracking_name(name), "tracking evaluation: '", name, "' is not a tracking class (the devkit knows ",
               joined(tracking_names()), ")");

@@ -37,9 +37,11 @@ struct TrackingBox {
   std::array<double, 2> velocity{};
   std::string tracking_id, tracking_name;
   double tracking_score = 0;
+  int64_t num_pts = -1;  // optional in the format; the devkit drops a box that carries 0
 };
 
 struct TrackingResults {
+  std::string path;  // the file it was read from (for messages)
   nlohmann::ordered_json meta;
   std::vector<std::string> sample_order;                  // as in the file
   std::map<std::string, std::vector<TrackingBox>> boxes;  // by sample token, in file order
@@ -67,6 +69,10 @@ struct TrackingEvalConfig {
 // and units (fractions, metres, counts, seconds for tid and lgd); null where the devkit has NaN.
 nlohmann::ordered_json evaluate_tracking_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
                                                  const TrackingResults& results, const TrackingEvalConfig& config = {});
+
+// The tracking classes the devkit would give numbers for: those with ground truth in the scenes or
+// boxes in the results (the devkit scores all 7; a class with neither has only NaN), in its order.
+std::vector<std::string> tracking_classes_present(const NuScenes& ns, const std::vector<Row>& scenes, const TrackingResults& results);
 
 // The paper's Table 2 layout (AMOTA, AMOTP, RECALL, MOTA, MOTP, MT, ML, FP, IDS, FRAG, TID, LGD) as text.
 std::string format_tracking_table(const nlohmann::ordered_json& metrics, const std::string& method);

@@ -82,8 +82,10 @@ TEST(LabelsOverTime, AParkedCarMovedFromAnEarlierFrameIsItsLabelThere) {
   AugmentConfig augment;
   Rng rng(21);
   int64_t compared = 0;
-  for (int trial = 0; trial < 4; ++trial) {
-    const ClipSpec spec{trial % 2, 3 + trial, 12, Augmentation::sample(rng, augment)};
+  for (int trial = 0; trial < 5; ++trial) {
+    Augmentation a = Augmentation::sample(rng, augment);
+    if (trial == 4) a.flip = true, a.scale = 1.05, a.rotation = -0.7;  // a flip for sure
+    const ClipSpec spec{trial % 2, 3 + trial, 12, a};
     const Clip clip = f.loader.load(spec);
     for (int32_t from = 0; from < 12; from += 5)
       for (int32_t to = from + 1; to < 12; to += 3) {

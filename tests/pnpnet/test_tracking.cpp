@@ -78,7 +78,8 @@ TEST(KalmanTracker, KeepsIdentitiesThroughACrossingAndReadsAFlippedHeading) {
   config.lifecycle.birth_hits = 2;
   KalmanTracker tracker(config);
   std::vector<TrackOutput> out;
-  // Two cars on crossing paths, 1.5 m apart at the crossing, both at 10 m/s.
+  // Two cars at 10 m/s on crossing paths that meet at (0.75, 0.75) at t = 2.075 s: the frames at
+  // 2.0 and 2.1 s have them 1.06 m and 0.35 m apart; their velocities tell them apart.
   for (int k = 0; k < 40; ++k) {
     const double t = 0.1 * k;
     out = tracker.step({car(-20 + 10 * t, 0.75), car(0.75, -20 + 10 * t, M_PI / 2)}, frame_us(k));
@@ -104,6 +105,24 @@ TEST(KalmanTracker, KeepsIdentitiesThroughACrossingAndReadsAFlippedHeading) {
   EXPECT_EQ(other.tracks().tracks().size(), 2u);
   config.cost = "nearest";
   EXPECT_THROW(KalmanTracker{config}, Error);
+}
+
+TEST(KalmanTracker, AssociatesOnBevIouWhenAsked) {
+  KfTrackerConfig config;
+  config.cost = "iou", config.min_iou = 0.3;
+  KalmanTracker tracker(config);
+  tracker.step({car(0, 0)}, 0);
+  // 1 m along the length of a 4.5 m car: IoU (4.5 - 1) / (4.5 + 1) = 0.64, the same track.
+  auto out = tracker.step({car(1.0, 0)}, frame_us(1));
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].track_id, 0);
+  EXPECT_TRUE(out[0].velocity_estimated);
+  // 1.5 m across a 1.9 m wide car: IoU 0.12 < 0.3, a new track although within the 2 m centre gate.
+  out = tracker.step({car(2.0, 1.5)}, frame_us(2));
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_FALSE(out[0].state.observed);
+  EXPECT_EQ(out[1].track_id, 1);
+  EXPECT_FALSE(out[1].velocity_estimated);
 }
 
 TEST(GroundTruthMatching, LeastTotalDistanceWithinTheGatePerClass) {

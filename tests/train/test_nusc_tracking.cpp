@@ -11,6 +11,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "autograd/error.h"
 #include "common/errors.h"
@@ -163,6 +164,43 @@ TEST(NuscTracking, ABoxMovedAwayInATrackIsOneFragmentAndADroppedOneIsInterpolate
   const auto d = f.car(dropped);
   EXPECT_EQ(d["frag"].get<int64_t>(), 0);
   EXPECT_EQ(d["fn"].get<int64_t>(), 0);
+}
+
+TEST(NuscTracking, TheDevkitsInvertedInterpolationWeightsAndTheFixedOnes) {
+  // A moving car's track misses three keyframes in a row. The devkit gives the right box the
+  // weight (t_right - t) / (t_right - t_left): at the first missing keyframe 3/4 instead of 1/4, so
+  // the interpolated box sits half the 2 s displacement off (the middle one is right by symmetry);
+  // at >= 2.5 m/s that is beyond the 2 m gate: two misses. The corrected weights put them on the car.
+  const Fixture f;
+  std::string chosen;
+  // Find a run of 5 keyframes of one car moving >= 5 m between the first and the last.
+  std::map<std::string, std::vector<std::pair<size_t, std::array<double, 3>>>> track;
+  for (size_t k = 0; k < f.truth.sample_order.size(); ++k)
+    for (const TrackingBox& b : f.truth.boxes.at(f.truth.sample_order[k]))
+      if (b.tracking_name == "car") track[b.tracking_id].push_back({k, b.translation});
+  size_t first = 0;
+  for (const auto& [tid, boxes] : track)
+    for (size_t i = 0; i + 4 < boxes.size() && chosen.empty(); ++i)
+      if (boxes[i + 4].first == boxes[i].first + 4 &&
+          std::hypot(boxes[i + 4].second[0] - boxes[i].second[0], boxes[i + 4].second[1] - boxes[i].second[1]) >= 5.0) {
+        const Eigen::Vector3d ego =
+            ego_to_global(f.ns, f.ns.keyframe_of(f.ns.find("sample", f.truth.sample_order[boxes[i].first]), "LIDAR_TOP")).translation;
+        if (std::hypot(boxes[i].second[0] - ego.x(), boxes[i].second[1] - ego.y()) > 35) continue;
+        chosen = tid, first = boxes[i].first;
+      }
+  ASSERT_FALSE(chosen.empty()) << "no car fast enough in this scene";
+  TrackingResults gaps = f.truth;
+  for (size_t k : {first + 1, first + 2, first + 3}) {
+    auto& boxes = gaps.boxes.at(gaps.sample_order[k]);
+    boxes.erase(std::remove_if(boxes.begin(), boxes.end(), [&](const TrackingBox& b) { return b.tracking_id == chosen; }), boxes.end());
+  }
+  const auto devkit = f.car(gaps);
+  EXPECT_GE(devkit["fn"].get<int64_t>(), 2);
+  TrackingEvalConfig fixed;
+  fixed.classes = {"car"}, fixed.fixed_interpolation = true;
+  const auto corrected = evaluate_tracking_results(f.ns, "synth_val", f.scenes, gaps, fixed)["nusc_tracking"]["car"];
+  EXPECT_EQ(corrected["fn"].get<int64_t>(), 0);
+  EXPECT_EQ(corrected["fp"].get<int64_t>(), 0);
 }
 
 TEST(NuscTracking, UnreachableRecallLevelsCountAsWorst) {

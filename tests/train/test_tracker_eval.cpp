@@ -39,7 +39,7 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const Json& s = m["system"]["car"];
   EXPECT_TRUE(s.contains("ADE@recall0.6") && s.contains("FDE@recall0.9"));
   EXPECT_TRUE(s["ADE@recall0.6"].is_number());
-  for (const char* f : {"results_nusc_det.json", "results_nusc_track.json", "metrics.json", "fde_vs_recall.png"})
+  for (const char* f : {"results_nusc_det.json", "results_nusc_track.json", "metrics.json", "fde_vs_recall_car.png"})
     EXPECT_TRUE(fs::exists(options.out_dir + "/" + f)) << f;
   // The tracking file reads back as a submission; the detections carry velocities and attributes.
   const Json track_file = read_results_json(options.out_dir + "/results_nusc_track.json");
@@ -54,5 +54,20 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
     }
   EXPECT_GT(moving, 5);
   EXPECT_GT(parked, 5);
+  // With coasted boxes submitted too, the tracking file holds more boxes (the tracks coasting
+  // through occlusions) and every detection box is still there.
+  config["results"]["submit_coasted_tracks"] = true;
+  std::ofstream(config_path) << config.dump();
+  options.out_dir = root + "/eval_coasted";
+  evaluate_detector(options);
+  auto count = [](const TrackingResults& r) {
+    int64_t n = 0;
+    for (const auto& [token, boxes] : r.boxes) n += int64_t(boxes.size());
+    return n;
+  };
+  const std::string observed_path = root + "/eval/results_nusc_track.json", coasted_path = options.out_dir + "/results_nusc_track.json";
+  const int64_t observed = count(tracking_results_from_json(read_results_json(observed_path), observed_path));
+  const int64_t with_coasted = count(tracking_results_from_json(read_results_json(coasted_path), coasted_path));
+  EXPECT_GT(with_coasted, observed);
   fs::remove_all(root);
 }
