@@ -166,6 +166,14 @@ Var<T> Detector<T>::forward(const OccupiedVoxels& voxels) {
   return header_->forward(backbone_->forward(voxels));
 }
 
+template <class T>
+DetectorOutput<T> Detector<T>::forward_with_features(const OccupiedVoxels& voxels) {
+  DetectorOutput<T> out;
+  out.features = backbone_->forward(voxels);
+  out.header = header_->forward(out.features);
+  return out;
+}
+
 template class Detector<float>;
 template class Detector<double>;
 template class ConvBlock<float>;

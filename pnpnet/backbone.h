@@ -105,12 +105,19 @@ class DetectionHeader : public Layer<T> {
 
 namespace pnp {
 
+template <class T>
+struct DetectorOutput {
+  Var<T> features;  // [1, output_channels, rows / 4, columns / 4]: F_bev, which tracking samples
+  Var<T> header;    // [1, 7 C, rows / 4, columns / 4]
+};
+
 // The detector of one frame: backbone + detection header, registered as "backbone" and "header".
 template <class T>
 class Detector : public Module<T> {
  public:
   Detector(const BackboneConfig& backbone, const HeaderConfig& header, Rng& rng);
   Var<T> forward(const OccupiedVoxels& voxels);  // [1, 7 C, rows / 4, columns / 4]
+  DetectorOutput<T> forward_with_features(const OccupiedVoxels& voxels);
   Backbone<T>& backbone() { return *backbone_; }
 
  private:

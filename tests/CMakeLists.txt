@@ -30,6 +30,7 @@ pnp_add_test(NAME test_synth_world SOURCES ${D}/test_synth_world.cpp LIBS pnp_da
 set(P ${CMAKE_CURRENT_SOURCE_DIR}/pnpnet)
 pnp_add_test(NAME test_box_geometry SOURCES ${P}/test_box_geometry.cpp LIBS pnp_pnpnet LABELS unit)
 pnp_add_test(NAME test_tracking SOURCES ${P}/test_tracking.cpp LIBS pnp_pnpnet LABELS unit)
+pnp_add_test(NAME test_track_heads SOURCES ${P}/test_track_heads.cpp LIBS pnp_pnpnet LABELS unit gradcheck)
 pnp_add_test(NAME test_assignment SOURCES ${P}/test_assignment.cpp LIBS pnp_pnpnet nlohmann_json::nlohmann_json LABELS unit reference)
 
 set(T ${CMAKE_CURRENT_SOURCE_DIR}/train)

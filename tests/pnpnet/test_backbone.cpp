@@ -115,3 +115,16 @@ TEST(Backbone, EveryCellOfTheQuarterMapReachesTheSixteenthScale) {
   for (auto& [name, p] : module.named_parameters()) found |= name == "t20.1.conv.weight";
   EXPECT_TRUE(found);
 }
+
+TEST(Backbone, TheDetectorAlsoGivesItsBevFeatures) {
+  Rng rng(8);
+  HeaderConfig hc;
+  hc.layers = 1, hc.channels = 16, hc.classes = 1, hc.norm_groups = 4;
+  Detector<double> detector(small_config(), hc, rng);
+  const OccupiedVoxels v = random_voxels(6, 32, 32, 0.05, 9);
+  const DetectorOutput<double> out = detector.forward_with_features(v);
+  EXPECT_EQ(out.features.shape(), (Shape{1, 16, 8, 8}));
+  const Var<double> header = detector.forward(v);
+  ASSERT_EQ(out.header.shape(), header.shape());
+  for (int64_t i = 0; i < header.numel(); ++i) EXPECT_EQ(out.header.value()[i], header.value()[i]);
+}
