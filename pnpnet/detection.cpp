@@ -21,6 +21,25 @@ DetectionGrid DetectionGrid::from_voxels(const VoxelGridConfig& v, int64_t downs
 }
 
 template <class T>
+Detection decode_cell(const Tensor<T>& header, const DetectionGrid& grid, int32_t class_index, int64_t row, int64_t column) {
+  const int64_t pixels = grid.rows * grid.columns, p = row * grid.columns + column;
+  PNP_CHECK(row >= 0 && row < grid.rows && column >= 0 && column < grid.columns, "decode_cell: cell (", row, ", ", column,
+            ") is outside the ", grid.rows, " x ", grid.columns, " grid");
+  const T* ch = header.data() + int64_t(class_index) * (kBoxParams + 1) * pixels;
+  Detection d;
+  d.class_index = class_index;
+  d.row = row;
+  d.column = column;
+  d.box.x = grid.centre_x(column) + double(ch[p]) * grid.cell_x;
+  d.box.y = grid.centre_y(row) + double(ch[pixels + p]) * grid.cell_y;
+  d.box.width = std::exp(std::clamp(double(ch[2 * pixels + p]), -5.0, 5.0));
+  d.box.length = std::exp(std::clamp(double(ch[3 * pixels + p]), -5.0, 5.0));
+  d.box.yaw = std::atan2(double(ch[4 * pixels + p]), double(ch[5 * pixels + p]));
+  d.score = 1.0 / (1.0 + std::exp(-double(ch[kBoxParams * pixels + p])));
+  return d;
+}
+
+template <class T>
 std::vector<Detection> decode_detections(const Tensor<T>& header, const DetectionGrid& grid, const DecodeConfig& config) {
   PNP_CHECK(header.dim() == 4 && header.size(0) == 1 && header.size(1) % (kBoxParams + 1) == 0,
             "decode_detections: header must be [1, 7 C, H, W], got ", shape_str(header.shape()));
@@ -42,16 +61,7 @@ std::vector<Detection> decode_detections(const Tensor<T>& header, const Detectio
     std::vector<BevBox> boxes;
     std::vector<double> scores;
     for (int64_t p : cells) {
-      Detection d;
-      d.class_index = int32_t(c);
-      d.row = p / grid.columns;
-      d.column = p % grid.columns;
-      d.box.x = grid.centre_x(d.column) + double(ch[p]) * grid.cell_x;
-      d.box.y = grid.centre_y(d.row) + double(ch[pixels + p]) * grid.cell_y;
-      d.box.width = std::exp(std::clamp(double(ch[2 * pixels + p]), -5.0, 5.0));
-      d.box.length = std::exp(std::clamp(double(ch[3 * pixels + p]), -5.0, 5.0));
-      d.box.yaw = std::atan2(double(ch[4 * pixels + p]), double(ch[5 * pixels + p]));
-      d.score = 1.0 / (1.0 + std::exp(-double(ch[kBoxParams * pixels + p])));
+      const Detection d = decode_cell(header, grid, int32_t(c), p / grid.columns, p % grid.columns);
       candidates.push_back(d);
       boxes.push_back(d.box);
       scores.push_back(d.score);
@@ -61,6 +71,8 @@ std::vector<Detection> decode_detections(const Tensor<T>& header, const Detectio
   return out;
 }
 
+template Detection decode_cell(const Tensor<float>&, const DetectionGrid&, int32_t, int64_t, int64_t);
+template Detection decode_cell(const Tensor<double>&, const DetectionGrid&, int32_t, int64_t, int64_t);
 template std::vector<Detection> decode_detections(const Tensor<float>&, const DetectionGrid&, const DecodeConfig&);
 template std::vector<Detection> decode_detections(const Tensor<double>&, const DetectionGrid&, const DecodeConfig&);
 

@@ -42,6 +42,10 @@ struct Detection {
   int64_t row = 0, column = 0;  // the cell it came from
 };
 
+// The box the header predicts at one cell of one class (before any threshold).
+template <class T>
+Detection decode_cell(const Tensor<T>& header, const DetectionGrid& grid, int32_t class_index, int64_t row, int64_t column);
+
 // header [1, 7 C, rows, columns] -> detections of every class, best first within each class
 // (float in training and evaluation, double in gradient checks of the whole loop).
 template <class T>

@@ -44,12 +44,12 @@ TrackHeads<T>::TrackHeads(const TrackHeadsConfig& c, Rng& rng) : config_(c) {
 }
 
 template <class T>
-Var<T> TrackHeads<T>::object_features(const Var<T>& bev, const Tensor<T>& velocity) {
+Var<T> TrackHeads<T>::object_features(const Var<T>& bev, const Var<T>& velocity) {
   PNP_CHECK(bev.dim() == 2 && bev.size(1) == config_.bev_channels, "object_features: bev must be [K, ", config_.bev_channels, "], got ",
             shape_str(bev.shape()));
   PNP_CHECK(velocity.shape() == (Shape{bev.size(0), kVelocityFeatures}), "object_features: velocity must be [", bev.size(0), ", ",
             kVelocityFeatures, "], got ", shape_str(velocity.shape()));
-  return merge_->forward(concat<T>({bev, Var<T>(velocity)}, 1));  // [K, F]
+  return merge_->forward(concat<T>({bev, velocity}, 1));  // [K, F]
 }
 
 template <class T>
@@ -67,10 +67,22 @@ Var<T> TrackHeads<T>::pair_affinity(const Var<T>& f, const Var<T>& h, const Tens
   std::vector<int64_t> rows, cols;
   for (int64_t i = 0; i < N; ++i)
     for (int64_t j = 0; j < M; ++j) rows.push_back(i), cols.push_back(j);
-  const Var<T> fi = index_select(f, 0, IndexTensor::from_data({N * M}, rows));            // [N M, F]
-  const Var<T> hj = index_select(h, 0, IndexTensor::from_data({N * M}, cols));            // [N M, H]
-  const Var<T> pairs = concat<T>({fi, hj, Var<T>(displacement.reshape({N * M, 2}))}, 1);  // [N M, F + H + 2]
-  return reshape(pair_->forward(pairs), {N, M});
+  const Var<T> pairs = pair_scores(f, h, IndexTensor::from_data({N * M}, rows), IndexTensor::from_data({N * M}, cols),
+                                   Var<T>(displacement.reshape({N * M, 2})));
+  return reshape(pairs, {N, M});
+}
+
+template <class T>
+Var<T> TrackHeads<T>::pair_scores(const Var<T>& f, const Var<T>& h, const IndexTensor& rows, const IndexTensor& cols,
+                                  const Var<T>& displacement) {
+  const int64_t P = rows.numel();
+  PNP_CHECK(cols.numel() == P && displacement.shape() == (Shape{P, 2}), "pair_scores: ", P, " rows, ", cols.numel(),
+            " columns and displacement ", shape_str(displacement.shape()), " do not agree");
+  if (P == 0) return Var<T>(Tensor<T>::zeros({0}));
+  const Var<T> fi = index_select(f, 0, rows);                 // [P, F]
+  const Var<T> hj = index_select(h, 0, cols);                 // [P, H]
+  const Var<T> pairs = concat<T>({fi, hj, displacement}, 1);  // [P, F + H + 2]
+  return reshape(pair_->forward(pairs), {P});
 }
 
 template <class T>

@@ -52,12 +52,15 @@ template <class T>
 class TrackHeads : public Module<T> {
  public:
   TrackHeads(const TrackHeadsConfig& config, Rng& rng);
-  // bev [K, C] sampled features, velocity [K, 6] -> [K, F].
-  Var<T> object_features(const Var<T>& bev, const Tensor<T>& velocity);
+  // bev [K, C] sampled features, velocity [K, 6] -> [K, F] (the velocity may carry gradient: it
+  // is a finite difference of refined positions).
+  Var<T> object_features(const Var<T>& bev, const Var<T>& velocity);
   // sequences [M, T, F] (ragged: lengths [M], 1 <= length <= T) -> [M, H].
   Var<T> trajectory_features(const Var<T>& sequences, const IndexTensor& lengths);
   // f [N, F], h [M, H], displacement [N, M, 2] -> [N, M].
   Var<T> pair_affinity(const Var<T>& f, const Var<T>& h, const Tensor<T>& displacement);
+  // Chosen pairs: MLP_pair([f[rows[p]], h[cols[p]], displacement[p]]) -> [P]; displacement [P, 2].
+  Var<T> pair_scores(const Var<T>& f, const Var<T>& h, const IndexTensor& rows, const IndexTensor& cols, const Var<T>& displacement);
   Var<T> newborn_affinity(const Var<T>& f);  // [N, F] -> [N]
   Refinement<T> refine(const Var<T>& h);     // [M, H]
   Var<T> forecast(const Var<T>& h);          // [M, H] -> [M, W, 2]

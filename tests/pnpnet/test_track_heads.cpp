@@ -33,7 +33,7 @@ TEST(TrackHeads, ShapesAndOneCallPerPair) {
   TrackHeads<double> heads(tiny(), rng);
   Rng data(2);
   const Var<double> bev(Tensor<double>::normal({4, 5}, data));
-  const Var<double> f = heads.object_features(bev, Tensor<double>::normal({4, kVelocityFeatures}, data));
+  const Var<double> f = heads.object_features(bev, Var<double>(Tensor<double>::normal({4, kVelocityFeatures}, data)));
   EXPECT_EQ(f.shape(), (Shape{4, 4}));
   const Var<double> seq(Tensor<double>::normal({3, 5, 4}, data));
   const Var<double> h = heads.trajectory_features(seq, IndexTensor::from_data({3}, {5, 2, 1}));
@@ -99,8 +99,8 @@ TEST(TrackHeads, EveryHeadsGradientInDouble) {
       "track heads",
       [&](const std::vector<Var<double>>& v) {
         for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i + 3];
-        const Var<double> f = heads.object_features(sample_bev(v[0], g, v[1]), velocity);  // [3, 4]
-        const Var<double> h = heads.trajectory_features(v[2], lengths);                    // [2, 3]
+        const Var<double> f = heads.object_features(sample_bev(v[0], g, v[1]), Var<double>(velocity));  // [3, 4]
+        const Var<double> h = heads.trajectory_features(v[2], lengths);                                 // [2, 3]
         const Refinement<double> ref = heads.refine(h);
         std::vector<Var<double>> parts = {reshape(heads.pair_affinity(f, h, d), {6}), heads.newborn_affinity(f), ref.score,
                                           reshape(ref.offsets, {8}), reshape(heads.forecast(h), {12})};

@@ -1,0 +1,368 @@
+// PnPNet's online loop, frame by frame: memories, detections, features, association,
+// single-object tracking and the tracks' update; see online_tracker.h. Refinement, forecasts and
+// the losses are in online_tracker_refine.cpp.
+#include "pnpnet/online_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "autograd/error.h"
+#include "autograd/ops/elementwise.h"
+#include "autograd/ops/index_ops.h"
+#include "autograd/ops/reduce.h"
+#include "autograd/ops/shape_ops.h"
+#include "pnpnet/assignment.h"
+#include "pnpnet/online_tracker_detail.h"
+#include "pnpnet/tracks.h"
+
+namespace pnp {
+
+void TrackingLossConfig::validate() const {
+  PNP_CHECK(margin >= 0, "'tracking_loss.margin' must be >= 0, got ", margin);
+  for (double w : {detect, affinity, sot, refine_score, refine_reg, predict})
+    PNP_CHECK(w >= 0 && std::isfinite(w), "'tracking_loss' weights must be finite and >= 0, got ", w);
+}
+
+template <class T>
+OnlineTracker<T>::OnlineTracker(PnPNet<T>& model, const DetectionGrid& grid, const DecodeConfig& decode, const TrackingLossConfig& loss,
+                                double forecast_step_s)
+    : model_(model), config_(model.tracker_config()), grid_(grid), decode_(decode), loss_(loss), forecast_step_s_(forecast_step_s) {
+  loss_.validate();
+}
+
+template <class T>
+void OnlineTracker<T>::reset() {
+  memory_.clear();
+  tracks_.clear();
+  losses_.clear();
+  frame_ = -1;
+  next_id_ = 0;
+}
+
+template <class T>
+std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, const TrackerFrame& frame, DecisionLog* log_in) {
+  DecisionLog free_log;
+  DecisionLog& log = log_in ? *log_in : free_log;
+  PNP_CHECK(out.header.dim() == 4 && out.header.size(1) % (kBoxParams + 1) == 0, "OnlineTracker: header ", shape_str(out.header.shape()),
+            " is not [1, 7 C, H, W]");
+  classes_ = out.header.size(1) / (kBoxParams + 1);
+  ++frame_;
+  losses_.clear();
+  training_ = frame.labels != nullptr;
+  MemoryFrame<T> m{frame_, out.features, frame, {}};
+  m.info.labels = nullptr;
+  if (frame.labels)
+    for (const BoxLabel& b : *frame.labels)
+      if (b.class_index >= 0 && b.class_index < classes_ && b.in_range) m.labels.push_back(b);
+  memory_.push_back(std::move(m));
+  if (int64_t(memory_.size()) > config_.feature_memory) memory_.erase(memory_.begin());
+
+  const std::vector<Detection> dets = detections(out.header, log);
+  const Pose2 to_ego = frame.to_world.inverse();
+  const Var<T> det_xy = cell_positions(out.header, dets);                                            // [N, 2] ego
+  const Var<T> f_det = dets.empty() ? Var<T>() : observation_features(out.features, det_xy, frame);  // [N, F]
+  const Var<T> h = tracks_.empty() ? Var<T>() : trajectory_features(tracks_);                        // [M, H]
+  const Var<T> last_xy = tracks_.empty() ? Var<T>() : last_positions(tracks_, to_ego);               // [M, 2] ego
+  const std::vector<Row> ids = frame.labels ? identities(dets, log) : std::vector<Row>(dets.size(), kNone);
+  Association a = associate(dets, det_xy, f_det, h, last_xy, log);
+  if (frame.labels) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
+  single_object_tracking(out.header, h, last_xy, a, log);
+  update_tracks(dets, det_xy, ids, a);
+  return refine_and_forecast(log);
+}
+
+template <class T>
+std::vector<Detection> OnlineTracker<T>::detections(const Var<T>& header, DecisionLog& log) const {
+  const std::vector<int64_t> cells = log.decide(frame_, "detections", [&] {
+    std::vector<int64_t> flat;
+    for (const Detection& d : decode_detections(header.value(), grid_, decode_)) flat.insert(flat.end(), {d.class_index, d.row, d.column});
+    return flat;
+  });
+  std::vector<Detection> dets;
+  for (size_t k = 0; k + 2 < cells.size(); k += 3)
+    dets.push_back(decode_cell(header.value(), grid_, int32_t(cells[k]), cells[k + 1], cells[k + 2]));
+  return dets;
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const {
+  const int64_t K = int64_t(cells.size()), pixels = grid_.rows * grid_.columns;
+  if (K == 0) return Var<T>();
+  std::vector<int64_t> ix, iy;
+  std::vector<T> cx, cy;
+  for (const Detection& d : cells) {
+    const int64_t base = int64_t(d.class_index) * (kBoxParams + 1) * pixels + d.row * grid_.columns + d.column;
+    ix.push_back(base), iy.push_back(base + pixels);
+    cx.push_back(T(grid_.centre_x(d.column))), cy.push_back(T(grid_.centre_y(d.row)));
+  }
+  const Var<T> flat = reshape(header, {header.value().numel()});
+  const Var<T> x = Var<T>(Tensor<T>::from_data({K}, cx)) + index_select(flat, 0, IndexTensor::from_data({K}, ix)) * grid_.cell_x;
+  const Var<T> y = Var<T>(Tensor<T>::from_data({K}, cy)) + index_select(flat, 0, IndexTensor::from_data({K}, iy)) * grid_.cell_y;
+  return stack<T>({x, y}, 1);  // [K, 2]
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::observation_features(const Var<T>& map, const Var<T>& ego_xy, const TrackerFrame& info) const {
+  const int64_t K = ego_xy.size(0);
+  Tensor<T> velocity = Tensor<T>::zeros({K, kVelocityFeatures});  // object velocity 0 (a fresh observation), then the ego's
+  const std::array<T, 4> ego = detail::ego_features<T>(info);
+  for (int64_t k = 0; k < K; ++k)
+    for (int64_t e = 0; e < 4; ++e) velocity.data()[k * kVelocityFeatures + 2 + e] = ego[size_t(e)];
+  return model_.heads().object_features(sample_bev(map, grid_, ego_xy), Var<T>(velocity));  // [K, F]
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
+  std::vector<Var<T>> rows;
+  for (const OnlineTrack<T>& t : tracks) rows.push_back(t.waypoints.back().position);
+  return world_to_ego.apply(concat(rows, 0));  // [M, 2]
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const {
+  const int64_t M = int64_t(tracks.size()), length = config_.track_length;
+  std::vector<Var<T>> features;                         // per memory frame: [K_tau, F]
+  std::vector<int64_t> row_of(size_t(M * length), -1);  // (track, step) -> row of the joined features
+  IndexTensor lengths = IndexTensor::zeros({M});
+  int64_t rows = 0;
+  for (const MemoryFrame<T>& mem : memory_) {
+    std::vector<Var<T>> xy, motion;
+    const Pose2 to_ego = mem.info.to_world.inverse();
+    for (int64_t m = 0; m < M; ++m) {
+      const auto& w = tracks[size_t(m)].waypoints;
+      const int64_t n = std::min<int64_t>(length, int64_t(w.size()));
+      lengths.data()[m] = n;
+      for (int64_t s = 0; s < n; ++s) {
+        const size_t k = w.size() - size_t(n - s);
+        if (w[k].frame != mem.frame) continue;
+        row_of[size_t(m * length + s)] = rows++;
+        xy.push_back(w[k].position);
+        motion.push_back(k > 0 ? w[k].position - w[k - 1].position : Var<T>(Tensor<T>::zeros({1, 2})));
+      }
+    }
+    if (xy.empty()) continue;
+    const int64_t K = int64_t(xy.size());
+    const double dt = mem.info.dt_s > 0 ? mem.info.dt_s : 1.0;              // a first frame has no earlier waypoint: its motion is 0
+    const Var<T> velocity = to_ego.rotate(concat(motion, 0)) * (1.0 / dt);  // [K, 2] object velocity in frame tau's axes
+    const std::array<T, 4> ego = detail::ego_features<T>(mem.info);
+    Tensor<T> ego_rows = Tensor<T>::zeros({K, 4});
+    for (int64_t k = 0; k < K; ++k)
+      for (int64_t e = 0; e < 4; ++e) ego_rows.data()[k * 4 + e] = ego[size_t(e)];
+    const Var<T> bev = sample_bev(mem.map, grid_, to_ego.apply(concat(xy, 0)));  // [K, C]
+    features.push_back(model_.heads().object_features(bev, concat<T>({velocity, Var<T>(ego_rows)}, 1)));
+  }
+  for (int64_t m = 0; m < M; ++m)
+    for (int64_t s = 0; s < lengths.data()[m]; ++s)
+      PNP_CHECK(row_of[size_t(m * length + s)] >= 0, "OnlineTracker: a waypoint of track ", tracks[size_t(m)].id,
+                " is older than the feature memory ('tracking.feature_memory')");
+  features.push_back(Var<T>(Tensor<T>::zeros({1, config_.heads.object_feature})));  // the padding row
+  for (int64_t& r : row_of)
+    if (r < 0) r = rows;
+  const Var<T> sequences = reshape(index_select(concat(features, 0), 0, IndexTensor::from_data({M * length}, row_of)),
+                                   {M, length, config_.heads.object_feature});  // [M, T, F]
+  return model_.heads().trajectory_features(sequences, lengths);                // [M, H]
+}
+
+template <class T>
+std::vector<Row> OnlineTracker<T>::identities(const std::vector<Detection>& dets, DecisionLog& log) const {
+  const std::vector<int64_t> ids = log.decide(frame_, "identities", [&] {
+    std::vector<ClassBox> boxes;
+    for (const Detection& d : dets) boxes.push_back({d.class_index, d.box});
+    const std::vector<Row> rows = match_to_ground_truth(boxes, memory_.back().labels, config_.identity_gate_m);
+    return std::vector<int64_t>(rows.begin(), rows.end());
+  });
+  return std::vector<Row>(ids.begin(), ids.end());
+}
+
+template <class T>
+typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::vector<Detection>& dets, const Var<T>& det_xy,
+                                                                   const Var<T>& f_det, const Var<T>& h, const Var<T>& last_xy,
+                                                                   DecisionLog& log) {
+  const int64_t N = int64_t(dets.size()), M = int64_t(tracks_.size());
+  Association a;
+  a.det_to_track.assign(size_t(N), -1);
+  a.track_matched.assign(size_t(M), -1);
+  if (N == 0) return a;
+  std::vector<int64_t> rows, cols;
+  for (int64_t i = 0; i < N; ++i)
+    for (int64_t j = 0; j < M; ++j)
+      if (tracks_[size_t(j)].class_index == dets[size_t(i)].class_index) rows.push_back(i), cols.push_back(j), a.pairs.push_back({i, j});
+  const int64_t P = int64_t(rows.size());
+  const Var<T> newborn = model_.heads().newborn_affinity(f_det);  // [N]
+  if (P > 0) {
+    const IndexTensor ri = IndexTensor::from_data({P}, rows), ci = IndexTensor::from_data({P}, cols);
+    const Var<T> displacement = index_select(det_xy, 0, ri) - index_select(last_xy, 0, ci);          // [P, 2]
+    a.scores = concat<T>({model_.heads().pair_scores(f_det, h, ri, ci, displacement), newborn}, 0);  // [P + N]
+  } else {
+    a.scores = newborn;
+  }
+  const std::vector<int64_t> choice = log.decide(frame_, "assignment", [&] {
+    AssignmentProblem problem;
+    problem.rows = N, problem.cols = M + N, problem.objective = Objective::Maximize;
+    problem.cost.assign(size_t(N * (M + N)), 0.0);
+    problem.allowed.assign(size_t(N * (M + N)), 0);
+    const T* s = a.scores.value().data();
+    for (int64_t p = 0; p < P; ++p) {
+      const size_t e = size_t(rows[size_t(p)] * (M + N) + cols[size_t(p)]);
+      problem.cost[e] = double(s[p]), problem.allowed[e] = 1;
+    }
+    for (int64_t i = 0; i < N; ++i) {
+      const size_t e = size_t(i * (M + N) + M + i);
+      problem.cost[e] = double(s[P + i]), problem.allowed[e] = 1;
+    }
+    return solve_assignment(problem).row_to_col;
+  });
+  for (int64_t i = 0; i < N; ++i)
+    if (choice[size_t(i)] >= 0 && choice[size_t(i)] < M)
+      a.det_to_track[size_t(i)] = choice[size_t(i)], a.track_matched[size_t(choice[size_t(i)])] = i;
+  return a;
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::affinity_loss(const std::vector<Detection>& dets, const std::vector<Row>& ids, const Association& a,
+                                       DecisionLog& log) const {
+  // Row i's valid entries: its same-class pairs (flat p) and its newborn column (flat P + i).
+  const int64_t P = int64_t(a.pairs.size());
+  std::vector<std::vector<int64_t>> entries(dets.size());
+  for (int64_t p = 0; p < P; ++p) entries[size_t(a.pairs[size_t(p)][0])].push_back(p);
+  std::vector<std::array<int64_t, 2>> hinge_pairs;
+  for (size_t i = 0; i < dets.size(); ++i) {
+    if (ids[i] == kNone) continue;
+    int64_t positive = P + int64_t(i);
+    for (int64_t p : entries[i])
+      if (tracks_[size_t(a.pairs[size_t(p)][1])].identity == ids[i]) {
+        positive = p;
+        break;
+      }
+    entries[i].push_back(P + int64_t(i));
+    for (int64_t e : entries[i])
+      if (e != positive) hinge_pairs.push_back({positive, e});
+  }
+  return hinge(a.scores, hinge_pairs, "affinity_active", log);
+}
+
+template <class T>
+void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, Association& a,
+                                              DecisionLog& log) {
+  const TrackerFrame& info = memory_.back().info;
+  const double radius = config_.max_speed_kmh / 3.6 * info.dt_s;
+  std::vector<Detection> cells;
+  std::vector<int64_t> owner, unmatched;
+  std::vector<std::vector<int64_t>> candidates;  // per unmatched track: indices into cells
+  for (size_t j = 0; j < tracks_.size(); ++j) {
+    if (a.track_matched[j] >= 0) continue;
+    unmatched.push_back(int64_t(j));
+    candidates.emplace_back();
+    const double x = double(last_xy.value().at({int64_t(j), 0})), y = double(last_xy.value().at({int64_t(j), 1}));
+    for (const auto& [row, col] : detail::cells_within(grid_, x, y, radius)) {
+      Detection c;
+      c.class_index = tracks_[j].class_index, c.row = row, c.column = col;
+      candidates.back().push_back(int64_t(cells.size()));
+      cells.push_back(c);
+      owner.push_back(int64_t(j));
+    }
+  }
+  a.sot_continued.assign(tracks_.size(), Var<T>());
+  const int64_t K = int64_t(cells.size());
+  Var<T> scores;
+  Var<T> cand_xy;
+  if (K > 0) {
+    cand_xy = cell_positions(header, cells);  // [K, 2] ego
+    const IndexTensor oi = IndexTensor::from_data({K}, owner);
+    const Var<T> f = observation_features(memory_.back().map, cand_xy, info);
+    scores = model_.heads().pair_scores(f, h, IndexTensor::arange(K), oi, cand_xy - index_select(last_xy, 0, oi));  // [K]
+  }
+  const std::vector<int64_t> choice = log.decide(frame_, "sot", [&] {
+    std::vector<int64_t> best;
+    for (const auto& c : candidates) {
+      int64_t b = -1;
+      for (size_t k = 0; k < c.size(); ++k)
+        if (b < 0 || scores.value().data()[c[k]] > scores.value().data()[c[size_t(b)]]) b = int64_t(k);
+      best.push_back(b);
+    }
+    return best;
+  });
+  for (size_t u = 0; u < unmatched.size(); ++u)
+    if (choice[u] >= 0)
+      a.sot_continued[size_t(unmatched[u])] = index_select(cand_xy, 0, IndexTensor::from_data({1}, {candidates[u][size_t(choice[u])]}));
+  if (training_) losses_.emplace_back("sot", sot_loss(unmatched, candidates, cells, scores, log));
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::sot_loss(const std::vector<int64_t>& unmatched, const std::vector<std::vector<int64_t>>& candidates,
+                                  const std::vector<Detection>& cells, const Var<T>& scores, DecisionLog& log) const {
+  const std::vector<int64_t> positive = log.decide(frame_, "sot_positive", [&] {
+    std::vector<int64_t> pos;
+    for (size_t u = 0; u < unmatched.size(); ++u) {
+      const BoxLabel* gt = truth(frame_, tracks_[size_t(unmatched[u])].identity);
+      int64_t best = -1;
+      double best_d = 0;
+      for (size_t k = 0; gt && k < candidates[u].size(); ++k) {
+        const Detection& c = cells[size_t(candidates[u][k])];
+        const double d = std::hypot(grid_.centre_x(c.column) - gt->x, grid_.centre_y(c.row) - gt->y);
+        if (best < 0 || d < best_d) best = int64_t(k), best_d = d;
+      }
+      pos.push_back(best);
+    }
+    return pos;
+  });
+  std::vector<std::array<int64_t, 2>> pairs;
+  for (size_t u = 0; u < unmatched.size(); ++u)
+    if (positive[u] >= 0)
+      for (size_t k = 0; k < candidates[u].size(); ++k)
+        if (int64_t(k) != positive[u]) pairs.push_back({candidates[u][size_t(positive[u])], candidates[u][k]});
+  return hinge(scores, pairs, "sot_active", log);
+}
+
+template <class T>
+void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const std::vector<Row>& ids,
+                                     const Association& a) {
+  const TrackerFrame& info = memory_.back().info;
+  auto world_box = [&](const BevBox& ego) {
+    BevBox b = ego;
+    const auto p = info.to_world.apply(ego.x, ego.y);
+    b.x = p[0], b.y = p[1], b.yaw = info.to_world.apply_yaw(ego.yaw);
+    return b;
+  };
+  auto waypoint = [&](const Var<T>& ego_xy, BevBox box, bool sot) {
+    Waypoint<T> w{frame_, info.to_world.apply(ego_xy), box, sot};
+    w.box.x = double(w.position.value().data()[0]), w.box.y = double(w.position.value().data()[1]);
+    return w;
+  };
+  std::vector<OnlineTrack<T>> next;
+  for (size_t j = 0; j < tracks_.size(); ++j) {
+    OnlineTrack<T> t = tracks_[j];
+    const int64_t i = a.track_matched[j];
+    if (i >= 0) {
+      t.waypoints.push_back(waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {i})), world_box(dets[size_t(i)].box), false));
+      t.sot_run = 0;
+      t.identity = ids[size_t(i)];
+    } else if (a.sot_continued[j].defined()) {
+      t.waypoints.push_back(waypoint(a.sot_continued[j], t.waypoints.back().box, true));
+      if (++t.sot_run > config_.max_sot_frames) continue;  // ends: too long on single-object tracking alone
+    } else {
+      continue;  // no candidate cell left on the grid
+    }
+    ++t.length;
+    next.push_back(std::move(t));
+  }
+  for (size_t i = 0; i < dets.size(); ++i) {
+    if (a.det_to_track[i] >= 0) continue;
+    OnlineTrack<T> t;
+    t.id = next_id_++;
+    t.class_index = dets[i].class_index;
+    t.identity = ids[i];
+    t.length = 1;
+    t.score = dets[i].score;
+    t.waypoints.push_back(waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {int64_t(i)})), world_box(dets[i].box), false));
+    next.push_back(std::move(t));
+  }
+  for (OnlineTrack<T>& t : next)
+    if (int64_t(t.waypoints.size()) > config_.track_length + 1) t.waypoints.erase(t.waypoints.begin());
+  tracks_ = std::move(next);
+}
+
+template class OnlineTracker<float>;
+template class OnlineTracker<double>;
+
+}  // namespace pnp

@@ -1,0 +1,152 @@
+// PnPNet's online loop (Section 3, ../shared/docs/pnpnet-spec.md items 4-9): one call per frame
+// takes the detector's output (F_bev and the header) and returns the tracks with forecasts.
+//
+//   memories    the last `feature_memory` frames' F_bev with their poses, ego motion and (in
+//               training) ground truth; per track its last T + 1 waypoints (positions that carry
+//               gradient, in the tracker's world frame), score, id, length and identity.
+//   detections  the header decoded (threshold, top-K, NMS, N per class); a detection's position
+//               is the cell centre plus the header's offset there, on the tape.
+//   association C[i, j] = MLP_pair(f(D_i), h(P_j), D_i - P_j's last position) within a class,
+//               C[i, M + i] = MLP_unary(f(D_i)); exact assignment, maximising.
+//   SOT         each unmatched track: the cells within max speed x dt of its last position, the
+//               best by MLP_pair(f(cell), h(P_j), cell - last) continues it (the cell centre plus
+//               the header's offset; size and heading from the track).
+//   refinement  h over the updated tracks -> new score and offsets of the last T0 waypoints
+//               (frame t's axes), applied; rotated NMS on the new scores, top M per class; a track
+//               also ends after more than max_sot_frames consecutive SOT frames.
+//   forecast    MLP_predict(h) -> the next W positions relative to the current one, frame t.
+//
+// Note [Positions on the tape]
+//   * every position is a function of the weights: the detection's and the SOT cell's offsets
+//     come from the header, refinement adds its offsets; the features of a waypoint are re-read
+//     at its refined position, so the gradient reaches the header and the refinement through
+//     the bilinear sampling, and the object velocity (finite differences of positions) carries
+//     gradient too. The whole-loop gradient check covers it.
+//   * the object feature of a fresh observation (a detection, an SOT candidate) has object
+//     velocity 0 (the spec's newborn); the pair score sees the displacement instead.
+//   * a detection with no ground truth within the identity gate takes part in no affinity term;
+//     a track carries the identity of its latest matched detection (none when that one had none).
+// Losses (training, with the frame's labels), unweighted, in frame t's ego coordinates:
+//   affinity, sot, refine_score (max-margin, margin `margin`), refine_reg, predict (smooth l1).
+// Discrete choices go through a DecisionLog (Note [Recorded decisions], pnpnet.h).
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "data/frames.h"
+#include "pnpnet/detection.h"
+#include "pnpnet/pnpnet.h"
+
+namespace pnp {
+
+struct TrackingLossConfig {  // config section "tracking_loss": the margins and every term's weight
+  double margin = 0.2;       // [0.2] affinity, SOT and score ranking
+  double detect = 1, affinity = 1, sot = 1, refine_score = 1, refine_reg = 1, predict = 1;
+  void validate() const;
+};
+
+// What the loop needs to know of a frame besides the detector's output.
+struct TrackerFrame {
+  int64_t timestamp_us = 0;
+  double dt_s = 0;  // since the previous frame, from timestamps (0 at the first)
+  Pose2 to_world;   // this frame's ego plane -> the tracker's world frame
+  double ego_vx = 0, ego_vy = 0, ego_yaw_rate = 0;
+  const std::vector<BoxLabel>* labels = nullptr;  // training: the frame's ground truth (ego coordinates); nullptr online
+};
+
+// A track at a frame, as the loop reports it (values).
+struct TrackReport {
+  int64_t id = 0;
+  int32_t class_index = 0;
+  BevBox box_ego, box_world;
+  double score = 0;
+  int64_t length = 0;                                               // frames since birth
+  bool from_sot = false;                                            // continued by single-object tracking at this frame
+  double vx_ego = 0, vy_ego = 0;                                    // finite difference of its last two positions, m/s (0 for a newborn)
+  std::vector<std::array<double, 2>> forecast_ego, forecast_world;  // [W] x, y
+};
+
+template <class T>
+struct Waypoint {
+  int64_t frame = 0;  // the loop's frame counter
+  Var<T> position;    // [1, 2] world x, y
+  BevBox box;         // world; x, y are the position's value
+  bool from_sot = false;
+};
+
+template <class T>
+struct OnlineTrack {
+  int64_t id = 0;
+  int32_t class_index = 0;
+  std::vector<Waypoint<T>> waypoints;  // the last T + 1, oldest first
+  int64_t length = 0, sot_run = 0;
+  Row identity = kNone;
+  double score = 0;
+};
+
+template <class T>
+struct MemoryFrame {
+  int64_t frame = 0;
+  Var<T> map;  // [1, C, H, W]
+  TrackerFrame info;
+  std::vector<BoxLabel> labels;  // the frame's ground truth of configured classes within range
+};
+
+template <class T>
+class OnlineTracker {
+ public:
+  OnlineTracker(PnPNet<T>& model, const DetectionGrid& grid, const DecodeConfig& decode, const TrackingLossConfig& loss,
+                double forecast_step_s);
+  void reset();  // a new scene
+  // One frame. With frame.labels the frame's loss terms are computed too (losses()).
+  std::vector<TrackReport> step(const DetectorOutput<T>& out, const TrackerFrame& frame, DecisionLog* log = nullptr);
+  // The last step's unweighted terms: affinity, sot, refine_score, refine_reg, predict (scalars; 0 without pairs).
+  const std::vector<std::pair<std::string, Var<T>>>& losses() const { return losses_; }
+  const std::vector<OnlineTrack<T>>& tracks() const { return tracks_; }
+  int64_t frame() const { return frame_; }
+
+ private:
+  struct Association {
+    std::vector<int64_t> det_to_track;          // [N] track index, -1 = newborn
+    std::vector<int64_t> track_matched;         // [M] detection index, -1 = unmatched
+    std::vector<std::array<int64_t, 2>> pairs;  // [P] (detection, track) of the same class
+    Var<T> scores;                              // [P + N] pair affinities, then the newborn column
+    std::vector<Var<T>> sot_continued;          // [M] the SOT position [1, 2] ego, undefined when none
+    bool training = false;
+  };
+  Var<T> cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const;  // [K, 2] ego
+  Var<T> observation_features(const Var<T>& map, const Var<T>& ego_xy, const TrackerFrame& info) const;
+  Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
+  Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
+  std::vector<Detection> detections(const Var<T>& header, DecisionLog& log) const;
+  std::vector<Row> identities(const std::vector<Detection>& detections, DecisionLog& log) const;
+  Association associate(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& f_det, const Var<T>& h,
+                        const Var<T>& last_xy, DecisionLog& log);
+  Var<T> affinity_loss(const std::vector<Detection>& dets, const std::vector<Row>& ids, const Association& a, DecisionLog& log) const;
+  void single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, Association& a, DecisionLog& log);
+  Var<T> sot_loss(const std::vector<int64_t>& unmatched, const std::vector<std::vector<int64_t>>& candidates,
+                  const std::vector<Detection>& cells, const Var<T>& scores, DecisionLog& log) const;
+  void update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const std::vector<Row>& ids, const Association& a);
+  std::vector<TrackReport> refine_and_forecast(DecisionLog& log);
+  void refinement_losses(const Refinement<T>& refinement, DecisionLog& log);
+  Var<T> predict_loss(const Var<T>& forecast) const;  // forecast [K, W, 2] of the kept tracks
+  Var<T> hinge(const Var<T>& scores, const std::vector<std::array<int64_t, 2>>& pairs, const std::string& name, DecisionLog& log) const;
+  const BoxLabel* truth(int64_t frame, Row instance) const;  // a memory frame's label of an instance, nullptr if absent
+
+  PnPNet<T>& model_;
+  TrackerConfig config_;
+  DetectionGrid grid_;
+  DecodeConfig decode_;
+  TrackingLossConfig loss_;
+  double forecast_step_s_;
+  int64_t classes_ = 1;
+  std::vector<MemoryFrame<T>> memory_;
+  std::vector<OnlineTrack<T>> tracks_;
+  int64_t frame_ = -1, next_id_ = 0;
+  bool training_ = false;  // the frame has labels: losses are computed
+  std::vector<std::pair<std::string, Var<T>>> losses_;
+};
+
+}  // namespace pnp

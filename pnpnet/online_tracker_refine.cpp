@@ -1,0 +1,217 @@
+// PnPNet's online loop, second half of a frame: trajectory refinement, the tracks' NMS and top M,
+// motion forecasts, and the losses of refinement and forecasting; see online_tracker.h.
+#include <algorithm>
+#include <cmath>
+
+#include "autograd/error.h"
+#include "autograd/ops/elementwise.h"
+#include "autograd/ops/index_ops.h"
+#include "autograd/ops/loss.h"
+#include "autograd/ops/reduce.h"
+#include "autograd/ops/shape_ops.h"
+#include "pnpnet/online_tracker.h"
+#include "pnpnet/online_tracker_detail.h"
+
+namespace pnp {
+
+namespace {
+
+template <class T>
+Var<T> zero_loss() {
+  return Var<T>(Tensor<T>::scalar(T(0)));
+}
+
+BevBox moved(const BevBox& b, const Pose2& pose) {
+  BevBox out = b;
+  const auto p = pose.apply(b.x, b.y);
+  out.x = p[0], out.y = p[1], out.yaw = pose.apply_yaw(b.yaw);
+  return out;
+}
+
+}  // namespace
+
+template <class T>
+Var<T> OnlineTracker<T>::hinge(const Var<T>& scores, const std::vector<std::array<int64_t, 2>>& pairs, const std::string& name,
+                               DecisionLog& log) const {
+  const int64_t P = int64_t(pairs.size());
+  if (P == 0) return zero_loss<T>();
+  std::vector<int64_t> pos, neg;
+  for (const auto& [a, b] : pairs) pos.push_back(a), neg.push_back(b);
+  const Var<T> terms = loss_.margin - (index_select(scores, 0, IndexTensor::from_data({P}, pos)) -
+                                       index_select(scores, 0, IndexTensor::from_data({P}, neg)));  // [P]
+  const std::vector<int64_t> active = log.decide(frame_, name, [&] {
+    std::vector<int64_t> on;
+    for (int64_t p = 0; p < P; ++p) on.push_back(terms.value().data()[p] > 0 ? 1 : 0);
+    return on;
+  });
+  Tensor<T> mask = Tensor<T>::zeros({P});
+  for (int64_t p = 0; p < P; ++p) mask.data()[p] = T(active[size_t(p)]);
+  return sum(terms * Var<T>(mask)) * (1.0 / double(P));  // the mean of max(0, m - (a_pos - a_neg)) over the pairs
+}
+
+template <class T>
+const BoxLabel* OnlineTracker<T>::truth(int64_t frame, Row instance) const {
+  if (instance == kNone) return nullptr;
+  for (const MemoryFrame<T>& m : memory_)
+    if (m.frame == frame)
+      for (const BoxLabel& b : m.labels)
+        if (b.instance == instance) return &b;
+  return nullptr;
+}
+
+template <class T>
+std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log) {
+  const TrackerFrame& info = memory_.back().info;
+  const bool training = training_;
+  const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
+  if (M == 0) {
+    if (training)
+      for (const char* name : {"refine_score", "refine_reg", "predict"}) losses_.emplace_back(name, zero_loss<T>());
+    return {};
+  }
+  const Var<T> h = trajectory_features(tracks_);  // [M, H], frame t included
+  const Refinement<T> refinement = model_.heads().refine(h);
+  const Var<T> offsets = info.to_world.rotate(reshape(refinement.offsets, {M * T0, 2}));  // [M T0, 2] world axes
+  for (int64_t m = 0; m < M; ++m) {
+    auto& w = tracks_[size_t(m)].waypoints;
+    const int64_t n = std::min<int64_t>(T0, int64_t(w.size()));
+    for (int64_t k = 0; k < n; ++k) {  // offsets[m, T0 - 1] moves the current waypoint, offsets[m, T0 - 1 - k] the k-th before it
+      Waypoint<T>& wp = w[w.size() - 1 - size_t(k)];
+      wp.position = wp.position + index_select(offsets, 0, IndexTensor::from_data({1}, {m * T0 + T0 - 1 - k}));
+      wp.box.x = double(wp.position.value().data()[0]), wp.box.y = double(wp.position.value().data()[1]);
+    }
+    tracks_[size_t(m)].score = 1.0 / (1.0 + std::exp(-double(refinement.score.value().data()[m])));
+  }
+  if (training) refinement_losses(refinement, log);
+
+  // Rank by the new score, rotated NMS and the top M within each class.
+  const std::vector<int64_t> kept = log.decide(frame_, "keep", [&] {
+    std::vector<int64_t> keep;
+    for (int64_t c = 0; c < classes_; ++c) {
+      std::vector<int64_t> members;
+      std::vector<BevBox> boxes;
+      std::vector<double> scores;
+      for (int64_t m = 0; m < M; ++m)
+        if (tracks_[size_t(m)].class_index == c)
+          members.push_back(m), boxes.push_back(tracks_[size_t(m)].waypoints.back().box), scores.push_back(tracks_[size_t(m)].score);
+      for (int64_t k : rotated_nms(boxes, scores, config_.nms_iou, config_.max_tracks)) keep.push_back(members[size_t(k)]);
+    }
+    return keep;
+  });
+  const int64_t K = int64_t(kept.size());
+  std::vector<OnlineTrack<T>> survivors;
+  for (int64_t m : kept) survivors.push_back(tracks_[size_t(m)]);
+  tracks_ = std::move(survivors);
+  if (K == 0) {
+    if (training) losses_.emplace_back("predict", zero_loss<T>());
+    return {};
+  }
+
+  // Forecasts: the next W positions, frame t's ego coordinates, from the current (refined) one.
+  const Pose2 to_ego = info.to_world.inverse();
+  const Var<T> current = last_positions(tracks_, to_ego);                                               // [K, 2]
+  const Var<T> delta = model_.heads().forecast(index_select(h, 0, IndexTensor::from_data({K}, kept)));  // [K, W, 2]
+  const int64_t W = delta.size(1);
+  const Var<T> forecast = reshape(current, {K, 1, 2}) + delta;  // [K, W, 2]
+  if (training) losses_.emplace_back("predict", predict_loss(forecast));
+
+  std::vector<TrackReport> reports;
+  for (int64_t k = 0; k < K; ++k) {
+    const OnlineTrack<T>& t = tracks_[size_t(k)];
+    TrackReport r;
+    r.id = t.id, r.class_index = t.class_index, r.score = t.score, r.length = t.length, r.from_sot = t.waypoints.back().from_sot;
+    r.box_world = t.waypoints.back().box;
+    r.box_ego = moved(r.box_world, to_ego);
+    if (t.waypoints.size() >= 2 && info.dt_s > 0) {
+      const BevBox prev = moved(t.waypoints[t.waypoints.size() - 2].box, to_ego);
+      r.vx_ego = (r.box_ego.x - prev.x) / info.dt_s, r.vy_ego = (r.box_ego.y - prev.y) / info.dt_s;
+    }
+    for (int64_t s = 0; s < W; ++s) {
+      const double x = double(forecast.value().at({k, s, 0})), y = double(forecast.value().at({k, s, 1}));
+      r.forecast_ego.push_back({x, y});
+      r.forecast_world.push_back(info.to_world.apply(x, y));
+    }
+    reports.push_back(std::move(r));
+  }
+  return reports;
+}
+
+template <class T>
+void OnlineTracker<T>::refinement_losses(const Refinement<T>& refinement, DecisionLog& log) {
+  const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
+  const Pose2 to_ego = memory_.back().info.to_world.inverse();
+  // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by different IoU.
+  const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
+    std::vector<double> iou(size_t(M), 0.0);
+    for (int64_t m = 0; m < M; ++m)
+      if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity))
+        iou[size_t(m)] =
+            bev_iou(moved(tracks_[size_t(m)].waypoints.back().box, to_ego), BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
+    std::vector<int64_t> pairs;
+    for (int64_t a = 0; a < M; ++a)
+      for (int64_t b = 0; b < M; ++b)
+        if (tracks_[size_t(a)].class_index == tracks_[size_t(b)].class_index && iou[size_t(a)] > iou[size_t(b)])
+          pairs.insert(pairs.end(), {a, b});
+    return pairs;
+  });
+  std::vector<std::array<int64_t, 2>> pairs;
+  for (size_t p = 0; p + 1 < flat.size(); p += 2) pairs.push_back({flat[p], flat[p + 1]});
+  losses_.emplace_back("refine_score", hinge(refinement.score, pairs, "score_active", log));
+
+  // Waypoint regression: the refined last T0 waypoints against their objects' positions at those frames.
+  std::vector<Var<T>> predicted;
+  std::vector<T> target;
+  for (const OnlineTrack<T>& t : tracks_) {
+    const int64_t n = std::min<int64_t>(T0, int64_t(t.waypoints.size()));
+    for (int64_t k = 0; k < n; ++k) {
+      const Waypoint<T>& wp = t.waypoints[t.waypoints.size() - 1 - size_t(k)];
+      const BoxLabel* gt = truth(wp.frame, t.identity);
+      if (!gt) continue;
+      const MemoryFrame<T>* at = nullptr;
+      for (const MemoryFrame<T>& m : memory_)
+        if (m.frame == wp.frame) at = &m;
+      const auto world = at->info.to_world.apply(gt->x, gt->y);
+      const auto ego = to_ego.apply(world[0], world[1]);
+      predicted.push_back(wp.position);
+      target.insert(target.end(), {T(ego[0]), T(ego[1])});
+    }
+  }
+  if (predicted.empty()) {
+    losses_.emplace_back("refine_reg", zero_loss<T>());
+    return;
+  }
+  const int64_t R = int64_t(predicted.size());
+  losses_.emplace_back("refine_reg", smooth_l1(to_ego.apply(concat(predicted, 0)), Tensor<T>::from_data({R, 2}, target)));
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::predict_loss(const Var<T>& forecast) const {
+  const int64_t K = forecast.size(0), W = forecast.size(1);
+  std::vector<int64_t> index;
+  std::vector<T> target;
+  for (int64_t k = 0; k < K; ++k) {
+    const BoxLabel* gt = truth(frame_, tracks_[size_t(k)].identity);
+    if (!gt) continue;
+    for (int64_t s = 0; s < W && s < int64_t(gt->future.size()); ++s)
+      if (gt->future_valid[size_t(s)])
+        for (int64_t d = 0; d < 2; ++d) index.push_back((k * W + s) * 2 + d), target.push_back(T(gt->future[size_t(s)][size_t(d)]));
+  }
+  if (index.empty()) return zero_loss<T>();
+  const int64_t n = int64_t(index.size());
+  const Var<T> chosen = index_select(reshape(forecast, {K * W * 2}), 0, IndexTensor::from_data({n}, index));  // [n]
+  return smooth_l1(chosen, Tensor<T>::from_data({n}, target));
+}
+
+// The members defined here (the class itself is instantiated in online_tracker.cpp).
+#define PNP_ONLINE_TRACKER_REFINE(T)                                                                                                   \
+  template Var<T> OnlineTracker<T>::hinge(const Var<T>&, const std::vector<std::array<int64_t, 2>>&, const std::string&, DecisionLog&) \
+      const;                                                                                                                           \
+  template const BoxLabel* OnlineTracker<T>::truth(int64_t, Row) const;                                                                \
+  template std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog&);                                               \
+  template void OnlineTracker<T>::refinement_losses(const Refinement<T>&, DecisionLog&);                                               \
+  template Var<T> OnlineTracker<T>::predict_loss(const Var<T>&) const;
+PNP_ONLINE_TRACKER_REFINE(float)
+PNP_ONLINE_TRACKER_REFINE(double)
+#undef PNP_ONLINE_TRACKER_REFINE
+
+}  // namespace pnp

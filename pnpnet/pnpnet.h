@@ -1,0 +1,89 @@
+// PnPNet, the whole model: the detector (backbone + header) and the tracking heads, registered as
+// "backbone", "header" and "tracking" (so a detection checkpoint loads into it as a partial load:
+// train.init_from), with the tracker's configuration and two small pieces the online loop
+// (pnpnet/online_tracker.h) relies on:
+//   * Pose2: a rigid motion of the ground plane, frame -> world, applied to positions that carry
+//     gradient;
+//   * DecisionLog: every discrete choice of the loop (Note [Recorded decisions]).
+//
+// Note [Recorded decisions]
+//   The online loop makes discrete choices from continuous values: the decoded detections
+//   (threshold, top-K, NMS), the identities of detections (matching to ground truth), the
+//   assignment, each single-object-tracking choice, the tracks' NMS and top-M, the deaths, and in
+//   the losses the positive candidate and the active hinge terms. Each goes through
+//   DecisionLog::decide(name, compute), which in `Free` mode just computes it, in `Record` mode
+//   also stores it, and in `Replay` mode returns the stored choice instead (its name checked), so
+//   a finite-difference perturbation of any weight never crosses a decision: the loss is then a
+//   smooth function of the weights and the whole loop is gradient-checked like one op
+//   (tests/train/test_whole_loop.cpp). A test may also preset a decision (`script`) to build a
+//   scenario (a birth, a match, a single-object-tracking step, a death); `Record` keeps a preset
+//   choice and records the rest.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "data/pointcloud.h"
+#include "pnpnet/backbone.h"
+#include "pnpnet/track_heads.h"
+
+namespace pnp {
+
+// The online tracker's keys (config section "tracking"; the heads' widths under "tracking.heads").
+struct TrackerConfig {
+  TrackHeadsConfig heads;
+  int64_t track_length = 16;     // T [16]: frames of a track the LSTM reads
+  int64_t feature_memory = 16;   // frames of F_bev kept, >= T
+  double max_speed_kmh = 110;    // [110 km/h]: the single-object-tracking radius is this speed times the time step
+  double nms_iou = 0.1;          // [0.1] rotated NMS over the refined tracks
+  int64_t max_tracks = 50;       // [M = 50] kept per class after NMS
+  int64_t max_sot_frames = 5;    // a track ends after more consecutive frames kept alive by single-object tracking alone (decision)
+  double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
+  void validate() const;         // throws naming the key (tracking.*)
+};
+
+// A rigid motion of the ground plane: p -> R(yaw) p + t.
+struct Pose2 {
+  double cos_yaw = 1, sin_yaw = 0, tx = 0, ty = 0;
+  static Pose2 from_rigid(const RigidTransform& m);  // its x, y and yaw
+  Pose2 inverse() const;
+  std::array<double, 2> apply(double x, double y) const;
+  double apply_yaw(double yaw) const;
+  template <class T>
+  Var<T> apply(const Var<T>& xy) const;  // [K, 2] -> [K, 2]
+  template <class T>
+  Var<T> rotate(const Var<T>& xy) const;  // [K, 2] -> [K, 2], the rotation alone (displacements)
+};
+
+class DecisionLog {
+ public:
+  enum class Mode { Free, Record, Replay };
+  explicit DecisionLog(Mode mode = Mode::Free) : mode_(mode) {}
+  // The choice named `name` of frame `frame`: computed, recorded, or replayed (Note [Recorded decisions]).
+  std::vector<int64_t> decide(int64_t frame, const std::string& name, const std::function<std::vector<int64_t>()>& compute);
+  void script(int64_t frame, const std::string& name, std::vector<int64_t> choice);  // presets a choice
+  void set_mode(Mode mode) { mode_ = mode; }
+  Mode mode() const { return mode_; }
+  bool has(int64_t frame, const std::string& name) const { return choices_.count({frame, name}) > 0; }
+
+ private:
+  Mode mode_;
+  std::map<std::pair<int64_t, std::string>, std::vector<int64_t>> choices_;
+};
+
+template <class T>
+class PnPNet : public Detector<T> {
+ public:
+  PnPNet(const BackboneConfig& backbone, const HeaderConfig& header, const TrackerConfig& tracker, Rng& rng);
+  TrackHeads<T>& heads() { return *heads_; }
+  const TrackerConfig& tracker_config() const { return config_; }
+
+ private:
+  TrackerConfig config_;
+  std::shared_ptr<TrackHeads<T>> heads_;
+};
+
+}  // namespace pnp

@@ -1,0 +1,228 @@
+// The whole online loop of PnPNet, gradient-checked in double (Note [Recorded decisions]): a tiny
+// model (8 x 8 output grid, widths of 4, T = 3, T0 = 2) over 3 frames scripted to hold a birth
+// (frame 1: two newborns), a match (frames 2 and 3), a single-object-tracking step (frame 2) and a
+// death (frame 3: a second SOT frame past max_sot_frames = 1). The loss is the sum of every
+// term: detection, affinity, SOT, score ranking, waypoint regression, forecasting. The tiny grid
+// has fewer cells than min_negatives, so the detection loss uses every negative (no mining to
+// record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+
+#include "autograd/autograd.h"
+#include "autograd/gradcheck.h"
+#include "pnpnet/online_tracker.h"
+#include "train/detection_targets.h"
+
+using namespace pnp;
+
+namespace {
+
+struct Scenario {
+  BackboneConfig backbone;
+  HeaderConfig header;
+  TrackerConfig tracker;
+  DetectionGrid grid;
+  std::vector<OccupiedVoxels> voxels;
+  std::vector<TrackerFrame> frames;
+  std::vector<std::vector<BoxLabel>> labels;
+};
+
+OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<int64_t> cells;
+  for (int64_t i = 0; i < c * h * w; ++i)
+    if (rng.uniform() < fraction) cells.push_back(i);
+  OccupiedVoxels v;
+  v.channels = c, v.rows = h, v.columns = w;
+  v.cells = IndexTensor::from_data({int64_t(cells.size())}, cells);
+  return v;
+}
+
+// Object A drives +8 m/s along x through the cells (2, 2), (2, 3), (2, 4); object B is parked at
+// cell (5, 5). The ego moves and turns a little, so every position crosses frames by the poses.
+Scenario scenario() {
+  Scenario s;
+  s.backbone.input_channels = 4, s.backbone.stem_channels = {4, 4}, s.backbone.scale_channels = {4, 4, 4};
+  s.backbone.cross_scale_modules = 1, s.backbone.output_channels = 4, s.backbone.norm_groups = 2;
+  s.header.layers = 1, s.header.channels = 4, s.header.classes = 1, s.header.norm_groups = 2;
+  TrackHeadsConfig& h = s.tracker.heads;
+  h.object_feature = 3, h.merge_hidden = {4}, h.trajectory_feature = 3, h.pair_hidden = {4}, h.unary_hidden = {3};
+  h.refine_hidden = {4}, h.predict_hidden = {4}, h.refine_waypoints = 2, h.forecast_waypoints = 2;
+  s.tracker.track_length = 3, s.tracker.feature_memory = 3, s.tracker.max_sot_frames = 1, s.tracker.identity_gate_m = 5;
+  s.grid.x_min = -4, s.grid.y_min = -4, s.grid.cell_x = 1, s.grid.cell_y = 1, s.grid.rows = 8, s.grid.columns = 8;
+  for (int64_t t = 0; t < 3; ++t) {
+    s.voxels.push_back(random_voxels(4, 32, 32, 0.08, 10 + uint64_t(t)));
+    TrackerFrame f;
+    f.timestamp_us = t * 100000, f.dt_s = t == 0 ? 0.0 : 0.1;
+    const double yaw = 0.05 * double(t);
+    f.to_world = Pose2{std::cos(yaw), std::sin(yaw), 0.3 * double(t), 0.1 * double(t)};
+    f.ego_vx = 3, f.ego_vy = 1, f.ego_yaw_rate = 0.5;
+    s.frames.push_back(f);
+    const Pose2 to_ego = f.to_world.inverse();
+    std::vector<BoxLabel> labels;
+    for (int object = 0; object < 2; ++object) {
+      // World position at frame k (the forecast step of 0.5 s is 5 frames).
+      auto world = [&](int64_t k) {
+        return object == 0 ? std::array<double, 2>{-1.4 + 1.1 * double(k), -1.6 + 0.1 * double(k)} : std::array<double, 2>{1.5, 1.5};
+      };
+      BoxLabel b;
+      const auto e = to_ego.apply(world(t)[0], world(t)[1]);
+      b.x = e[0], b.y = e[1], b.width = 1.0, b.length = 2.0, b.yaw = to_ego.apply_yaw(0.0), b.class_index = 0;
+      b.instance = 100 + object, b.in_range = true, b.has_points = true, b.num_lidar_pts = 5;
+      for (int64_t k = 1; k <= 2; ++k) {
+        const auto fe = to_ego.apply(world(t + 5 * k)[0], world(t + 5 * k)[1]);
+        b.future.push_back({fe[0], fe[1]});
+        b.future_valid.push_back(k == 1 || object == 1 ? 1 : 0);
+      }
+      labels.push_back(b);
+    }
+    s.labels.push_back(labels);
+  }
+  return s;
+}
+
+// The detections and assignments that make the scenario; the rest is recorded on the first pass.
+void script(DecisionLog& log) {
+  log.script(0, "detections", {0, 2, 2, 0, 5, 5});
+  log.script(0, "keep", {0, 1});
+  log.script(1, "detections", {0, 2, 3});
+  log.script(1, "assignment", {0});
+  log.script(1, "keep", {0, 1});
+  log.script(2, "detections", {0, 2, 4});
+  log.script(2, "assignment", {0});
+}
+
+struct LoopRun {
+  Var<double> total;                        // every loss term of the three frames
+  Var<double> last_affinity;                // frame 3's affinity term
+  std::vector<size_t> live_tracks;          // after each frame
+  std::map<std::string, double> term_sums;  // each term's value summed over the frames
+};
+
+// The three frames; `on_tape[t]` says whether frame t's detector pass keeps its tape, and
+// `feature_shift[t]` (when defined) is added to frame t's F_bev (a probe of the gradient there).
+LoopRun run_loop(PnPNet<double>& model, const Scenario& s, DecisionLog& log, const std::vector<bool>& on_tape = {true, true, true},
+                 const std::vector<Var<double>>& feature_shift = {}) {
+  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+  LoopRun run;
+  for (size_t t = 0; t < 3; ++t) {
+    DetectorOutput<double> out;
+    if (on_tape[t]) {
+      out = model.forward_with_features(s.voxels[t]);
+    } else {
+      NoGradGuard no_grad;
+      out = model.forward_with_features(s.voxels[t]);
+    }
+    if (t < feature_shift.size() && feature_shift[t].defined()) out.features = out.features + feature_shift[t];
+    TrackerFrame f = s.frames[t];
+    f.labels = &s.labels[t];
+    tracker.step(out, f, &log);
+    const DetectionTargets targets = make_detection_targets(s.labels[t], s.grid, 1, TargetConfig{});
+    Var<double> frame_total = detection_loss(out.header, targets).total;
+    for (const auto& [name, term] : tracker.losses()) {
+      frame_total = frame_total + term;
+      run.term_sums[name] += std::abs(term.item());
+      if (t == 2 && name == "affinity") run.last_affinity = term;
+    }
+    run.total = run.total.defined() ? run.total + frame_total : frame_total;
+    run.live_tracks.push_back(tracker.tracks().size());
+  }
+  return run;
+}
+
+}  // namespace
+
+TEST(OnlineTracker, WholeLoopScenarioHasABirthAMatchAnSotStepAndADeath) {
+  const Scenario s = scenario();
+  Rng rng(1);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  const LoopRun run = run_loop(model, s, log);
+  EXPECT_EQ(run.live_tracks, (std::vector<size_t>{2, 2, 1}));
+  EXPECT_TRUE(log.has(1, "sot") && log.has(2, "sot"));
+  for (const char* name : {"identities", "affinity_active", "sot_positive"}) EXPECT_TRUE(log.has(2, name)) << name;
+  EXPECT_TRUE(log.has(1, "score_pairs") && log.has(1, "score_active"));
+  // Every loss term takes part: none is 0 over all three frames.
+  for (const char* name : {"affinity", "sot", "refine_score", "refine_reg", "predict"}) EXPECT_GT(run.term_sums.at(name), 0.0) << name;
+  EXPECT_TRUE(std::isfinite(run.total.item()));
+}
+
+TEST(OnlineTracker, WholeLoopGradientInDouble) {
+  const Scenario s = scenario();
+  Rng rng(2);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  run_loop(model, s, log);
+  log.set_mode(DecisionLog::Mode::Replay);
+
+  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
+  std::vector<Tensor<double>> inputs;
+  GradcheckOptions options;
+  options.max_full = 0;  // random projections v^T J u for every parameter tensor
+  options.projections = 2;
+  std::vector<std::string> groups;
+  for (auto& [name, p] : params) {
+    inputs.push_back(p->value().clone());
+    options.input_names.push_back(name);
+    const std::string group = name.substr(0, name.find('.', name.find('.') + 1));
+    if (groups.empty() || groups.back() != group) groups.push_back(group);
+  }
+  // Every part of the model is among the inputs.
+  for (const char* group : {"backbone.stem1", "header.output", "tracking.merge", "tracking.lstm", "tracking.pair", "tracking.unary",
+                            "tracking.refine", "tracking.predict"}) {
+    bool found = false;
+    for (const std::string& g : groups) found |= g.rfind(group, 0) == 0;
+    EXPECT_TRUE(found) << group;
+  }
+  const GradcheckResult r = gradcheck(
+      "whole loop",
+      [&](const std::vector<Var<double>>& v) {
+        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
+        return run_loop(model, s, log).total;
+      },
+      inputs, options);
+  EXPECT_TRUE(r.ok) << r.message;
+  EXPECT_GT(r.comparisons, int64_t(params.size()));
+}
+
+TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {
+  const Scenario s = scenario();
+  Rng rng(3);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  run_loop(model, s, log);
+  log.set_mode(DecisionLog::Mode::Replay);
+  // A zero probe on frame 1's F_bev: its gradient is what reaches frame 1's backbone pass.
+  const Var<double> probe(Tensor<double>::zeros({1, 4, 8, 8}), true);
+  const LoopRun all = run_loop(model, s, log, {true, true, true}, {probe});
+  all.last_affinity.backward();
+  double reach = 0;
+  for (int64_t i = 0; i < probe.grad().numel(); ++i) reach += std::abs(probe.grad().data()[i]);
+  EXPECT_GT(reach, 0.0);
+  // Through the backbone's weights: with frame 1's pass alone on the tape they receive a gradient;
+  // with only the last frame's pass on the tape, what they receive is exactly frame 3's own part
+  // (gradients of the passes add: all three minus frame 1's alone... here: {1, 3} = {1} + {3}).
+  auto backbone_gradient = [&](const std::vector<bool>& on_tape) {
+    for (Var<double>* p : model.parameters()) p->zero_grad();
+    run_loop(model, s, log, on_tape).last_affinity.backward();
+    std::vector<double> g;
+    for (auto& [name, p] : model.named_parameters())
+      if (name.rfind("backbone.", 0) == 0)
+        for (int64_t i = 0; i < p->value().numel(); ++i) g.push_back(p->has_grad() ? p->grad().data()[i] : 0.0);
+    return g;
+  };
+  const std::vector<double> first = backbone_gradient({true, false, false}), last = backbone_gradient({false, false, true}),
+                            both = backbone_gradient({true, false, true});
+  double first_norm = 0, worst = 0;
+  for (size_t i = 0; i < first.size(); ++i) {
+    first_norm += std::abs(first[i]);
+    worst = std::max(worst, std::abs(both[i] - first[i] - last[i]));
+  }
+  EXPECT_GT(first_norm, 0.0);  // frame 1's pass gets a gradient from frame 3's affinity
+  EXPECT_LT(worst, 1e-12);     // and keeping only the last pass drops exactly that part
+}
