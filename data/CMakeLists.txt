@@ -11,7 +11,8 @@ add_library(pnp_data
 target_include_directories(pnp_data PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(pnp_data SYSTEM PRIVATE ${STB_INCLUDE_DIR})  # SYSTEM: its unused static helpers warn
 find_package(HDF5 REQUIRED COMPONENTS C)
-target_link_libraries(pnp_data PUBLIC pnp_autograd PRIVATE nlohmann_json::nlohmann_json ${STB_LIBRARY} HDF5::HDF5)
+find_package(GIF 5 REQUIRED)  # Debian's libgif-dev: animated GIFs of the tracking renders (pnp_track --render)
+target_link_libraries(pnp_data PUBLIC pnp_autograd PRIVATE nlohmann_json::nlohmann_json ${STB_LIBRARY} HDF5::HDF5 GIF::GIF)
 target_compile_definitions(pnp_data PRIVATE PNP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 pnp_apply_options(pnp_data)
 

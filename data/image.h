@@ -1,5 +1,6 @@
 // A small RGB canvas for the pictures the tools write (BEV renders, later loss curves): points,
-// lines, filled rectangles and text (stb_easy_font), saved as PNG with stb_image_write. Also the
+// lines, filled rectangles and text (stb_easy_font), saved as PNG with stb_image_write, and
+// animated GIFs of several (giflib). Also the
 // writer of single-channel PNGs (the synthetic world's map masks).
 #pragma once
 
@@ -29,6 +30,10 @@ class Image {
   int width_, height_;
   std::vector<uint8_t> pixels_;  // [height, width, 3]
 };
+
+// An animated GIF of equally sized frames, looping, `delay_cs` hundredths of a second a frame
+// (giflib; a fixed 256-colour palette: the 6 x 6 x 6 cube and 40 greys). Written atomically.
+void write_gif(const std::string& path, const std::vector<Image>& frames, int delay_cs = 10);
 
 // Writes a row-major [rows, cols] 8-bit grey image.
 void write_gray_png(const std::string& path, const std::vector<uint8_t>& pixels, int rows, int cols);

@@ -54,7 +54,8 @@ struct TrackOutput {
   int32_t class_index = 0;
   TrackState state;
   int64_t detection = -1;
-  bool velocity_estimated = false;  // false for a track seen once: its velocity is the filter's 0 prior
+  bool velocity_estimated = false;              // false for a track seen once: its velocity is the filter's 0 prior
+  std::vector<std::array<double, 2>> forecast;  // global centres at +step, +2 step, ... (PnPNet's); empty: constant velocity
 };
 
 class KalmanTracker {

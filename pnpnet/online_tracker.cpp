@@ -54,8 +54,10 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   if (frame.labels)
     for (const BoxLabel& b : *frame.labels)
       if (b.class_index >= 0 && b.class_index < classes_ && b.in_range) m.labels.push_back(b);
+  // The last feature_memory frames before this one stay: the tracks' features of frame t - 1 read
+  // back T frames from there.
+  while (int64_t(memory_.size()) > config_.feature_memory) memory_.erase(memory_.begin());
   memory_.push_back(std::move(m));
-  if (int64_t(memory_.size()) > config_.feature_memory) memory_.erase(memory_.begin());
 
   const std::vector<Detection> dets = detections(out.header, log);
   const Pose2 to_ego = frame.to_world.inverse();

@@ -1,7 +1,7 @@
 // PnPNet's online loop (Section 3, ../shared/docs/pnpnet-spec.md items 4-9): one call per frame
 // takes the detector's output (F_bev and the header) and returns the tracks with forecasts.
 //
-//   memories    the last `feature_memory` frames' F_bev with their poses, ego motion and (in
+//   memories    F_bev of this frame and the `feature_memory` before it, with their poses, ego motion and (in
 //               training) ground truth; per track its last T + 1 waypoints (positions that carry
 //               gradient, in the tracker's world frame), score, id, length and identity.
 //   detections  the header decoded (threshold, top-K, NMS, N per class); a detection's position
@@ -35,6 +35,7 @@
 #include <utility>
 #include <vector>
 
+#include "autograd/tape.h"
 #include "data/frames.h"
 #include "pnpnet/detection.h"
 #include "pnpnet/pnpnet.h"
@@ -147,6 +148,26 @@ class OnlineTracker {
   int64_t frame_ = -1, next_id_ = 0;
   bool training_ = false;  // the frame has labels: losses are computed
   std::vector<std::pair<std::string, Var<T>>> losses_;
+};
+
+// The online entry point: a frame's occupied voxels and its pose in, the tracks with their
+// forecasts out, no gradient (pnp_track, pnp_eval). Frames of one scene in order; reset() between scenes.
+template <class T>
+class OnlinePnPNet {
+ public:
+  OnlinePnPNet(PnPNet<T>& model, const DetectionGrid& grid, const DecodeConfig& decode, double forecast_step_s)
+      : model_(model), tracker_(model, grid, decode, TrackingLossConfig{}, forecast_step_s) {}
+  std::vector<TrackReport> step(const OccupiedVoxels& voxels, const TrackerFrame& frame) {
+    NoGradGuard no_grad;
+    TrackerFrame online = frame;
+    online.labels = nullptr;
+    return tracker_.step(model_.forward_with_features(voxels), online);
+  }
+  void reset() { tracker_.reset(); }
+
+ private:
+  PnPNet<T>& model_;
+  OnlineTracker<T> tracker_;
 };
 
 }  // namespace pnp

@@ -27,7 +27,11 @@ PNP_CONFIG_KEYS(DataConfig, dataroot, version, train_split, val_split, synth_sce
 PNP_CONFIG_KEYS(VoxelsConfig, x_range, y_range, z_range, size)
 PNP_CONFIG_KEYS(BackboneConfig, stem_channels, scale_channels, cross_scale_modules, output_channels, norm_groups)
 PNP_CONFIG_KEYS(HeaderConfig, layers, channels, norm_groups)
-PNP_CONFIG_KEYS(ModelConfig, classes, backbone, header)
+PNP_CONFIG_KEYS(ModelConfig, kind, classes, backbone, header)
+PNP_CONFIG_KEYS(TrackHeadsConfig, object_feature, merge_hidden, trajectory_feature, pair_hidden, unary_hidden, refine_hidden,
+                predict_hidden, refine_waypoints)
+PNP_CONFIG_KEYS(TrackerConfig, heads, track_length, feature_memory, max_speed_kmh, nms_iou, max_tracks, max_sot_frames, identity_gate_m)
+PNP_CONFIG_KEYS(TrackingLossConfig, margin, detect, affinity, sot, refine_score, refine_reg, predict)
 PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)
 PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_weight, smooth_l1_beta)
 PNP_CONFIG_KEYS(DecodeConfig, score_threshold, top_k, nms_iou, max_per_class)
@@ -38,9 +42,9 @@ PNP_CONFIG_KEYS(KalmanConfig, position_noise_m, heading_noise_rad, acceleration_
                 size_smoothing)
 PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast_score_decay)
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
-                augment)
+                augment, init_from, detector_steps, batch_clips, memory_frames, tape_frames)
 PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks)
-PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracker, train, results)
+PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracking, tracking_loss, tracker, train, results)
 
 Json default_config() { return Json(RunConfig{}); }
 
@@ -48,7 +52,13 @@ namespace {
 
 // Lists whose length a config may change; every other list keeps its default's length.
 const std::set<std::string>& variable_length_lists() {
-  static const std::set<std::string> keys = {"model.classes", "train.lr_milestones"};
+  static const std::set<std::string> keys = {"model.classes",
+                                             "train.lr_milestones",
+                                             "tracking.heads.merge_hidden",
+                                             "tracking.heads.pair_hidden",
+                                             "tracking.heads.unary_hidden",
+                                             "tracking.heads.refine_hidden",
+                                             "tracking.heads.predict_hidden"};
   return keys;
 }
 
@@ -119,6 +129,11 @@ void validate_train(const TrainConfig& t, const std::string& where) {
     PNP_CHECK(value >= 1, where, ": 'train.", key, "' must be >= 1, got ", value);
   PNP_CHECK(t.checkpoint_every % t.log_every == 0, where, ": 'train.checkpoint_every' (", t.checkpoint_every,
             ") must be a multiple of 'train.log_every' (", t.log_every, ") so that a resumed run logs the same windows");
+  PNP_CHECK(t.batch_clips >= 1, where, ": 'train.batch_clips' must be >= 1, got ", t.batch_clips);
+  PNP_CHECK(t.detector_steps >= 0, where, ": 'train.detector_steps' must be >= 0, got ", t.detector_steps);
+  PNP_CHECK(t.memory_frames >= 0 && t.memory_frames < t.clip_length, where, ": 'train.memory_frames' (", t.memory_frames,
+            ") must be in [0, train.clip_length = ", t.clip_length, "): a clip needs a frame with losses");
+  PNP_CHECK(t.tape_frames == -1 || t.tape_frames >= 1, where, ": 'train.tape_frames' must be -1 (all) or >= 1, got ", t.tape_frames);
   for (double milestone : t.lr_milestones)
     PNP_CHECK(milestone > 0 && milestone < 1, where, ": 'train.lr_milestones' are fractions of the run in (0, 1), got ", milestone);
   PNP_CHECK(t.augment.scale[0] > 0 && t.augment.scale[0] <= t.augment.scale[1], where,
@@ -135,6 +150,10 @@ void validate_model(const RunConfig& c, const std::string& where) {
   }
   checked(where, "model.backbone", [&] { c.backbone().validate(); });
   checked(where, "model.header", [&] { c.header().validate(); });
+  PNP_CHECK(c.model.kind == "detector" || c.model.kind == "pnpnet", where, ": 'model.kind' must be \"detector\" or \"pnpnet\", got \"",
+            c.model.kind, "\"");
+  checked(where, "tracking", [&] { c.tracker_config().validate(); });
+  checked(where, "tracking_loss", [&] { c.tracking_loss.validate(); });
 }
 
 void validate(const RunConfig& c, const std::string& where) {
@@ -227,6 +246,13 @@ HeaderConfig RunConfig::header() const {
   HeaderConfig h = model.header;
   h.classes = int64_t(model.classes.size());
   return h;
+}
+
+TrackerConfig RunConfig::tracker_config() const {
+  TrackerConfig t = tracking;
+  t.heads.bev_channels = model.backbone.output_channels;
+  t.heads.forecast_waypoints = int64_t(std::lround(predict.horizon_s / predict.step_s));
+  return t;
 }
 
 DetectionGrid RunConfig::detection_grid() const { return DetectionGrid::from_voxels(voxel_grid()); }

@@ -24,6 +24,7 @@
 #include "pnpnet/backbone.h"
 #include "pnpnet/detection.h"
 #include "pnpnet/kf_tracker.h"
+#include "pnpnet/online_tracker.h"
 #include "train/detection_targets.h"
 #include "train/nusc_eval.h"
 
@@ -52,6 +53,7 @@ struct VoxelsConfig {
 };
 
 struct ModelConfig {
+  std::string kind = "pnpnet";                               // "pnpnet" (detector + tracker + forecaster) or "detector" (detection only)
   std::vector<std::string> classes = LabelConfig{}.classes;  // nuScenes detection names; the header has one output group each
   BackboneConfig backbone;
   HeaderConfig header;
@@ -73,6 +75,12 @@ struct TrainConfig {
   int64_t log_every = 20;
   int64_t checkpoint_every = 2000;  // a multiple of log_every
   AugmentConfig augment;
+  // PnPNet training (model.kind "pnpnet"):
+  std::string init_from;       // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
+  int64_t detector_steps = 0;  // without init_from: detection-only steps (clips of 1 frame) run first in the same run
+  int64_t batch_clips = 1;     // clips a step; their gradients add in clip order (decision: the paper's 8 does not fit 2 cores)
+  int64_t memory_frames = 0;   // frames opening a clip run without gradient or loss, only to fill the memories
+  int64_t tape_frames = -1;    // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
 };
 
 struct RunConfig {
@@ -83,6 +91,8 @@ struct RunConfig {
   DetectionLossConfig loss;
   DecodeConfig decode;
   PredictConfig predict;
+  TrackerConfig tracking;  // PnPNet's tracker (heads.bev_channels and the forecast length are derived)
+  TrackingLossConfig tracking_loss;
   KfTrackerConfig tracker;  // the KF baseline (pnp_eval --tracker kf)
   TrainConfig train;
   ResultsConfig results;
@@ -94,6 +104,7 @@ struct RunConfig {
   BackboneConfig backbone() const;  // model.backbone with input_channels from the voxel grid
   HeaderConfig header() const;      // model.header with one output group per class
   DetectionGrid detection_grid() const;
+  TrackerConfig tracker_config() const;  // tracking with the derived widths
 };
 
 // A typed config as JSON and back (nlohmann's to_json / from_json; every section has them in

@@ -11,6 +11,8 @@
 #include "autograd/tape.h"
 #include "data/splits.h"
 #include "layers/checkpoint.h"
+#include "pnpnet/online_tracker.h"
+#include "train/clip_steps.h"
 #include "train/detection_metrics.h"
 #include "train/forecast_metrics.h"
 #include "train/nusc_eval.h"
@@ -102,7 +104,8 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
       ForecastBox f{{out.frames, to_ego(t.state.box, global_to_ego), t.state.score}, {}};
       const BevBox& in_ego = f.box.box;  // a track coasting out of the labelled range is not a system box
       if (in_ego.x < labels.x_min || in_ego.x >= labels.x_max || in_ego.y < labels.y_min || in_ego.y >= labels.y_max) continue;
-      for (const auto& p : KalmanTracker::forecast(t.state, rc.predict.step_s, waypoints)) {
+      const auto forecast = t.forecast.empty() ? KalmanTracker::forecast(t.state, rc.predict.step_s, waypoints) : t.forecast;
+      for (const auto& p : forecast) {
         const Eigen::Vector3d e = global_to_ego.apply(Eigen::Vector3d(p[0], p[1], 0));
         f.future.push_back({e.x(), e.y()});
       }
@@ -137,6 +140,26 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
   }
 }
 
+// PnPNet's tracks of a frame as the evaluation reads them: each track is a detection (its box and
+// score: the paper scores detection on the tracker's output) and a track with its forecasts.
+void pnpnet_frame(OnlinePnPNet<float>& pnpnet, const ClipFrame& frame, bool first, std::vector<Detection>& detections,
+                  std::vector<TrackOutput>& tracks) {
+  const TrackerFrame info = online_tracker_frame(frame, first);
+  for (const TrackReport& r : pnpnet.step(frame.voxels, info)) {
+    Detection d;
+    d.class_index = r.class_index, d.box = r.box_ego, d.score = r.score;
+    TrackOutput t;
+    t.track_id = r.id, t.class_index = r.class_index, t.detection = int64_t(detections.size());
+    t.state.timestamp_us = info.timestamp_us, t.state.box = r.box_world, t.state.score = r.score, t.state.observed = true;
+    const double c = info.to_world.cos_yaw, s = info.to_world.sin_yaw;  // ego axes -> global axes
+    t.state.vx = c * r.vx_ego - s * r.vy_ego, t.state.vy = s * r.vx_ego + c * r.vy_ego;
+    t.velocity_estimated = r.length >= 2;
+    t.forecast = r.forecast_world;
+    detections.push_back(d);
+    tracks.push_back(std::move(t));
+  }
+}
+
 void plot_fde(const std::string& path, const std::vector<ForecastBox>& predictions, const std::vector<FutureTruth>& truth,
               const std::string& name, const ForecastMetricsConfig& config) {
   const FdeCurve curve = fde_against_recall(predictions, truth, config);
@@ -159,11 +182,17 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   const RunConfig rc = run_config(config, options.config_path);
   PNP_CHECK(options.tracker.empty() || options.tracker == "kf", "--tracker: '", options.tracker, "' is not a tracker here (kf)");
   const std::string split = options.split.empty() ? rc.data.val_split : options.split;
+  // A PnPNet checkpoint runs its own tracker unless --tracker kf puts the KF baseline on its detector.
+  const bool pnpnet = rc.model.kind == "pnpnet" && !options.oracle_detections;
+  const std::string tracker_name = pnpnet && options.tracker.empty() ? "pnpnet" : options.tracker;
   Rng rng(0);
   std::unique_ptr<Detector<float>> model;
   CheckpointMeta meta;
   if (!options.oracle_detections) {
-    model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), rng);
+    if (pnpnet)
+      model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), rng);
+    else
+      model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), rng);
     load_checkpoint<float>(options.checkpoint, *model, nullptr, &meta, true);
     check_trained_config(meta, config, options);
     model->eval();
@@ -184,17 +213,26 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s) {
     KalmanTracker tracker(rc.tracker);
+    std::unique_ptr<OnlinePnPNet<float>> online;
+    if (tracker_name == "pnpnet")
+      online =
+          std::make_unique<OnlinePnPNet<float>>(static_cast<PnPNet<float>&>(*model), rc.detection_grid(), rc.decode, rc.predict.step_s);
     for (int32_t f = 0; f < int32_t(index.scenes[size_t(s)].frames.size()); ++f, ++out.frames) {
       const ClipFrame frame = loader.load(s, f, Augmentation{});
       const std::string token = frame.frame.is_keyframe ? ns.token("sample", frame.frame.sample) : "";
-      const std::vector<Detection> detections = frame_detections(model.get(), frame, rc);
+      std::vector<Detection> detections;
       std::vector<TrackOutput> tracks;
-      if (!options.tracker.empty()) {
+      if (online) {
+        pnpnet_frame(*online, frame, f == 0, detections, tracks);
+      } else if (!tracker_name.empty()) {
+        detections = frame_detections(model.get(), frame, rc);
         std::vector<GlobalDetection> global;
         for (const Detection& d : detections) global.push_back({d.class_index, to_global(d.box, frame.ego_to_global), d.score});
         tracks = tracker.step(global, frame.frame.timestamp);
+      } else {
+        detections = frame_detections(model.get(), frame, rc);
       }
-      collect_frame(frame, token, detections, options.tracker.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
+      collect_frame(frame, token, detections, tracker_name.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
       progress.tick();
     }
   }
@@ -208,7 +246,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   const VoxelGridConfig& g = loader_config.voxels;
   eval.bev_range_m = std::min({std::abs(g.x_min), g.x_max, std::abs(g.y_min), g.y_max});
   Json metrics = evaluate_detection_results(ns, split, scenes, out.detections, eval);
-  if (!options.tracker.empty()) {
+  if (!tracker_name.empty()) {
     write_tracking_results(options.out_dir + "/results_nusc_track.json", out.tracks);
     TrackingEvalConfig tracking;
     tracking.classes.clear();
@@ -222,17 +260,17 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   int64_t n_gt = 0, n_pred = 0;
   for (size_t c = 0; c < classes; ++c) {
     metrics["system"][rc.model.classes[c]] = forecast_system_metrics(out.predictions[c], out.truth[c], forecast);
-    if (!options.tracker.empty())
+    if (!tracker_name.empty())
       plot_fde(options.out_dir + "/fde_vs_recall_" + rc.model.classes[c] + ".png", out.predictions[c], out.truth[c], rc.model.classes[c],
                forecast);
     n_gt += int64_t(out.truth[c].size()), n_pred += int64_t(out.predictions[c].size());
   }
-  metrics["counts"]["frames_system"] = options.tracker.empty() ? "every 10 Hz frame, detections" : "every 10 Hz frame, tracks";
+  metrics["counts"]["frames_system"] = tracker_name.empty() ? "every 10 Hz frame, detections" : "every 10 Hz frame, tracks";
   metrics["counts"]["frames"] = out.frames;
   metrics["counts"]["system_gt"] = n_gt;
   metrics["counts"]["system_predictions"] = n_pred;
   metrics["method"] = {{"detections", options.oracle_detections ? "oracle (ground truth with points)" : "detector"},
-                       {"tracker", options.tracker.empty() ? "none" : options.tracker}};
+                       {"tracker", tracker_name.empty() ? "none" : tracker_name}};
   if (model) metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
   metrics["inference"] = {{"frames", out.frames}, {"seconds", seconds}, {"frames_per_s", double(out.frames) / seconds}};
   write_file_atomic(options.out_dir + "/metrics.json", metrics.dump(2) + "\n");

@@ -16,6 +16,7 @@
 #include "data/synth/dataset_writer.h"
 #include "layers/checkpoint.h"
 #include "layers/optim.h"
+#include "train/clip_steps.h"
 #include "train/plot.h"
 
 namespace pnp {
@@ -42,17 +43,23 @@ std::string newest_checkpoint(const fs::path& dir) {
 }
 
 void plot_run(const fs::path& metrics, const fs::path& png) {
+  // Every loss term a run logs, in one colour each (a detector run has the first three).
+  const std::vector<std::pair<const char*, Rgb>> terms = {
+      {"loss", {20, 20, 20}},  {"classification", {40, 110, 220}}, {"regression", {220, 90, 40}}, {"affinity", {20, 150, 60}},
+      {"sot", {150, 60, 180}}, {"refine_score", {230, 170, 20}},   {"refine_reg", {120, 80, 40}}, {"predict", {200, 40, 120}}};
+  std::vector<PlotSeries> series;
+  for (const auto& [name, colour] : terms) series.push_back({name, colour, {}});
   std::ifstream in(metrics);
-  PlotSeries total{"total", {20, 20, 20}, {}}, cls{"classification", {40, 110, 220}, {}}, reg{"regression", {220, 90, 40}, {}};
   for (std::string line; std::getline(in, line);) {
     if (line.empty()) continue;
     const Json j = Json::parse(line);
-    const double s = j["step"].get<double>();
-    total.points.push_back({s, j["loss"].get<double>()});
-    cls.points.push_back({s, j["classification"].get<double>()});
-    reg.points.push_back({s, j["regression"].get<double>()});
+    for (PlotSeries& s : series)
+      if (j.contains(s.name)) s.points.push_back({j["step"].get<double>(), j[s.name].get<double>()});
   }
-  if (!total.points.empty()) plot_lines(png.string(), "detection training loss", "step", {total, cls, reg});
+  std::vector<PlotSeries> present;
+  for (const PlotSeries& s : series)
+    if (!s.points.empty()) present.push_back(s);
+  if (!present.empty()) plot_lines(png.string(), "training loss", "step", present);
 }
 
 // Generates the synthetic dataset when the config asks for one and the dataroot is missing.
@@ -93,34 +100,6 @@ class NamedSums {
   int64_t steps_ = 0;
 };
 
-// One clip through the detector: the loss (the mean over its frames) and its terms for the log.
-struct ClipLoss {
-  Var<float> total;                                   // scalar, on the tape
-  std::vector<std::pair<std::string, double>> terms;  // "loss", then DetectionLoss::log_terms, per-frame means
-  double term(const std::string& name) const {
-    for (const auto& [n, v] : terms)
-      if (n == name) return v;
-    throw Error("ClipLoss: no term '" + name + "'");
-  }
-};
-
-ClipLoss clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc, const DetectionGrid& grid) {
-  Var<float> total;
-  NamedSums frames;
-  for (const ClipFrame& frame : clip.frames) {
-    const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
-    const DetectionLoss<float> loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
-    total = total.defined() ? total + loss.total : loss.total;
-    for (const auto& [name, value] : loss.log_terms()) frames.add(name, value);
-    frames.end_step();
-  }
-  ClipLoss out;
-  out.total = total / double(clip.frames.size());
-  out.terms = {{"loss", double(out.total.item())}};
-  for (const auto& term : frames.means()) out.terms.push_back(term);
-  return out;
-}
-
 std::string describe_clip(const DatasetIndex& index, const ClipSpec& spec) {
   return detail::concat("scene ", index.scenes[size_t(spec.scene)].name, ", frames ", spec.start, "..", spec.start + spec.length - 1);
 }
@@ -158,23 +137,76 @@ int64_t start_or_resume(const TrainOptions& options, const fs::path& run, Detect
   return 0;
 }
 
-// One optimizer step on one clip: forward, the NaN checks (naming the step, counted from 1, and
-// the clip), backward, clipping, Adam. Returns the clip's loss terms and sets grad_norm.
-ClipLoss train_step(Detector<float>& model, Adam<float>& adam, const Clip& clip, const RunConfig& rc, const DetectionGrid& grid,
-                    const DatasetIndex& index, int64_t step, const std::string& last_checkpoint, double& grad_norm) {
-  const ClipLoss loss = clip_loss(model, clip, rc, grid);
-  const double loss_value = loss.term("loss");
-  PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip.spec),
-            "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
-            ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
-  loss.total.backward();
+// The phases of a run: PnPNet without train.init_from first trains its detector alone for
+// train.detector_steps steps (clips of one frame, with its own schedule), then the whole model for
+// train.steps; every other run is one phase of train.steps.
+struct Phases {
+  int64_t detector_steps = 0, total = 0;
+  bool pnpnet = false;
+  bool detection_only(int64_t step) const { return !pnpnet || step < detector_steps; }
+};
+
+Phases run_phases(const RunConfig& rc, const std::string& where) {
+  Phases p;
+  p.pnpnet = rc.model.kind == "pnpnet";
+  PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\"");
+  PNP_CHECK(rc.train.init_from.empty() || rc.train.detector_steps == 0, where,
+            ": give 'train.init_from' (a trained detector) or 'train.detector_steps' (train one first), not both");
+  p.detector_steps = p.pnpnet ? rc.train.detector_steps : 0;
+  p.total = p.detector_steps + rc.train.steps;
+  return p;
+}
+
+StepDecaySchedule phase_schedule(const TrainConfig& tc, int64_t steps) {
+  StepDecaySchedule schedule;
+  schedule.base_lr = tc.lr, schedule.total_steps = steps, schedule.milestones = tc.lr_milestones, schedule.gamma = tc.lr_decay;
+  schedule.warmup_steps = std::min(tc.warmup_steps, steps);
+  return schedule;
+}
+
+// train.init_from: the entries of another checkpoint that fit (a detector's into PnPNet), or a
+// clear error when nothing fits or a shape differs (another grid, other widths).
+void initialise_from(const std::string& path, Detector<float>& model, const std::string& where) {
+  PNP_CHECK(fs::exists(path), where, ": 'train.init_from' names ", path, ", which does not exist");
+  const CheckpointLoadReport report = load_checkpoint<float>(path, model, nullptr, nullptr, false);
+  PNP_CHECK(report.shape_mismatches.empty(), where, ": 'train.init_from' ", path,
+            " is a model of other shapes (another grid, other widths or classes): ", report.shape_mismatches.front(),
+            report.shape_mismatches.size() > 1 ? " (and more)" : "");
+  PNP_CHECK(!report.loaded.empty(), where, ": 'train.init_from' ", path, " holds none of this model's weights");
+  std::fprintf(stderr, "pnp_train: initialised %zu tensors from %s (%zu keep their initialisation: %s...)\n", report.loaded.size(),
+               path.c_str(), report.missing.size(), report.missing.empty() ? "none" : report.missing.front().c_str());
+}
+
+// One optimizer step on train.batch_clips clips: each clip's forward, the NaN check (naming the
+// step, counted from 1, and the clip) and backward (gradients add in clip order), then clipping
+// and Adam. Returns the clips' mean loss terms and sets grad_norm.
+std::vector<std::pair<std::string, double>> train_step(Detector<float>& model, Adam<float>& adam, const std::vector<Clip>& clips,
+                                                       const RunConfig& rc, bool detection_only, const DatasetIndex& index, int64_t step,
+                                                       const std::string& last_checkpoint, double& grad_norm) {
+  NamedSums terms;
+  for (const Clip& clip : clips) {
+    const ClipLoss loss =
+        detection_only ? detection_clip_loss(model, clip, rc) : pnpnet_clip_loss(static_cast<PnPNet<float>&>(model), clip, rc);
+    const double loss_value = loss.term("loss");
+    PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip.spec),
+              "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
+              ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
+    (loss.total / double(clips.size())).backward();
+    for (const auto& [name, value] : loss.terms) terms.add(name, value);
+    terms.end_step();
+  }
   grad_norm = clip_grad_norm(model.parameters(), rc.train.grad_clip);
   PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1,
-            " (clip: ", describe_clip(index, clip.spec), ", loss ", loss_value,
-            "); stopping before the weights are touched. The last good checkpoint is ", last_good(last_checkpoint),
-            ". Lower train.lr or raise train.warmup_steps.");
+            " (clip: ", describe_clip(index, clips[0].spec), "); stopping before the weights are touched. The last good checkpoint is ",
+            last_good(last_checkpoint), ". Lower train.lr or raise train.warmup_steps.");
   adam.step();
-  return loss;
+  return terms.means();
+}
+
+double term_or(const std::vector<std::pair<std::string, double>>& terms, const std::string& name, double fallback) {
+  for (const auto& [n, v] : terms)
+    if (n == name) return v;
+  return fallback;
 }
 
 }  // namespace
@@ -185,6 +217,7 @@ TrainResult run_training(const TrainOptions& options) {
   RunConfig rc = run_config(config, options.config_path);
   if (options.steps_override > 0) rc.train.steps = options.steps_override;
   const TrainConfig& tc = rc.train;
+  const Phases phases = run_phases(rc, options.config_path);
   TrainResult result;
   result.run_dir = options.out_dir.empty() ? "runs/" + fs::path(options.config_path).stem().string() : options.out_dir;
   const fs::path run(result.run_dir), checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
@@ -194,64 +227,84 @@ TrainResult run_training(const TrainOptions& options) {
   const NuScenes ns(rc.data.dataroot, rc.data.version);
   const DatasetIndex index(ns, split_scenes(ns, rc.data.train_split), rc.frames());
   const FrameLoader loader(ns, index, rc.loader());
+  int32_t longest = 0;
+  for (const SceneFrames& scene : index.scenes) longest = std::max(longest, int32_t(scene.frames.size()));
+  PNP_CHECK(tc.clip_length <= longest, options.config_path, ": 'train.clip_length' (", tc.clip_length, ") is longer than every scene of ",
+            rc.data.train_split, " (the longest has ", longest, " frames)");
   const ClipSampler sampler(index, int32_t(tc.clip_length), tc.seed, tc.augment);
-  const DetectionGrid grid = rc.detection_grid();
+  const ClipSampler detector_sampler(index, 1, tc.seed, tc.augment);
   Rng init_rng(tc.seed);
-  Detector<float> model(rc.backbone(), rc.header(), init_rng);
-  Adam<float> adam(model.named_parameters(), AdamOptions(tc.lr));
-  StepDecaySchedule schedule;
-  schedule.base_lr = tc.lr, schedule.total_steps = tc.steps, schedule.milestones = tc.lr_milestones, schedule.gamma = tc.lr_decay;
-  schedule.warmup_steps = tc.warmup_steps;
+  std::unique_ptr<Detector<float>> model;
+  if (phases.pnpnet)
+    model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), init_rng);
+  else
+    model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), init_rng);
+  Adam<float> adam(model->named_parameters(), AdamOptions(tc.lr));
+  const StepDecaySchedule detector_schedule = phase_schedule(tc, std::max<int64_t>(1, phases.detector_steps));
+  const StepDecaySchedule schedule = phase_schedule(tc, tc.steps);
+  auto lr_at = [&](int64_t s) { return s < phases.detector_steps ? detector_schedule.lr(s) : schedule.lr(s - phases.detector_steps); };
 
-  int64_t step = start_or_resume(options, run, model, adam, result);
+  if (!options.resume && !tc.init_from.empty()) initialise_from(tc.init_from, *model, options.config_path);
+  int64_t step = start_or_resume(options, run, *model, adam, result);
   result.first_step = result.last_step = step;
-  if (step >= tc.steps) {
+  if (step >= phases.total) {
     std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
-                 (long long)step, (long long)tc.steps);
+                 (long long)step, (long long)phases.total);
     result.already_complete = true;
     return result;
   }
   write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
   std::ofstream metrics(metrics_path, std::ios::app);
-  const int64_t end = options.stop_after >= 0 ? std::min(tc.steps, options.stop_after) : tc.steps;
-  ProgressBar progress("pnp_train", tc.steps, "steps", options.quiet);
+  const int64_t end = options.stop_after >= 0 ? std::min(phases.total, options.stop_after) : phases.total;
+  ProgressBar progress("pnp_train", phases.total, "steps", options.quiet);
   progress.tick(step);
   NamedSums window;  // over the logging window
   auto window_start = std::chrono::steady_clock::now();
-  const int64_t first_step = step;  // by value: the worker must not see `step` move
+  const int64_t first_step = step, batch = tc.batch_clips;  // by value: the worker must not see `step` move
+  // Clip k of step s is clip s * batch + k of its phase's sampler: a function of (seed, step), never of where a run resumed.
   BackgroundLoader background(
-      loader, [&sampler, first_step](int64_t i) { return sampler.spec(first_step + i); }, end - step, 3);
+      loader,
+      [&sampler, &detector_sampler, phases, first_step, batch](int64_t i) {
+        const int64_t s = first_step + i / batch, k = i % batch;
+        return phases.detection_only(s) ? detector_sampler.spec(s * batch + k) : sampler.spec((s - phases.detector_steps) * batch + k);
+      },
+      (end - step) * batch, 3);
   while (step < end) {
-    std::optional<Clip> clip = background.next();
-    PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
-    adam.set_lr(schedule.lr(step));
+    std::vector<Clip> clips;
+    for (int64_t k = 0; k < batch; ++k) {
+      std::optional<Clip> clip = background.next();
+      PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
+      clips.push_back(std::move(*clip));
+    }
+    adam.set_lr(lr_at(step));
     adam.zero_grad();
     if (step + 1 == options.nan_weight_at_step)
-      model.parameters().back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
+      model->parameters().back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
     double grad_norm = 0;
-    const ClipLoss loss = train_step(model, adam, *clip, rc, grid, index, step, result.last_checkpoint, grad_norm);
+    const auto terms = train_step(*model, adam, clips, rc, phases.detection_only(step), index, step, result.last_checkpoint, grad_norm);
     ++step;
-    for (const auto& [name, value] : loss.terms) window.add(name, value);
+    for (const auto& [name, value] : terms) window.add(name, value);
     window.add("grad_norm", grad_norm);
     window.end_step();
     char status[160];
-    std::snprintf(status, sizeof status, "loss %.4f (cls %.4f, reg %.4f)", loss.term("loss"), loss.term("classification"),
-                  loss.term("regression"));
+    std::snprintf(status, sizeof status, "%sloss %.4f (cls %.4f, reg %.4f, aff %.4f)",
+                  phases.detection_only(step - 1) && phases.pnpnet ? "detector " : "", term_or(terms, "loss", 0),
+                  term_or(terms, "classification", 0), term_or(terms, "regression", 0), term_or(terms, "affinity", 0));
     progress.tick(1, status);
     if (step % tc.log_every == 0 || step == end) {
       Json line{{"step", step}};
       for (const auto& [name, mean] : window.means()) line[name] = mean;
-      line["lr"] = schedule.lr(step - 1);
+      line["lr"] = lr_at(step - 1);
       line["steps_per_s"] = double(window.steps()) / std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
       line["loader_wait_s"] = background.wait_seconds();
       metrics << line.dump() << "\n" << std::flush;
       window.reset();
       window_start = std::chrono::steady_clock::now();
     }
-    result.final_loss = loss.term("loss");
-    if (step % tc.checkpoint_every == 0 || step == tc.steps) {
+    result.final_loss = term_or(terms, "loss", 0);
+    if (step % tc.checkpoint_every == 0 || step == phases.total || step == phases.detector_steps) {
       const std::string path = (checkpoints / checkpoint_name(step)).string();
-      save_checkpoint(path, model, &adam, CheckpointMeta{step, {}, config.dump()});
+      save_checkpoint(path, *model, &adam, CheckpointMeta{step, {}, config.dump()});
       result.last_checkpoint = path;
       plot_run(metrics_path, run / "loss.png");
     }

@@ -43,7 +43,7 @@ std::string write_config(
   Json c = Json::parse(R"({
     "data": {"dataroot": "", "version": "v1.0-synth", "train_split": "synth_train", "val_split": "synth_val", "synth_scenes": 0, "sweeps": 2},
     "voxels": {"x_range": [-16.0, 16.0], "y_range": [-16.0, 16.0], "z_range": [-3.0, 5.0], "size": [0.5, 0.5, 1.0]},
-    "model": {"backbone": {"stem_channels": [8, 8], "scale_channels": [16, 16, 16], "cross_scale_modules": 1, "output_channels": 16,
+    "model": {"kind": "detector", "backbone": {"stem_channels": [8, 8], "scale_channels": [16, 16, 16], "cross_scale_modules": 1, "output_channels": 16,
                            "norm_groups": 4},
               "header": {"layers": 1, "channels": 16, "norm_groups": 4}},
     "train": {"steps": 6, "log_every": 1, "checkpoint_every": 3, "warmup_steps": 2, "clip_length": 2}
@@ -132,4 +132,66 @@ TEST(Trainer, ANanLossStopsNamingTheStepAndClipAndKeepsTheLastCheckpoint) {
     for (int64_t i = 0; i < p->numel(); ++i) ASSERT_TRUE(std::isfinite(p->value().data()[i])) << name;
   // The log has the steps before the NaN.
   EXPECT_EQ(losses(o.out_dir).size(), 3u);
+}
+
+// PnPNet through the same loop: detector steps first, then clips through the whole online loop
+// (memory frames, a batch of two clips, only the last frame's backbone pass on the tape); a resume
+// across the phase boundary logs the losses of an uninterrupted run, bit for bit.
+TEST(Trainer, PnPNetTrainsAfterItsDetectorAndResumesExactly) {
+  const std::string config = write_config("pnpnet", [](Json& c) {
+    c["model"]["kind"] = "pnpnet";
+    c["tracking"] = Json::parse(R"({"track_length": 3, "feature_memory": 3, "heads": {"object_feature": 8, "merge_hidden": [8],
+        "trajectory_feature": 8, "pair_hidden": [8], "unary_hidden": [8], "refine_hidden": [8], "predict_hidden": [8], "refine_waypoints": 2}})");
+    c["train"]["detector_steps"] = 2, c["train"]["steps"] = 4, c["train"]["clip_length"] = 4, c["train"]["memory_frames"] = 1;
+    c["train"]["batch_clips"] = 2, c["train"]["tape_frames"] = 1, c["train"]["checkpoint_every"] = 3;
+  });
+  TrainOptions straight;
+  straight.config_path = config, straight.out_dir = workspace().root + "/pnp_straight", straight.quiet = true;
+  EXPECT_EQ(run_training(straight).last_step, 6);
+  std::ifstream in(straight.out_dir + "/metrics.jsonl");
+  std::vector<Json> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(Json::parse(line));
+  ASSERT_EQ(lines.size(), 6u);
+  EXPECT_FALSE(lines[1].contains("affinity"));  // the detector's steps
+  for (const char* term : {"detect", "affinity", "sot", "refine_score", "refine_reg", "predict", "tracks"})
+    EXPECT_TRUE(lines[5].contains(term)) << term;
+  TrainOptions interrupted = straight;
+  interrupted.out_dir = workspace().root + "/pnp_interrupted", interrupted.stop_after = 4;
+  run_training(interrupted);
+  interrupted.stop_after = -1, interrupted.resume = true;
+  EXPECT_EQ(run_training(interrupted).first_step, 3);
+  EXPECT_EQ(losses(straight.out_dir), losses(interrupted.out_dir));  // exactly
+  // The whole model is in the checkpoint: it loads strictly into PnPNet.
+  const Json c = load_config(config);
+  const RunConfig rc = run_config(c, config);
+  Rng rng(0);
+  PnPNet<float> model(rc.backbone(), rc.header(), rc.tracker_config(), rng);
+  EXPECT_NO_THROW(load_checkpoint<float>(straight.out_dir + "/checkpoints/step_00000006.h5", model, nullptr, nullptr, true));
+}
+
+TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
+  auto error_for = [](const std::string& name, const std::function<void(Json&)>& edit) {
+    const std::string config = write_config(name, [&](Json& c) {
+      c["model"]["kind"] = "pnpnet";
+      edit(c);
+    });
+    TrainOptions o;
+    o.config_path = config, o.out_dir = workspace().root + "/" + name, o.quiet = true;
+    return error_of([&] { run_training(o); });
+  };
+  EXPECT_NE(error_for("t0", [](Json& c) { c["tracking"]["track_length"] = 2; }).find("'tracking.heads.refine_waypoints' (T0 = 4)"),
+            std::string::npos);
+  EXPECT_NE(error_for("memory", [](Json& c) { c["tracking"]["feature_memory"] = 8; }).find("'tracking.feature_memory'"), std::string::npos);
+  EXPECT_NE(error_for("long", [](Json& c) { c["train"]["clip_length"] = 100000; })
+                .find("'train.clip_length' (100000) is longer than every scene"),
+            std::string::npos);
+  // A detector of another grid and widths as init_from.
+  const std::string other = write_config("other", [](Json& c) { c["model"]["backbone"]["output_channels"] = 8; });
+  TrainOptions o;
+  o.config_path = other, o.out_dir = workspace().root + "/other_run", o.quiet = true, o.steps_override = 1;
+  run_training(o);
+  const std::string init = workspace().root + "/other_run/checkpoints/step_00000001.h5";
+  EXPECT_NE(error_for("init", [&](Json& c) { c["train"]["init_from"] = init; }).find("is a model of other shapes"), std::string::npos);
+  EXPECT_NE(error_for("init_missing", [](Json& c) { c["train"]["init_from"] = "/nonexistent.h5"; }).find("does not exist"),
+            std::string::npos);
 }

@@ -41,13 +41,15 @@ std::vector<std::string> classes_in(const pnp::DetectionResults& results) {
 // A trained model (or the oracle) over a split: Tables 1-3.
 void evaluate_model(const pnp::DetectorEvalOptions& o) {
   const nlohmann::ordered_json metrics = pnp::evaluate_detector(o);
-  const std::string method =
-      std::string(o.oracle_detections ? "oracle detections" : "PnPNet detector") + (o.tracker.empty() ? "" : " + " + o.tracker);
+  const std::string tracker = metrics["method"]["tracker"].get<std::string>();
+  const std::string method = tracker == "pnpnet" ? std::string("PnPNet")
+                                                 : std::string(o.oracle_detections ? "oracle detections" : "PnPNet detector") +
+                                                       (tracker == "none" ? "" : " + " + tracker);
   std::printf("%s", pnp::format_detection_table(metrics, method).c_str());
   if (metrics.contains("nusc_tracking")) std::printf("%s", pnp::format_tracking_table(metrics, method).c_str());
   std::printf("%s", pnp::format_system_table(metrics, method).c_str());
   std::printf("wrote %s/metrics.json, results_nusc_det.json%s (%.1f frames/s)\n", o.out_dir.c_str(),
-              o.tracker.empty() ? "" : ", results_nusc_track.json, fde_vs_recall_CLASS.png",
+              tracker == "none" ? "" : ", results_nusc_track.json, fde_vs_recall_CLASS.png",
               metrics["inference"]["frames_per_s"].get<double>());
 }
 

@@ -1,0 +1,42 @@
+// One clip through a model, for training: the loss on the tape and its terms for the log, one
+// function per model kind (the trainer picks it; train/trainer.h).
+//   * detection_clip_loss: the detector on every frame, the mean of the frames' detection losses;
+//   * pnpnet_clip_loss: the whole online loop (pnpnet/online_tracker.h) over the clip's frames in
+//     order, with no teacher forcing: tracking and forecasting consume only the model's own
+//     detections and tracks; the labels enter only the losses and the identities. The first
+//     train.memory_frames frames run without gradient and their losses are dropped (they fill
+//     the feature and track memories, so the LSTM sees long tracks in a short clip); only the last
+//     train.tape_frames frames keep their backbone pass on the tape (-1: all). The loss is the mean
+//     over the frames with losses of sum_k w_k L_k (tracking_loss: detect, affinity, sot,
+//     refine_score, refine_reg, predict).
+// Positions live in the clip's first frame (Clip::transform: ego motion and augmentation).
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "data/clips.h"
+#include "pnpnet/pnpnet.h"
+#include "train/config.h"
+
+namespace pnp {
+
+struct ClipLoss {
+  Var<float> total;                                   // scalar, on the tape
+  std::vector<std::pair<std::string, double>> terms;  // "loss" first, then every term as it is logged
+  double term(const std::string& name) const;         // throws naming a missing term
+};
+
+ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc);
+ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfig& rc);
+
+// Whether frame t of a clip of `frames` keeps its backbone pass on the tape (train.tape_frames).
+bool backbone_on_tape(int64_t t, int64_t frames, int64_t tape_frames);
+
+// The tracker's view of a clip frame: time step, pose into the clip's first frame, ego motion, labels.
+TrackerFrame tracker_frame(const Clip& clip, int32_t t);
+// Online (pnp_track, pnp_eval): a scene's frame with its global pose; `first` at the scene's first frame. No labels.
+TrackerFrame online_tracker_frame(const ClipFrame& frame, bool first);
+
+}  // namespace pnp
