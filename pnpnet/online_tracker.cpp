@@ -185,10 +185,23 @@ typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::ve
   a.det_to_track.assign(size_t(N), -1);
   a.track_matched.assign(size_t(M), -1);
   if (N == 0) return a;
+  // The pairs: same class, and (tracking.gate_pairs) within the distance the maximum speed allows
+  // in this time step plus a cell's diagonal, the bound single-object tracking searches within.
+  const double gate = config_.max_speed_kmh / 3.6 * memory_.back().info.dt_s + std::hypot(grid_.cell_x, grid_.cell_y);
+  const std::vector<int64_t> flat = log.decide(frame_, "pairs", [&] {
+    std::vector<int64_t> chosen;
+    for (int64_t i = 0; i < N; ++i)
+      for (int64_t j = 0; j < M; ++j) {
+        if (tracks_[size_t(j)].class_index != dets[size_t(i)].class_index) continue;
+        const double dx = double(det_xy.value().at({i, 0}) - last_xy.value().at({j, 0}));
+        const double dy = double(det_xy.value().at({i, 1}) - last_xy.value().at({j, 1}));
+        if (!config_.gate_pairs || std::hypot(dx, dy) <= gate) chosen.insert(chosen.end(), {i, j});
+      }
+    return chosen;
+  });
   std::vector<int64_t> rows, cols;
-  for (int64_t i = 0; i < N; ++i)
-    for (int64_t j = 0; j < M; ++j)
-      if (tracks_[size_t(j)].class_index == dets[size_t(i)].class_index) rows.push_back(i), cols.push_back(j), a.pairs.push_back({i, j});
+  for (size_t k = 0; k + 1 < flat.size(); k += 2)
+    rows.push_back(flat[k]), cols.push_back(flat[k + 1]), a.pairs.push_back({flat[k], flat[k + 1]});
   const int64_t P = int64_t(rows.size());
   const Var<T> newborn = model_.heads().newborn_affinity(f_det);  // [N]
   if (P > 0) {

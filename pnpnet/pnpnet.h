@@ -35,12 +35,14 @@ namespace pnp {
 // The online tracker's keys (config section "tracking"; the heads' widths under "tracking.heads").
 struct TrackerConfig {
   TrackHeadsConfig heads;
-  int64_t track_length = 16;     // T [16]: frames of a track the LSTM reads
-  int64_t feature_memory = 16;   // frames of F_bev kept, >= T
-  double max_speed_kmh = 110;    // [110 km/h]: the single-object-tracking radius is this speed times the time step
-  double nms_iou = 0.1;          // [0.1] rotated NMS over the refined tracks
-  int64_t max_tracks = 50;       // [M = 50] kept per class after NMS
-  int64_t max_sot_frames = 5;    // a track ends after more consecutive frames kept alive by single-object tracking alone (decision)
+  int64_t track_length = 16;    // T [16]: frames of a track the LSTM reads
+  int64_t feature_memory = 16;  // frames of F_bev kept, >= T
+  double max_speed_kmh = 110;   // [110 km/h]: the single-object-tracking radius is this speed times the time step
+  double nms_iou = 0.1;         // [0.1] rotated NMS over the refined tracks
+  int64_t max_tracks = 50;      // [M = 50] kept per class after NMS
+  int64_t max_sot_frames =
+      15;                  // a track ends after more consecutive frames kept alive by single-object tracking alone (decision, measured)
+  bool gate_pairs = true;  // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
   void validate() const;         // throws naming the key (tracking.*)
 };

@@ -80,6 +80,36 @@ def mlp_case():
     return run, 3 * 2.0 * 2500 * (256 * 128 + 128 * 128 + 128)
 
 
+def track_heads_case():
+    """PnPNet's tracking heads for one frame (bench/bench_track_heads.cpp): 50 detections, 50 tracks x T = 16."""
+    def mlp(*widths):
+        layers = []
+        for a, b in zip(widths[:-1], widths[1:]):
+            layers += [torch.nn.Linear(a, b), torch.nn.ReLU()]
+        return torch.nn.Sequential(*layers[:-1])
+
+    merge, pair, unary = mlp(70, 128, 64), mlp(64 + 128 + 2, 128, 64, 1), mlp(64, 64, 1)
+    refine, predict, lstm = mlp(128, 128, 9), mlp(128, 128, 12), torch.nn.LSTM(64, 128, batch_first=True)
+    modules = [merge, pair, unary, refine, predict, lstm]
+    bev = torch.randn(1, 64, 100, 100, requires_grad=True)
+    det, way = torch.rand(1, 1, 50, 2) * 1.8 - 0.9, torch.rand(1, 1, 800, 2) * 1.8 - 0.9  # grid_sample coordinates
+    det_v, way_v, disp = torch.randn(50, 6), torch.randn(800, 6), torch.randn(2500, 2)
+
+    def run():
+        for m in modules:
+            m.zero_grad()
+        bev.grad = None
+        f = merge(torch.cat([F.grid_sample(bev, det, align_corners=False)[0, :, 0].t(), det_v], 1))  # [50, 64]
+        w = merge(torch.cat([F.grid_sample(bev, way, align_corners=False)[0, :, 0].t(), way_v], 1)).reshape(50, 16, 64)
+        _, (h, _) = lstm(w)
+        h = h[0]  # [50, 128]
+        pairs = torch.cat([f.repeat_interleave(50, 0), h.repeat(50, 1), disp], 1)  # [2500, 194]
+        total = pair(pairs).sum() + unary(f).sum() + refine(h).sum() + predict(h).sum()
+        total.backward()
+
+    return run, 0.0  # small mixed ops: no GFLOP/s
+
+
 class _Block(torch.nn.Module):
     """conv (no bias) -> GroupNorm -> optional ReLU, as pnpnet/backbone.h's ConvBlock."""
     def __init__(self, cin, cout, k, stride, relu, groups=8):
@@ -181,6 +211,7 @@ CASES = [
     ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1)),
     ("LSTM 128->128 T=16 B=50 fwd+bwd", "BM_LSTMForwardBackward/real_time", lstm_case),
     ("MLP 256-128-128-1 x2500 fwd+bwd", "BM_MLPForwardBackward/real_time", mlp_case),
+    ("tracking heads, one frame (50 x 50, T=16) fwd+bwd", "BM_TrackHeadsFrame/real_time", track_heads_case),
     ("GroupNorm(32) [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/1/real_time", lambda: norm_case(True)),
     ("BatchNorm2d [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/0/real_time", lambda: norm_case(False)),
     ("backbone synthetic config fwd", "BM_BackboneForward/0/real_time", lambda: backbone_case(0, False)),

@@ -1,40 +1,68 @@
 #!/usr/bin/env bash
-# The main job: set-up, build, then PnPNet's detector end to end on the synthetic world:
-#   pnp_train --config configs/synthetic_det.json   (makes datasets/synth with pnp_synth when it is
-#                                                    missing, trains, checkpoints, plots the loss)
-#   pnp_eval  --config ... --checkpoint ...          (every frame of synth_val; prints Table 1)
-#   pnp_eval  ... --tracker kf                       (the paper's KF tracker baseline on the detector:
-#                                                    Tables 1-3, FDE against recall as a PNG)
-#   pnp_eval  ... --tracker kf --oracle-detections   (the same on the ground truth: checks tracker
-#                                                    and metrics together)
-# and a look at the data (check, one rendered frame). PnPNet's learned tracker and forecaster
-# arrive with their issue.
-#   DEMO_RUN=... scripts/demo.sh   the run folder (default runs/synthetic_det; the demo starts it afresh)
+# The main job: set-up, build, then PnPNet end to end on the synthetic world:
+#   pnp_train --config configs/synthetic_pnpnet.json (makes datasets/synth with pnp_synth when it is
+#                                                    missing; trains the detector alone first, then
+#                                                    detector, tracker and forecaster on clips through
+#                                                    the online loop; checkpoints, loss.png)
+#   pnp_eval  --config ... --checkpoint ...          (PnPNet over every frame of synth_val: Tables 1-3,
+#                                                    the tracking submission, FDE against recall)
+#   pnp_eval  ... --tracker kf                       (the paper's KF tracker baseline on the same
+#                                                    checkpoint's detector)
+#   pnp_eval  ... --tracker kf --oracle-detections   (the KF on the ground truth: checks tracker and
+#                                                    metrics together)
+#   pnp_track ... --scene synth-0009 --render DIR    (one scene online: a JSON line per frame, a BEV
+#                                                    picture per frame and a GIF)
+# and a look at the data (check, one rendered frame).
+#   scripts/demo.sh --quick        the same pipeline on a built tree in a few minutes: tiny step
+#                                  counts, so its numbers mean nothing (runs/demo_quick)
+#   DEMO_RUN=... scripts/demo.sh   the run folder (default runs/synthetic_pnpnet; started afresh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-bash scripts/setup.sh
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build build -j "$(nproc)"
-run="${DEMO_RUN:-runs/synthetic_det}"
+quick=0
+if [[ "${1:-}" == "--quick" ]]; then quick=1; fi
+config=configs/synthetic_pnpnet.json
+run="${DEMO_RUN:-runs/synthetic_pnpnet}"
+if [[ $quick == 1 ]]; then
+  run="${DEMO_RUN:-runs/demo_quick}"
+  mkdir -p "$run"
+  # The same config with tiny step counts (a config lists what it changes; this one is generated).
+  python3 - "$config" "$run/quick_config.json" <<'EOF'
+import json, sys
+c = json.load(open(sys.argv[1]))
+c["_comment"] = "scripts/demo.sh --quick: configs/synthetic_pnpnet.json with tiny step counts; its numbers mean nothing"
+c["train"].update({"detector_steps": 60, "steps": 10, "clip_length": 6, "memory_frames": 2, "warmup_steps": 5, "checkpoint_every": 10})
+json.dump(c, open(sys.argv[2], "w"), indent=2)
+EOF
+  config="$run/quick_config.json"
+else
+  bash scripts/setup.sh
+  cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build build -j "$(nproc)"
+fi
 
 echo
-echo "== train the detector (configs/synthetic_det.json; the dataset is generated first when datasets/synth is missing)"
-rm -rf "$run"
-build/bin/pnp_train --config configs/synthetic_det.json --out "$run"
+echo "== train PnPNet ($config: the detector first, then the whole model on clips; the dataset is generated first when datasets/synth is missing)"
+rm -rf "$run/checkpoints" "$run/metrics.jsonl"
+build/bin/pnp_train --config "$config" --out "$run"
+checkpoint="$(ls "$run"/checkpoints/step_*.h5 | tail -1)"
 echo
 echo "== the dataset: whole-dataset check and one frame drawn"
 build/bin/pnp_data check --dataroot datasets/synth --version v1.0-synth --skip-files
 build/bin/pnp_data render --dataroot datasets/synth --version v1.0-synth --scene synth-0009 --frame 60 --out "$run/synth_frame.png"
 echo
-echo "== evaluate on synth_val (every 10 Hz frame; nuScenes detection AP on the keyframes)"
-build/bin/pnp_eval --config configs/synthetic_det.json --checkpoint "$(ls "$run"/checkpoints/step_*.h5 | tail -1)" --out "$run/eval"
+echo "== PnPNet on synth_val (every 10 Hz frame): detection AP from its tracks, tracking metrics, system metrics with its forecasts"
+build/bin/pnp_eval --config "$config" --checkpoint "$checkpoint" --out "$run/eval"
 echo
-echo "== the KF tracker baseline on the detector's output (nuScenes tracking metrics, system metrics with forecasts)"
-build/bin/pnp_eval --config configs/synthetic_det.json --checkpoint "$(ls "$run"/checkpoints/step_*.h5 | tail -1)" --tracker kf --out "$run/eval_kf"
+echo "== the KF tracker baseline on the same checkpoint's detector"
+build/bin/pnp_eval --config "$config" --checkpoint "$checkpoint" --tracker kf --out "$run/eval_kf"
 echo
 echo "== the KF tracker on oracle detections (the ground truth with LiDAR points)"
-build/bin/pnp_eval --config configs/synthetic_det.json --oracle-detections --tracker kf --out "$run/eval_oracle_kf"
+build/bin/pnp_eval --config "$config" --oracle-detections --tracker kf --out "$run/eval_oracle_kf"
 echo
-echo "== outputs: $run/metrics.jsonl, $run/loss.png, $run/checkpoints/, $run/eval/, $run/eval_kf/ (results_nusc_track.json, fde_vs_recall_car.png), $run/eval_oracle_kf/"
-echo "== not built yet: PnPNet's learned tracker and forecaster (the next issue)"
+echo "== one scene online (pnp_track): a JSON line per frame, a picture per frame, a GIF"
+build/bin/pnp_track --config "$config" --checkpoint "$checkpoint" --scene synth-0009 --render "$run/track_synth-0009" > "$run/track_synth-0009.jsonl"
+echo
+echo "== outputs: $run/metrics.jsonl, $run/loss.png, $run/checkpoints/, $run/eval/ (PnPNet), $run/eval_kf/, $run/eval_oracle_kf/,"
+echo "   $run/track_synth-0009.jsonl, $run/track_synth-0009/ (frame_NNNN.png, synth-0009.gif)"
+if [[ $quick == 1 ]]; then echo "== --quick: tiny step counts; the numbers above mean nothing"; fi

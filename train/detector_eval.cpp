@@ -26,7 +26,12 @@ namespace {
 // The checkpoint records the config it was trained with: the grid and model must be the same.
 void check_trained_config(const CheckpointMeta& meta, const Json& config, const DetectorEvalOptions& options) {
   if (meta.config_json.empty() || meta.config_json == "{}") return;
-  const Json trained = Json::parse(meta.config_json);
+  Json trained = Json::parse(meta.config_json);
+  if (trained.contains("model") && !trained["model"].contains("kind")) {  // checkpoints from before model kinds were detectors
+    Json model{{"kind", "detector"}};
+    for (const auto& [key, value] : trained["model"].items()) model[key] = value;
+    trained["model"] = model;
+  }
   for (const char* key : {"voxels", "model"})
     PNP_CHECK(!trained.contains(key) || trained[key] == config[key], options.checkpoint, " was trained with another '", key,
               "' section than ", options.config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
@@ -150,7 +155,8 @@ void pnpnet_frame(OnlinePnPNet<float>& pnpnet, const ClipFrame& frame, bool firs
     d.class_index = r.class_index, d.box = r.box_ego, d.score = r.score;
     TrackOutput t;
     t.track_id = r.id, t.class_index = r.class_index, t.detection = int64_t(detections.size());
-    t.state.timestamp_us = info.timestamp_us, t.state.box = r.box_world, t.state.score = r.score, t.state.observed = true;
+    t.state.timestamp_us = info.timestamp_us, t.state.box = r.box_world, t.state.score = r.score;
+    t.state.observed = !r.from_sot;  // SOT frames are submitted as the KF's coasted ones are (results.submit_coasted_tracks)
     const double c = info.to_world.cos_yaw, s = info.to_world.sin_yaw;  // ego axes -> global axes
     t.state.vx = c * r.vx_ego - s * r.vy_ego, t.state.vy = s * r.vx_ego + c * r.vy_ego;
     t.velocity_estimated = r.length >= 2;

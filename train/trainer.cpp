@@ -232,7 +232,8 @@ TrainResult run_training(const TrainOptions& options) {
   PNP_CHECK(tc.clip_length <= longest, options.config_path, ": 'train.clip_length' (", tc.clip_length, ") is longer than every scene of ",
             rc.data.train_split, " (the longest has ", longest, " frames)");
   const ClipSampler sampler(index, int32_t(tc.clip_length), tc.seed, tc.augment);
-  const ClipSampler detector_sampler(index, 1, tc.seed, tc.augment);
+  const ClipSampler detector_sampler(index, phases.pnpnet ? 1 : int32_t(tc.clip_length), tc.seed,
+                                     tc.augment);  // PnPNet's detector phase: single frames
   Rng init_rng(tc.seed);
   std::unique_ptr<Detector<float>> model;
   if (phases.pnpnet)
