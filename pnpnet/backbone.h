@@ -119,6 +119,7 @@ class Detector : public Module<T> {
   Var<T> forward(const OccupiedVoxels& voxels);  // [1, 7 C, rows / 4, columns / 4]
   DetectorOutput<T> forward_with_features(const OccupiedVoxels& voxels);
   Backbone<T>& backbone() { return *backbone_; }
+  DetectionHeader<T>& header() { return *header_; }
 
  private:
   std::shared_ptr<Backbone<T>> backbone_;

@@ -48,7 +48,7 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   classes_ = out.header.size(1) / (kBoxParams + 1);
   ++frame_;
   losses_.clear();
-  training_ = frame.labels != nullptr;
+  training_ = frame.labels != nullptr && frame.with_losses;
   MemoryFrame<T> m{frame_, out.features, frame, {}};
   m.info.labels = nullptr;
   if (frame.labels)
@@ -61,13 +61,13 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
 
   const std::vector<Detection> dets = detections(out.header, log);
   const Pose2 to_ego = frame.to_world.inverse();
-  const Var<T> det_xy = cell_positions(out.header, dets);                                            // [N, 2] ego
-  const Var<T> f_det = dets.empty() ? Var<T>() : observation_features(out.features, det_xy, frame);  // [N, F]
-  const Var<T> h = tracks_.empty() ? Var<T>() : trajectory_features(tracks_);                        // [M, H]
-  const Var<T> last_xy = tracks_.empty() ? Var<T>() : last_positions(tracks_, to_ego);               // [M, 2] ego
-  const std::vector<Row> ids = frame.labels ? identities(dets, log) : std::vector<Row>(dets.size(), kNone);
+  const Var<T> det_xy = cell_positions(out.header, dets);                                                    // [N, 2] ego
+  const Var<T> f_det = dets.empty() ? Var<T>() : observation_features(out.features, det_xy, frame);          // [N, F]
+  const Var<T> h = tracks_.empty() ? Var<T>() : trajectory_features(tracks_);                                // [M, H]
+  const Var<T> last_xy = tracks_.empty() ? Var<T>() : last_positions(tracks_, to_ego);                       // [M, 2] ego
+  const std::vector<Row> ids = frame.labels ? identities(dets, log) : std::vector<Row>(dets.size(), kNone);  // also in memory frames
   Association a = associate(dets, det_xy, f_det, h, last_xy, log);
-  if (frame.labels) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
+  if (training_) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
   single_object_tracking(out.header, h, last_xy, a, log);
   update_tracks(dets, det_xy, ids, a);
   return refine_and_forecast(log);
@@ -264,17 +264,29 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
   std::vector<Detection> cells;
   std::vector<int64_t> owner, unmatched;
   std::vector<std::vector<int64_t>> candidates;  // per unmatched track: indices into cells
-  for (size_t j = 0; j < tracks_.size(); ++j) {
-    if (a.track_matched[j] >= 0) continue;
-    unmatched.push_back(int64_t(j));
+  for (size_t j = 0; j < tracks_.size(); ++j)
+    if (a.track_matched[j] < 0) unmatched.push_back(int64_t(j));
+  // The candidate cells of each unmatched track (flat: count, then row, column pairs), a decision
+  // of the weights through the track's last position.
+  const std::vector<int64_t> flat = log.decide(frame_, "sot_candidates", [&] {
+    std::vector<int64_t> out;
+    for (int64_t j : unmatched) {
+      const auto around = detail::cells_within(grid_, double(last_xy.value().at({j, 0})), double(last_xy.value().at({j, 1})), radius);
+      out.push_back(int64_t(around.size()));
+      for (const auto& [row, col] : around) out.insert(out.end(), {row, col});
+    }
+    return out;
+  });
+  size_t at = 0;
+  for (int64_t j : unmatched) {
     candidates.emplace_back();
-    const double x = double(last_xy.value().at({int64_t(j), 0})), y = double(last_xy.value().at({int64_t(j), 1}));
-    for (const auto& [row, col] : detail::cells_within(grid_, x, y, radius)) {
+    const int64_t count = flat[at++];
+    for (int64_t k = 0; k < count; ++k, at += 2) {
       Detection c;
-      c.class_index = tracks_[j].class_index, c.row = row, c.column = col;
+      c.class_index = tracks_[size_t(j)].class_index, c.row = flat[at], c.column = flat[at + 1];
       candidates.back().push_back(int64_t(cells.size()));
       cells.push_back(c);
-      owner.push_back(int64_t(j));
+      owner.push_back(j);
     }
   }
   a.sot_continued.assign(tracks_.size(), Var<T>());

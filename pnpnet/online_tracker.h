@@ -55,6 +55,7 @@ struct TrackerFrame {
   Pose2 to_world;   // this frame's ego plane -> the tracker's world frame
   double ego_vx = 0, ego_vy = 0, ego_yaw_rate = 0;
   const std::vector<BoxLabel>* labels = nullptr;  // training: the frame's ground truth (ego coordinates); nullptr online
+  bool with_losses = true;                        // with labels: compute the losses (false: identities only, a memory frame of a clip)
 };
 
 // A track at a frame, as the loop reports it (values).
@@ -101,7 +102,7 @@ class OnlineTracker {
   OnlineTracker(PnPNet<T>& model, const DetectionGrid& grid, const DecodeConfig& decode, const TrackingLossConfig& loss,
                 double forecast_step_s);
   void reset();  // a new scene
-  // One frame. With frame.labels the frame's loss terms are computed too (losses()).
+  // One frame. With frame.labels (and with_losses) the frame's loss terms are computed too (losses()).
   std::vector<TrackReport> step(const DetectorOutput<T>& out, const TrackerFrame& frame, DecisionLog* log = nullptr);
   // The last step's unweighted terms: affinity, sot, refine_score, refine_reg, predict (scalars; 0 without pairs).
   const std::vector<std::pair<std::string, Var<T>>>& losses() const { return losses_; }
@@ -115,7 +116,6 @@ class OnlineTracker {
     std::vector<std::array<int64_t, 2>> pairs;  // [P] (detection, track) of the same class
     Var<T> scores;                              // [P + N] pair affinities, then the newborn column
     std::vector<Var<T>> sot_continued;          // [M] the SOT position [1, 2] ego, undefined when none
-    bool training = false;
   };
   Var<T> cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const;  // [K, 2] ego
   Var<T> observation_features(const Var<T>& map, const Var<T>& ego_xy, const TrackerFrame& info) const;

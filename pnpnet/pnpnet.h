@@ -36,7 +36,7 @@ namespace pnp {
 struct TrackerConfig {
   TrackHeadsConfig heads;
   int64_t track_length = 16;    // T [16]: frames of a track the LSTM reads
-  int64_t feature_memory = 16;  // frames of F_bev kept, >= T
+  int64_t feature_memory = 16;  // earlier frames of F_bev kept besides the current one, >= T
   double max_speed_kmh = 110;   // [110 km/h]: the single-object-tracking radius is this speed times the time step
   double nms_iou = 0.1;         // [0.1] rotated NMS over the refined tracks
   int64_t max_tracks = 50;      // [M = 50] kept per class after NMS

@@ -10,27 +10,6 @@ namespace pnp {
 
 namespace {
 
-// Named values summed over frames, in first-seen order; means() divides by the count.
-class TermSums {
- public:
-  void add(const std::string& name, double value) {
-    for (auto& [n, sum] : sums_)
-      if (n == name) {
-        sum += value;
-        return;
-      }
-    sums_.emplace_back(name, value);
-  }
-  std::vector<std::pair<std::string, double>> means(double count) const {
-    std::vector<std::pair<std::string, double>> out;
-    for (const auto& [name, sum] : sums_) out.emplace_back(name, sum / count);
-    return out;
-  }
-
- private:
-  std::vector<std::pair<std::string, double>> sums_;
-};
-
 double weight_of(const TrackingLossConfig& w, const std::string& name) {
   if (name == "affinity") return w.affinity;
   if (name == "sot") return w.sot;
@@ -42,6 +21,21 @@ double weight_of(const TrackingLossConfig& w, const std::string& name) {
 
 }  // namespace
 
+void NamedSums::add(const std::string& name, double value) {
+  for (auto& [n, sum] : sums_)
+    if (n == name) {
+      sum += value;
+      return;
+    }
+  sums_.emplace_back(name, value);
+}
+
+std::vector<std::pair<std::string, double>> NamedSums::means() const {
+  std::vector<std::pair<std::string, double>> out;
+  for (const auto& [name, sum] : sums_) out.emplace_back(name, sum / double(steps_));
+  return out;
+}
+
 double ClipLoss::term(const std::string& name) const {
   for (const auto& [n, v] : terms)
     if (n == name) return v;
@@ -51,17 +45,18 @@ double ClipLoss::term(const std::string& name) const {
 ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc) {
   const DetectionGrid grid = rc.detection_grid();
   Var<float> total;
-  TermSums frames;
+  NamedSums frames;
   for (const ClipFrame& frame : clip.frames) {
     const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
     const DetectionLoss<float> loss = detection_loss(model.forward(frame.voxels), targets, rc.loss);
     total = total.defined() ? total + loss.total : loss.total;
     for (const auto& [name, value] : loss.log_terms()) frames.add(name, value);
+    frames.end_step();
   }
   ClipLoss out;
   out.total = total / double(clip.frames.size());
   out.terms = {{"loss", double(out.total.item())}};
-  for (const auto& term : frames.means(double(clip.frames.size()))) out.terms.push_back(term);
+  for (const auto& term : frames.means()) out.terms.push_back(term);
   return out;
 }
 
@@ -94,20 +89,23 @@ ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfi
   const int64_t L = int64_t(clip.frames.size()), memory = rc.train.memory_frames;
   PNP_CHECK(memory < L, "pnpnet_clip_loss: a clip of ", L, " frames has no frame after its ", memory, " memory frames");
   Var<float> total;
-  TermSums frames;
+  NamedSums frames;
   for (int32_t t = 0; t < int32_t(L); ++t) {
     const ClipFrame& frame = clip.frames[size_t(t)];
     const bool with_loss = t >= memory;
     std::unique_ptr<NoGradGuard> no_grad;
     if (!with_loss) no_grad = std::make_unique<NoGradGuard>();
     DetectorOutput<float> out;
-    if (backbone_on_tape(t, L, rc.train.tape_frames)) {
-      out = model.forward_with_features(frame.voxels);
+    if (backbone_on_tape(t - memory, L - memory, rc.train.tape_frames)) {
+      out.features = model.backbone().forward(frame.voxels);
     } else {
-      NoGradGuard detached;
-      out = model.forward_with_features(frame.voxels);
+      NoGradGuard detached;  // the backbone pass leaves the tape; the header still trains on this frame
+      out.features = model.backbone().forward(frame.voxels);
     }
-    tracker.step(out, tracker_frame(clip, t));
+    out.header = model.header().forward(out.features);
+    TrackerFrame info = tracker_frame(clip, t);
+    info.with_losses = with_loss;
+    tracker.step(out, info);
     if (!with_loss) continue;
     const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
     const DetectionLoss<float> detect = detection_loss(out.header, targets, rc.loss);
@@ -119,13 +117,13 @@ ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfi
       frames.add(name, double(term.item()));
     }
     frames.add("tracks", double(tracker.tracks().size()));
+    frames.end_step();
     total = total.defined() ? total + frame_total : frame_total;
   }
-  const double count = double(L - memory);
   ClipLoss out;
-  out.total = total / count;
+  out.total = total / double(L - memory);
   out.terms = {{"loss", double(out.total.item())}};
-  for (const auto& term : frames.means(count)) out.terms.push_back(term);
+  for (const auto& term : frames.means()) out.terms.push_back(term);
   return out;
 }
 

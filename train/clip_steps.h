@@ -5,8 +5,9 @@
 //     order, with no teacher forcing: tracking and forecasting consume only the model's own
 //     detections and tracks; the labels enter only the losses and the identities. The first
 //     train.memory_frames frames run without gradient and their losses are dropped (they fill
-//     the feature and track memories, so the LSTM sees long tracks in a short clip); only the last
-//     train.tape_frames frames keep their backbone pass on the tape (-1: all). The loss is the mean
+//     the feature and track memories, so the LSTM sees long tracks in a short clip; the identities
+//     are still matched there); of the frames with losses only the last train.tape_frames keep
+//     their backbone pass on the tape (-1: all; the header trains on every one). The loss is the mean
 //     over the frames with losses of sum_k w_k L_k (tracking_loss: detect, affinity, sot,
 //     refine_score, refine_reg, predict).
 // Positions live in the clip's first frame (Clip::transform: ego motion and augmentation).
@@ -22,6 +23,21 @@
 
 namespace pnp {
 
+// Named values summed over steps or frames, in first-seen order; means() divides by the count of
+// end_step() calls. The one accumulator of logged terms (trainer and clip losses).
+class NamedSums {
+ public:
+  void add(const std::string& name, double value);
+  void end_step() { ++steps_; }
+  int64_t steps() const { return steps_; }
+  std::vector<std::pair<std::string, double>> means() const;
+  void reset() { sums_.clear(), steps_ = 0; }
+
+ private:
+  std::vector<std::pair<std::string, double>> sums_;
+  int64_t steps_ = 0;
+};
+
 struct ClipLoss {
   Var<float> total;                                   // scalar, on the tape
   std::vector<std::pair<std::string, double>> terms;  // "loss" first, then every term as it is logged
@@ -31,7 +47,8 @@ struct ClipLoss {
 ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc);
 ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfig& rc);
 
-// Whether frame t of a clip of `frames` keeps its backbone pass on the tape (train.tape_frames).
+// Whether frame t of the `frames` frames with losses keeps its backbone pass on the tape
+// (train.tape_frames: the most recent ones; memory frames never do).
 bool backbone_on_tape(int64_t t, int64_t frames, int64_t tape_frames);
 
 // The tracker's view of a clip frame: time step, pose into the clip's first frame, ego motion, labels.

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <set>
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
@@ -42,24 +43,25 @@ std::string newest_checkpoint(const fs::path& dir) {
   return best;
 }
 
+// Every loss term a run logs, as it logs them (not the rates, counts and diagnostics beside them).
 void plot_run(const fs::path& metrics, const fs::path& png) {
-  // Every loss term a run logs, in one colour each (a detector run has the first three).
-  const std::vector<std::pair<const char*, Rgb>> terms = {
-      {"loss", {20, 20, 20}},  {"classification", {40, 110, 220}}, {"regression", {220, 90, 40}}, {"affinity", {20, 150, 60}},
-      {"sot", {150, 60, 180}}, {"refine_score", {230, 170, 20}},   {"refine_reg", {120, 80, 40}}, {"predict", {200, 40, 120}}};
+  static const std::set<std::string> not_losses = {"step",      "lr",     "grad_norm",           "steps_per_s",     "loader_wait_s",
+                                                   "positives", "tracks", "regression_position", "regression_size", "regression_heading"};
+  static const Rgb colours[] = {{20, 20, 20},   {40, 110, 220}, {220, 90, 40},  {20, 150, 60},  {150, 60, 180},
+                                {230, 170, 20}, {120, 80, 40},  {200, 40, 120}, {40, 190, 200}, {120, 120, 120}};
   std::vector<PlotSeries> series;
-  for (const auto& [name, colour] : terms) series.push_back({name, colour, {}});
   std::ifstream in(metrics);
   for (std::string line; std::getline(in, line);) {
     if (line.empty()) continue;
     const Json j = Json::parse(line);
-    for (PlotSeries& s : series)
-      if (j.contains(s.name)) s.points.push_back({j["step"].get<double>(), j[s.name].get<double>()});
+    for (const auto& [name, value] : j.items()) {
+      if (not_losses.count(name) || !value.is_number()) continue;
+      auto it = std::find_if(series.begin(), series.end(), [&](const PlotSeries& s) { return s.name == name; });
+      if (it == series.end()) it = series.insert(series.end(), PlotSeries{name, colours[series.size() % 10], {}});
+      it->points.push_back({j["step"].get<double>(), value.get<double>()});
+    }
   }
-  std::vector<PlotSeries> present;
-  for (const PlotSeries& s : series)
-    if (!s.points.empty()) present.push_back(s);
-  if (!present.empty()) plot_lines(png.string(), "training loss", "step", present);
+  if (!series.empty()) plot_lines(png.string(), "training loss", "step", series);
 }
 
 // Generates the synthetic dataset when the config asks for one and the dataroot is missing.
@@ -74,31 +76,6 @@ void ensure_dataset(const RunConfig& rc, bool quiet) {
   so.quiet = quiet, so.return_boxes = false;
   synth::write_synthetic_dataset(so);
 }
-
-// Named values summed over steps (or frames), in first-seen order.
-class NamedSums {
- public:
-  void add(const std::string& name, double value) {
-    for (auto& [n, sum] : sums_)
-      if (n == name) {
-        sum += value;
-        return;
-      }
-    sums_.emplace_back(name, value);
-  }
-  void end_step() { ++steps_; }
-  int64_t steps() const { return steps_; }
-  std::vector<std::pair<std::string, double>> means() const {
-    std::vector<std::pair<std::string, double>> out;
-    for (const auto& [name, sum] : sums_) out.emplace_back(name, sum / double(steps_));
-    return out;
-  }
-  void reset() { sums_.clear(), steps_ = 0; }
-
- private:
-  std::vector<std::pair<std::string, double>> sums_;
-  int64_t steps_ = 0;
-};
 
 std::string describe_clip(const DatasetIndex& index, const ClipSpec& spec) {
   return detail::concat("scene ", index.scenes[size_t(spec.scene)].name, ", frames ", spec.start, "..", spec.start + spec.length - 1);
@@ -166,9 +143,15 @@ StepDecaySchedule phase_schedule(const TrainConfig& tc, int64_t steps) {
 
 // train.init_from: the entries of another checkpoint that fit (a detector's into PnPNet), or a
 // clear error when nothing fits or a shape differs (another grid, other widths).
-void initialise_from(const std::string& path, Detector<float>& model, const std::string& where) {
+void initialise_from(const std::string& path, Detector<float>& model, const std::string& where) {  // where: the config file
   PNP_CHECK(fs::exists(path), where, ": 'train.init_from' names ", path, ", which does not exist");
-  const CheckpointLoadReport report = load_checkpoint<float>(path, model, nullptr, nullptr, false);
+  CheckpointMeta meta;
+  const CheckpointLoadReport report = load_checkpoint<float>(path, model, nullptr, &meta, false);
+  if (!meta.config_json.empty() && meta.config_json != "{}") {  // the same input grid, or the weights read other cells
+    const Json trained = Json::parse(meta.config_json), ours = load_config(where);
+    PNP_CHECK(!trained.contains("voxels") || trained["voxels"] == ours["voxels"], where, ": 'train.init_from' ", path,
+              " was trained on another voxel grid ('voxels': ", trained["voxels"].dump(), ", here ", ours["voxels"].dump(), ")");
+  }
   PNP_CHECK(report.shape_mismatches.empty(), where, ": 'train.init_from' ", path,
             " is a model of other shapes (another grid, other widths or classes): ", report.shape_mismatches.front(),
             report.shape_mismatches.size() > 1 ? " (and more)" : "");

@@ -193,5 +193,12 @@ TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
   const std::string init = workspace().root + "/other_run/checkpoints/step_00000001.h5";
   EXPECT_NE(error_for("init", [&](Json& c) { c["train"]["init_from"] = init; }).find("is a model of other shapes"), std::string::npos);
   EXPECT_NE(error_for("init_missing", [](Json& c) { c["train"]["init_from"] = "/nonexistent.h5"; }).find("does not exist"),
+            std::string::npos);  // A detector of the same widths on another voxel grid: every shape fits, the grid does not.
+  const std::string finer = write_config("finer", [](Json& c) { c["voxels"]["size"] = Json::parse("[0.25, 0.25, 1.0]"); });
+  TrainOptions f;
+  f.config_path = finer, f.out_dir = workspace().root + "/finer_run", f.quiet = true, f.steps_override = 1;
+  run_training(f);
+  const std::string finer_init = workspace().root + "/finer_run/checkpoints/step_00000001.h5";
+  EXPECT_NE(error_for("init_grid", [&](Json& c) { c["train"]["init_from"] = finer_init; }).find("was trained on another voxel grid"),
             std::string::npos);
 }

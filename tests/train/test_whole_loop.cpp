@@ -142,7 +142,7 @@ TEST(OnlineTracker, WholeLoopScenarioHasABirthAMatchAnSotStepAndADeath) {
   script(log);
   const LoopRun run = run_loop(model, s, log);
   EXPECT_EQ(run.live_tracks, (std::vector<size_t>{2, 2, 1}));
-  EXPECT_TRUE(log.has(1, "sot") && log.has(2, "sot"));
+  EXPECT_TRUE(log.has(1, "sot") && log.has(2, "sot") && log.has(1, "sot_candidates") && log.has(1, "pairs"));
   for (const char* name : {"identities", "affinity_active", "sot_positive"}) EXPECT_TRUE(log.has(2, name)) << name;
   EXPECT_TRUE(log.has(1, "score_pairs") && log.has(1, "score_active"));
   // Every loss term takes part: none is 0 over all three frames.
@@ -204,9 +204,9 @@ TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {
   double reach = 0;
   for (int64_t i = 0; i < probe.grad().numel(); ++i) reach += std::abs(probe.grad().data()[i]);
   EXPECT_GT(reach, 0.0);
-  // Through the backbone's weights: with frame 1's pass alone on the tape they receive a gradient;
-  // with only the last frame's pass on the tape, what they receive is exactly frame 3's own part
-  // (gradients of the passes add: all three minus frame 1's alone... here: {1, 3} = {1} + {3}).
+  // Through the backbone's weights. The passes' gradients add: with frames {1, 3} on the tape
+  // the backbone receives frame 1's part (nonzero: the reach) plus frame 3's own part, which is all
+  // it receives when only the last frame keeps its pass.
   auto backbone_gradient = [&](const std::vector<bool>& on_tape) {
     for (Var<double>* p : model.parameters()) p->zero_grad();
     run_loop(model, s, log, on_tape).last_affinity.backward();
