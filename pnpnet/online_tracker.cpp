@@ -345,12 +345,6 @@ template <class T>
 void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const std::vector<Row>& ids,
                                      const Association& a) {
   const TrackerFrame& info = memory_.back().info;
-  auto world_box = [&](const BevBox& ego) {
-    BevBox b = ego;
-    const auto p = info.to_world.apply(ego.x, ego.y);
-    b.x = p[0], b.y = p[1], b.yaw = info.to_world.apply_yaw(ego.yaw);
-    return b;
-  };
   auto waypoint = [&](const Var<T>& ego_xy, BevBox box, bool sot) {
     Waypoint<T> w{frame_, info.to_world.apply(ego_xy), box, sot};
     w.box.x = double(w.position.value().data()[0]), w.box.y = double(w.position.value().data()[1]);
@@ -361,7 +355,8 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     OnlineTrack<T> t = tracks_[j];
     const int64_t i = a.track_matched[j];
     if (i >= 0) {
-      t.waypoints.push_back(waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {i})), world_box(dets[size_t(i)].box), false));
+      t.waypoints.push_back(
+          waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {i})), info.to_world.apply(dets[size_t(i)].box), false));
       t.sot_run = 0;
       t.identity = ids[size_t(i)];
     } else if (a.sot_continued[j].defined()) {
@@ -381,7 +376,8 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     t.identity = ids[i];
     t.length = 1;
     t.score = dets[i].score;
-    t.waypoints.push_back(waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {int64_t(i)})), world_box(dets[i].box), false));
+    t.waypoints.push_back(
+        waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {int64_t(i)})), info.to_world.apply(dets[i].box), false));
     next.push_back(std::move(t));
   }
   for (OnlineTrack<T>& t : next)

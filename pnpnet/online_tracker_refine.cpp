@@ -21,13 +21,6 @@ Var<T> zero_loss() {
   return Var<T>(Tensor<T>::scalar(T(0)));
 }
 
-BevBox moved(const BevBox& b, const Pose2& pose) {
-  BevBox out = b;
-  const auto p = pose.apply(b.x, b.y);
-  out.x = p[0], out.y = p[1], out.yaw = pose.apply_yaw(b.yaw);
-  return out;
-}
-
 }  // namespace
 
 template <class T>
@@ -121,9 +114,9 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
     TrackReport r;
     r.id = t.id, r.class_index = t.class_index, r.score = t.score, r.length = t.length, r.from_sot = t.waypoints.back().from_sot;
     r.box_world = t.waypoints.back().box;
-    r.box_ego = moved(r.box_world, to_ego);
+    r.box_ego = to_ego.apply(r.box_world);
     if (t.waypoints.size() >= 2 && info.dt_s > 0) {
-      const BevBox prev = moved(t.waypoints[t.waypoints.size() - 2].box, to_ego);
+      const BevBox prev = to_ego.apply(t.waypoints[t.waypoints.size() - 2].box);
       r.vx_ego = (r.box_ego.x - prev.x) / info.dt_s, r.vy_ego = (r.box_ego.y - prev.y) / info.dt_s;
     }
     for (int64_t s = 0; s < W; ++s) {
@@ -146,7 +139,7 @@ void OnlineTracker<T>::refinement_losses(const Refinement<T>& refinement, Decisi
     for (int64_t m = 0; m < M; ++m)
       if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity))
         iou[size_t(m)] =
-            bev_iou(moved(tracks_[size_t(m)].waypoints.back().box, to_ego), BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
+            bev_iou(to_ego.apply(tracks_[size_t(m)].waypoints.back().box), BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
     std::vector<int64_t> pairs;
     for (int64_t a = 0; a < M; ++a)
       for (int64_t b = 0; b < M; ++b)

@@ -37,6 +37,13 @@ std::array<double, 2> Pose2::apply(double x, double y) const { return {cos_yaw *
 
 double Pose2::apply_yaw(double yaw) const { return std::remainder(yaw + std::atan2(sin_yaw, cos_yaw), 2 * M_PI); }
 
+BevBox Pose2::apply(const BevBox& box) const {
+  BevBox out = box;
+  const auto p = apply(box.x, box.y);
+  out.x = p[0], out.y = p[1], out.yaw = apply_yaw(box.yaw);
+  return out;
+}
+
 template <class T>
 Var<T> Pose2::rotate(const Var<T>& xy) const {
   PNP_CHECK(xy.dim() == 2 && xy.size(1) == 2, "Pose2: points must be [K, 2], got ", shape_str(xy.shape()));

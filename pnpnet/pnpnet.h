@@ -54,6 +54,7 @@ struct Pose2 {
   Pose2 inverse() const;
   std::array<double, 2> apply(double x, double y) const;
   double apply_yaw(double yaw) const;
+  BevBox apply(const BevBox& box) const;  // centre and heading moved, size kept
   template <class T>
   Var<T> apply(const Var<T>& xy) const;  // [K, 2] -> [K, 2]
   template <class T>

@@ -5,22 +5,13 @@
 #include <cmath>
 
 #include "autograd/autograd.h"
+#include "common/voxels.h"
 #include "pnpnet/backbone.h"
 
 using namespace pnp;
+using pnp::testing::random_voxels;
 
 namespace {
-
-OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, uint64_t seed) {
-  Rng rng(seed);
-  std::vector<int64_t> cells;
-  for (int64_t i = 0; i < c * h * w; ++i)
-    if (rng.uniform() < fraction) cells.push_back(i);
-  OccupiedVoxels v;
-  v.channels = c, v.rows = h, v.columns = w;
-  v.cells = IndexTensor::from_data({int64_t(cells.size())}, cells);
-  return v;
-}
 
 BackboneConfig small_config() {
   BackboneConfig c;

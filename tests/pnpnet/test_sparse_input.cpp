@@ -6,23 +6,13 @@
 
 #include "autograd/autograd.h"
 #include "autograd/gradcheck.h"
+#include "common/voxels.h"
 #include "pnpnet/sparse_input.h"
 
 using namespace pnp;
+using pnp::testing::random_voxels;
 
 namespace {
-
-// About `fraction` of a [C, H, W] grid occupied, at random.
-OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, uint64_t seed) {
-  Rng rng(seed);
-  std::vector<int64_t> cells;
-  for (int64_t i = 0; i < c * h * w; ++i)
-    if (rng.uniform() < fraction) cells.push_back(i);
-  OccupiedVoxels v;
-  v.channels = c, v.rows = h, v.columns = w;
-  v.cells = IndexTensor::from_data({int64_t(cells.size())}, cells);
-  return v;
-}
 
 template <class T>
 Tensor<T> cast(const Tensor<float>& t) {
@@ -58,7 +48,7 @@ TEST(SparseInput, EqualsTheDenseConvolutionInDouble) {
   for (int64_t kernel : {1, 3})
     for (int64_t stride : {1, 2})
       for (int64_t padding : {0, 1}) {
-        SCOPED_TRACE(testing::Message() << "kernel " << kernel << " stride " << stride << " padding " << padding);
+        SCOPED_TRACE(::testing::Message() << "kernel " << kernel << " stride " << stride << " padding " << padding);
         compare<double>(v, 5, kernel, stride, padding, 1e-12);
       }
 }

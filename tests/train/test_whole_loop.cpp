@@ -12,10 +12,12 @@
 
 #include "autograd/autograd.h"
 #include "autograd/gradcheck.h"
+#include "common/voxels.h"
 #include "pnpnet/online_tracker.h"
 #include "train/detection_targets.h"
 
 using namespace pnp;
+using pnp::testing::random_voxels;
 
 namespace {
 
@@ -28,17 +30,6 @@ struct Scenario {
   std::vector<TrackerFrame> frames;
   std::vector<std::vector<BoxLabel>> labels;
 };
-
-OccupiedVoxels random_voxels(int64_t c, int64_t h, int64_t w, double fraction, uint64_t seed) {
-  Rng rng(seed);
-  std::vector<int64_t> cells;
-  for (int64_t i = 0; i < c * h * w; ++i)
-    if (rng.uniform() < fraction) cells.push_back(i);
-  OccupiedVoxels v;
-  v.channels = c, v.rows = h, v.columns = w;
-  v.cells = IndexTensor::from_data({int64_t(cells.size())}, cells);
-  return v;
-}
 
 // Object A drives +8 m/s along x through the cells (2, 2), (2, 3), (2, 4); object B is parked at
 // cell (5, 5). The ego moves and turns a little, so every position crosses frames by the poses.
@@ -132,6 +123,15 @@ LoopRun run_loop(PnPNet<double>& model, const Scenario& s, DecisionLog& log, con
   return run;
 }
 
+// The scenario's decisions: scripted, the rest recorded on a first pass; ready to replay.
+DecisionLog recorded(PnPNet<double>& model, const Scenario& s) {
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  run_loop(model, s, log);
+  log.set_mode(DecisionLog::Mode::Replay);
+  return log;
+}
+
 }  // namespace
 
 TEST(OnlineTracker, WholeLoopScenarioHasABirthAMatchAnSotStepAndADeath) {
@@ -154,10 +154,7 @@ TEST(OnlineTracker, WholeLoopGradientInDouble) {
   const Scenario s = scenario();
   Rng rng(2);
   PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
-  DecisionLog log(DecisionLog::Mode::Record);
-  script(log);
-  run_loop(model, s, log);
-  log.set_mode(DecisionLog::Mode::Replay);
+  DecisionLog log = recorded(model, s);
 
   std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
   std::vector<Tensor<double>> inputs;
@@ -193,10 +190,7 @@ TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {
   const Scenario s = scenario();
   Rng rng(3);
   PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
-  DecisionLog log(DecisionLog::Mode::Record);
-  script(log);
-  run_loop(model, s, log);
-  log.set_mode(DecisionLog::Mode::Replay);
+  DecisionLog log = recorded(model, s);
   // A zero probe on frame 1's F_bev: its gradient is what reaches frame 1's backbone pass.
   const Var<double> probe(Tensor<double>::zeros({1, 4, 8, 8}), true);
   const LoopRun all = run_loop(model, s, log, {true, true, true}, {probe});
