@@ -10,7 +10,7 @@
 #                                                    checkpoint's detector)
 #   pnp_eval  ... --tracker kf --oracle-detections   (the KF on the ground truth: checks tracker and
 #                                                    metrics together)
-#   pnp_track ... --scene synth-0009 --render DIR    (one scene online: a JSON line per frame, a BEV
+#   pnp_track ... --scene SCENE --render DIR         (the first val scene online: a JSON line per frame, a BEV
 #                                                    picture per frame and a GIF)
 # and a look at the data (check, one rendered frame).
 #   scripts/demo.sh --quick        the same pipeline on a built tree in a few minutes: tiny step
@@ -32,6 +32,7 @@ import json, sys
 c = json.load(open(sys.argv[1]))
 c["_comment"] = "scripts/demo.sh --quick: configs/synthetic_pnpnet.json with tiny step counts; its numbers mean nothing"
 c["train"].update({"detector_steps": 60, "steps": 10, "clip_length": 6, "memory_frames": 2, "warmup_steps": 5, "checkpoint_every": 10})
+c["data"].update({"dataroot": "datasets/synth_quick", "synth_scenes": 3, "synth_val_fraction": 0.34})  # a tiny world: 2 train scenes, 1 val
 json.dump(c, open(sys.argv[2], "w"), indent=2)
 EOF
   config="$run/quick_config.json"
@@ -46,10 +47,12 @@ echo "== train PnPNet ($config: the detector first, then the whole model on clip
 rm -rf "$run/checkpoints" "$run/metrics.jsonl"
 build/bin/pnp_train --config "$config" --out "$run"
 checkpoint="$(ls "$run"/checkpoints/step_*.h5 | tail -1)"
+dataroot="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["data"]["dataroot"])' "$config")"
+scene="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1] + "/v1.0-synth/splits.json"))["synth_val"][0])' "$dataroot")"
 echo
 echo "== the dataset: whole-dataset check and one frame drawn"
-build/bin/pnp_data check --dataroot datasets/synth --version v1.0-synth --skip-files
-build/bin/pnp_data render --dataroot datasets/synth --version v1.0-synth --scene synth-0009 --frame 60 --out "$run/synth_frame.png"
+build/bin/pnp_data check --dataroot "$dataroot" --version v1.0-synth --skip-files
+build/bin/pnp_data render --dataroot "$dataroot" --version v1.0-synth --scene "$scene" --frame 60 --out "$run/synth_frame.png"
 echo
 echo "== PnPNet on synth_val (every 10 Hz frame): detection AP from its tracks, tracking metrics, system metrics with its forecasts"
 build/bin/pnp_eval --config "$config" --checkpoint "$checkpoint" --out "$run/eval"
@@ -61,8 +64,8 @@ echo "== the KF tracker on oracle detections (the ground truth with LiDAR points
 build/bin/pnp_eval --config "$config" --oracle-detections --tracker kf --out "$run/eval_oracle_kf"
 echo
 echo "== one scene online (pnp_track): a JSON line per frame, a picture per frame, a GIF"
-build/bin/pnp_track --config "$config" --checkpoint "$checkpoint" --scene synth-0009 --render "$run/track_synth-0009" > "$run/track_synth-0009.jsonl"
+build/bin/pnp_track --config "$config" --checkpoint "$checkpoint" --scene "$scene" --render "$run/track_$scene" > "$run/track_$scene.jsonl"
 echo
 echo "== outputs: $run/metrics.jsonl, $run/loss.png, $run/checkpoints/, $run/eval/ (PnPNet), $run/eval_kf/, $run/eval_oracle_kf/,"
-echo "   $run/track_synth-0009.jsonl, $run/track_synth-0009/ (frame_NNNN.png, synth-0009.gif)"
+echo "   $run/track_$scene.jsonl, $run/track_$scene/ (frame_NNNN.png, $scene.gif)"
 if [[ $quick == 1 ]]; then echo "== --quick: tiny step counts; the numbers above mean nothing"; fi

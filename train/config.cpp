@@ -22,8 +22,8 @@ namespace pnp {
 
 // The JSON layout of every section. BackboneConfig::input_channels and HeaderConfig::classes are
 // derived (RunConfig::backbone(), header()), not keys.
-PNP_CONFIG_KEYS(DataConfig, dataroot, version, train_split, val_split, synth_scenes, synth_seed, frame_rate_hz, sweeps, min_distance_m,
-                cache)
+PNP_CONFIG_KEYS(DataConfig, dataroot, version, train_split, val_split, synth_scenes, synth_seed, synth_val_fraction, frame_rate_hz, sweeps,
+                min_distance_m, cache)
 PNP_CONFIG_KEYS(VoxelsConfig, x_range, y_range, z_range, size)
 PNP_CONFIG_KEYS(BackboneConfig, stem_channels, scale_channels, cross_scale_modules, output_channels, norm_groups)
 PNP_CONFIG_KEYS(HeaderConfig, layers, channels, norm_groups)
@@ -160,6 +160,8 @@ void validate_model(const RunConfig& c, const std::string& where) {
 void validate(const RunConfig& c, const std::string& where) {
   validate_train(c.train, where);
   PNP_CHECK(c.data.sweeps >= 1, where, ": 'data.sweeps' must be >= 1");
+  PNP_CHECK(c.data.synth_val_fraction > 0 && c.data.synth_val_fraction < 1, where, ": 'data.synth_val_fraction' must be in (0, 1), got ",
+            c.data.synth_val_fraction);
   validate_model(c, where);
   PNP_CHECK(c.targets.negative_iou <= c.targets.positive_iou, where, ": 'targets.negative_iou' must not exceed 'targets.positive_iou'");
   PNP_CHECK(c.decode.top_k >= 1, where, ": 'decode.top_k' must be >= 1");

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "data/clips.h"
+#include "data/synth/dataset_writer.h"
 #include "pnpnet/backbone.h"
 #include "pnpnet/detection.h"
 #include "pnpnet/kf_tracker.h"
@@ -38,6 +39,8 @@ struct DataConfig {
   std::string train_split = "train", val_split = "val";
   int64_t synth_scenes = 0;  // > 0: generate a synthetic world there with pnp_synth when dataroot is missing
   uint64_t synth_seed = 0;
+  double synth_val_fraction =
+      synth::SynthOptions{}.val_fraction;  // of the generated scenes, the last this fraction form the val split (pnp_synth --val-fraction)
   double frame_rate_hz = FrameConfig{}.frame_rate_hz;    // [10 Hz]
   int64_t sweeps = SweepConfig{}.sweeps;                 // [1 + 9 earlier: 0.5 s at 20 Hz]
   double min_distance_m = SweepConfig{}.min_distance_m;  // points closer to the sensor are dropped (the ego's roof)

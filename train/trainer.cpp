@@ -64,15 +64,35 @@ void plot_run(const fs::path& metrics, const fs::path& png) {
   if (!series.empty()) plot_lines(png.string(), "training loss", "step", series);
 }
 
+// A synthetic dataset already there must be the one the config describes (an older, smaller one
+// would otherwise be used silently): its splits.json holds synth_scenes scenes, val as pnp_synth splits them.
+void check_synthetic_splits(const RunConfig& rc, const fs::path& splits_json) {
+  if (rc.data.synth_scenes <= 0 || !fs::exists(splits_json)) return;
+  std::ifstream in(splits_json);
+  const Json splits = Json::parse(in, nullptr, false);
+  if (splits.is_discarded() || !splits.contains(rc.data.train_split) || !splits.contains(rc.data.val_split)) return;
+  const int64_t train = int64_t(splits[rc.data.train_split].size()), val = int64_t(splits[rc.data.val_split].size());
+  const int64_t want_val = synth::val_scene_count(int(rc.data.synth_scenes), rc.data.synth_val_fraction);
+  PNP_CHECK(train + val == rc.data.synth_scenes && val == want_val, splits_json.string(), " has ", train, " + ", val,
+            " train + val scenes, but the config asks for data.synth_scenes = ", rc.data.synth_scenes, " with ", want_val,
+            " val scenes (data.synth_val_fraction = ", rc.data.synth_val_fraction, "): delete ", rc.data.dataroot,
+            " to generate the new world, or point data.dataroot elsewhere");
+}
+
 // Generates the synthetic dataset when the config asks for one and the dataroot is missing.
 void ensure_dataset(const RunConfig& rc, bool quiet) {
-  if (fs::exists(fs::path(rc.data.dataroot) / rc.data.version)) return;
+  const fs::path tables = fs::path(rc.data.dataroot) / rc.data.version;
+  if (fs::exists(tables)) {
+    check_synthetic_splits(rc, tables / "splits.json");
+    return;
+  }
   PNP_CHECK(rc.data.synth_scenes > 0, "data.dataroot ", rc.data.dataroot, "/", rc.data.version,
             " does not exist (set data.dataroot to a nuScenes dataset, or data.synth_scenes > 0 to generate a synthetic one there)");
   std::fprintf(stderr, "pnp_train: %s/%s is empty: generating %lld synthetic scenes with pnp_synth (seed %llu)\n", rc.data.dataroot.c_str(),
                rc.data.version.c_str(), (long long)rc.data.synth_scenes, (unsigned long long)rc.data.synth_seed);
   synth::SynthOptions so;
   so.out = rc.data.dataroot, so.version = rc.data.version, so.scenes = int(rc.data.synth_scenes), so.seed = rc.data.synth_seed;
+  so.val_fraction = rc.data.synth_val_fraction;
   so.quiet = quiet, so.return_boxes = false;
   synth::write_synthetic_dataset(so);
 }

@@ -535,13 +535,15 @@ void DatasetWriter::write_annotations(const Scene& scene, const SceneClock& cloc
 
 // Custom splits: the last scenes are validation.
 void DatasetWriter::write_splits() const {
-  const int val = opt_.scenes >= 2 ? std::max(1, int(std::lround(opt_.scenes * opt_.val_fraction))) : 0;
+  const int val = val_scene_count(opt_.scenes, opt_.val_fraction);
   ojson splits{{"synth_train", ojson::array()}, {"synth_val", ojson::array()}};
   for (int s = 0; s < opt_.scenes; ++s) splits[s < opt_.scenes - val ? "synth_train" : "synth_val"].push_back(scene_names_[size_t(s)]);
   write_file_atomic((folder_ / "splits.json").string(), splits.dump(2) + "\n");
 }
 
 }  // namespace
+
+int val_scene_count(int scenes, double val_fraction) { return scenes >= 2 ? std::max(1, int(std::lround(scenes * val_fraction))) : 0; }
 
 SynthResult write_synthetic_dataset(const SynthOptions& opt) {
   PNP_CHECK(!opt.out.empty(), "pnp_synth: --out is required");

@@ -54,5 +54,7 @@ struct SynthResult {
 };
 
 SynthResult write_synthetic_dataset(const SynthOptions& options);
+// How many of `scenes` scenes form synth_val (the last ones): the fraction rounded, at least one of two or more.
+int val_scene_count(int scenes, double val_fraction);
 
 }  // namespace pnp::synth
