@@ -167,9 +167,14 @@ Var<T> Detector<T>::forward(const OccupiedVoxels& voxels) {
 }
 
 template <class T>
-DetectorOutput<T> Detector<T>::forward_with_features(const OccupiedVoxels& voxels) {
+DetectorOutput<T> Detector<T>::forward_with_features(const OccupiedVoxels& voxels, bool backbone_on_tape) {
   DetectorOutput<T> out;
-  out.features = backbone_->forward(voxels);
+  if (backbone_on_tape) {
+    out.features = backbone_->forward(voxels);
+  } else {
+    NoGradGuard detached;
+    out.features = backbone_->forward(voxels);
+  }
   out.header = header_->forward(out.features);
   return out;
 }

@@ -117,7 +117,9 @@ class Detector : public Module<T> {
  public:
   Detector(const BackboneConfig& backbone, const HeaderConfig& header, Rng& rng);
   Var<T> forward(const OccupiedVoxels& voxels);  // [1, 7 C, rows / 4, columns / 4]
-  DetectorOutput<T> forward_with_features(const OccupiedVoxels& voxels);
+  // backbone_on_tape false: the backbone pass runs without recording (no gradient reaches it or
+  // anything before it), the header still records (train.tape_frames).
+  DetectorOutput<T> forward_with_features(const OccupiedVoxels& voxels, bool backbone_on_tape = true);
   Backbone<T>& backbone() { return *backbone_; }
   DetectionHeader<T>& header() { return *header_; }
 

@@ -62,14 +62,16 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   const std::vector<Detection> dets = detections(out.header, log);
   const Pose2 to_ego = frame.to_world.inverse();
   const Var<T> det_xy = cell_positions(out.header, dets);                                                    // [N, 2] ego
+  const Var<T> det_logit = cell_logits(out.header, dets);                                                    // [N]
   const Var<T> f_det = dets.empty() ? Var<T>() : observation_features(out.features, det_xy, frame);          // [N, F]
   const Var<T> h = tracks_.empty() ? Var<T>() : trajectory_features(tracks_);                                // [M, H]
   const Var<T> last_xy = tracks_.empty() ? Var<T>() : last_positions(tracks_, to_ego);                       // [M, 2] ego
+  const Var<T> origin_xy = tracks_.empty() ? Var<T>() : pair_origins(tracks_, to_ego);                       // [M, 2] ego
   const std::vector<Row> ids = frame.labels ? identities(dets, log) : std::vector<Row>(dets.size(), kNone);  // also in memory frames
-  Association a = associate(dets, det_xy, f_det, h, last_xy, log);
+  Association a = associate(dets, det_xy, f_det, h, last_xy, origin_xy, log);
   if (training_) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
-  single_object_tracking(out.header, h, last_xy, a, log);
-  update_tracks(dets, det_xy, ids, a);
+  single_object_tracking(out.header, h, last_xy, origin_xy, a, log);
+  update_tracks(dets, det_xy, det_logit, ids, a);
   return refine_and_forecast(log);
 }
 
@@ -97,10 +99,20 @@ Var<T> OnlineTracker<T>::cell_positions(const Var<T>& header, const std::vector<
     ix.push_back(base), iy.push_back(base + pixels);
     cx.push_back(T(grid_.centre_x(d.column))), cy.push_back(T(grid_.centre_y(d.row)));
   }
-  const Var<T> flat = reshape(header, {header.value().numel()});
-  const Var<T> x = Var<T>(Tensor<T>::from_data({K}, cx)) + index_select(flat, 0, IndexTensor::from_data({K}, ix)) * grid_.cell_x;
-  const Var<T> y = Var<T>(Tensor<T>::from_data({K}, cy)) + index_select(flat, 0, IndexTensor::from_data({K}, iy)) * grid_.cell_y;
-  return stack<T>({x, y}, 1);  // [K, 2]
+  const Var<T> flat = reshape(header, {header.value().numel()});  // [7 C H W]
+  const Var<T> x = Var<T>(Tensor<T>::from_data({K}, cx)) + index_select(flat, 0, IndexTensor::from_data({K}, ix)) * grid_.cell_x;  // [K]
+  const Var<T> y = Var<T>(Tensor<T>::from_data({K}, cy)) + index_select(flat, 0, IndexTensor::from_data({K}, iy)) * grid_.cell_y;  // [K]
+  return stack<T>({x, y}, 1);                                                                                                      // [K, 2]
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::cell_logits(const Var<T>& header, const std::vector<Detection>& cells) const {
+  const int64_t K = int64_t(cells.size()), pixels = grid_.rows * grid_.columns;
+  if (K == 0) return Var<T>();
+  std::vector<int64_t> index;
+  for (const Detection& d : cells)
+    index.push_back((int64_t(d.class_index) * (kBoxParams + 1) + kBoxParams) * pixels + d.row * grid_.columns + d.column);
+  return index_select(reshape(header, {header.value().numel()}), 0, IndexTensor::from_data({K}, index));  // [K]
 }
 
 template <class T>
@@ -117,6 +129,23 @@ template <class T>
 Var<T> OnlineTracker<T>::last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
   std::vector<Var<T>> rows;
   for (const OnlineTrack<T>& t : tracks) rows.push_back(t.waypoints.back().position);
+  return world_to_ego.apply(concat(rows, 0));  // [M, 2]
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
+  if (config_.pair_displacement == "last") return last_positions(tracks, world_to_ego);
+  const double dt = memory_.back().info.dt_s;
+  std::vector<Var<T>> rows;  // per track: [1, 2] world
+  for (const OnlineTrack<T>& t : tracks) {
+    const auto& w = t.waypoints;
+    Var<T> origin = w.back().position;
+    double dt_last = 0;  // the time step that ended at the last waypoint
+    for (const MemoryFrame<T>& m : memory_)
+      if (m.frame == w.back().frame) dt_last = m.info.dt_s;
+    if (w.size() >= 2 && dt_last > 0) origin = origin + (w.back().position - w[w.size() - 2].position) * (dt / dt_last);
+    rows.push_back(origin);
+  }
   return world_to_ego.apply(concat(rows, 0));  // [M, 2]
 }
 
@@ -147,7 +176,7 @@ Var<T> OnlineTracker<T>::trajectory_features(const std::vector<OnlineTrack<T>>& 
     const double dt = mem.info.dt_s > 0 ? mem.info.dt_s : 1.0;              // a first frame has no earlier waypoint: its motion is 0
     const Var<T> velocity = to_ego.rotate(concat(motion, 0)) * (1.0 / dt);  // [K, 2] object velocity in frame tau's axes
     const std::array<T, 4> ego = detail::ego_features<T>(mem.info);
-    Tensor<T> ego_rows = Tensor<T>::zeros({K, 4});
+    Tensor<T> ego_rows = Tensor<T>::zeros({K, 4});  // [K, 4] the ego's velocity and yaw rate (cos, sin)
     for (int64_t k = 0; k < K; ++k)
       for (int64_t e = 0; e < 4; ++e) ego_rows.data()[k * 4 + e] = ego[size_t(e)];
     const Var<T> bev = sample_bev(mem.map, grid_, to_ego.apply(concat(xy, 0)));  // [K, C]
@@ -179,7 +208,7 @@ std::vector<Row> OnlineTracker<T>::identities(const std::vector<Detection>& dets
 template <class T>
 typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::vector<Detection>& dets, const Var<T>& det_xy,
                                                                    const Var<T>& f_det, const Var<T>& h, const Var<T>& last_xy,
-                                                                   DecisionLog& log) {
+                                                                   const Var<T>& origin_xy, DecisionLog& log) {
   const int64_t N = int64_t(dets.size()), M = int64_t(tracks_.size());
   Association a;
   a.det_to_track.assign(size_t(N), -1);
@@ -206,7 +235,7 @@ typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::ve
   const Var<T> newborn = model_.heads().newborn_affinity(f_det);  // [N]
   if (P > 0) {
     const IndexTensor ri = IndexTensor::from_data({P}, rows), ci = IndexTensor::from_data({P}, cols);
-    const Var<T> displacement = index_select(det_xy, 0, ri) - index_select(last_xy, 0, ci);          // [P, 2]
+    const Var<T> displacement = index_select(det_xy, 0, ri) - index_select(origin_xy, 0, ci);        // [P, 2]
     a.scores = concat<T>({model_.heads().pair_scores(f_det, h, ri, ci, displacement), newborn}, 0);  // [P + N]
   } else {
     a.scores = newborn;
@@ -257,8 +286,8 @@ Var<T> OnlineTracker<T>::affinity_loss(const std::vector<Detection>& dets, const
 }
 
 template <class T>
-void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, Association& a,
-                                              DecisionLog& log) {
+void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, const Var<T>& origin_xy,
+                                              Association& a, DecisionLog& log) {
   const TrackerFrame& info = memory_.back().info;
   const double radius = config_.max_speed_kmh / 3.6 * info.dt_s;
   std::vector<Detection> cells;
@@ -290,14 +319,15 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
     }
   }
   a.sot_continued.assign(tracks_.size(), Var<T>());
+  a.sot_logit.assign(tracks_.size(), Var<T>());
   const int64_t K = int64_t(cells.size());
-  Var<T> scores;
-  Var<T> cand_xy;
+  Var<T> scores;   // [K] each candidate's pair score with its track
+  Var<T> cand_xy;  // [K, 2] ego
   if (K > 0) {
     cand_xy = cell_positions(header, cells);  // [K, 2] ego
     const IndexTensor oi = IndexTensor::from_data({K}, owner);
     const Var<T> f = observation_features(memory_.back().map, cand_xy, info);
-    scores = model_.heads().pair_scores(f, h, IndexTensor::arange(K), oi, cand_xy - index_select(last_xy, 0, oi));  // [K]
+    scores = model_.heads().pair_scores(f, h, IndexTensor::arange(K), oi, cand_xy - index_select(origin_xy, 0, oi));  // [K]
   }
   const std::vector<int64_t> choice = log.decide(frame_, "sot", [&] {
     std::vector<int64_t> best;
@@ -309,9 +339,13 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
     }
     return best;
   });
+  const Var<T> cand_logit = cell_logits(header, cells);  // [K]
   for (size_t u = 0; u < unmatched.size(); ++u)
-    if (choice[u] >= 0)
-      a.sot_continued[size_t(unmatched[u])] = index_select(cand_xy, 0, IndexTensor::from_data({1}, {candidates[u][size_t(choice[u])]}));
+    if (choice[u] >= 0) {
+      const IndexTensor chosen = IndexTensor::from_data({1}, {candidates[u][size_t(choice[u])]});
+      a.sot_continued[size_t(unmatched[u])] = index_select(cand_xy, 0, chosen);
+      a.sot_logit[size_t(unmatched[u])] = index_select(cand_logit, 0, chosen);
+    }
   if (training_) losses_.emplace_back("sot", sot_loss(unmatched, candidates, cells, scores, log));
 }
 
@@ -342,11 +376,11 @@ Var<T> OnlineTracker<T>::sot_loss(const std::vector<int64_t>& unmatched, const s
 }
 
 template <class T>
-void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const std::vector<Row>& ids,
-                                     const Association& a) {
+void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit,
+                                     const std::vector<Row>& ids, const Association& a) {
   const TrackerFrame& info = memory_.back().info;
-  auto waypoint = [&](const Var<T>& ego_xy, BevBox box, bool sot) {
-    Waypoint<T> w{frame_, info.to_world.apply(ego_xy), box, sot};
+  auto waypoint = [&](const Var<T>& ego_xy, const Var<T>& logit, BevBox box, bool sot) {
+    Waypoint<T> w{frame_, info.to_world.apply(ego_xy), logit, box, sot};
     w.box.x = double(w.position.value().data()[0]), w.box.y = double(w.position.value().data()[1]);
     return w;
   };
@@ -355,12 +389,13 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     OnlineTrack<T> t = tracks_[j];
     const int64_t i = a.track_matched[j];
     if (i >= 0) {
+      const IndexTensor at = IndexTensor::from_data({1}, {i});
       t.waypoints.push_back(
-          waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {i})), info.to_world.apply(dets[size_t(i)].box), false));
+          waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[size_t(i)].box), false));
       t.sot_run = 0;
       t.identity = ids[size_t(i)];
     } else if (a.sot_continued[j].defined()) {
-      t.waypoints.push_back(waypoint(a.sot_continued[j], t.waypoints.back().box, true));
+      t.waypoints.push_back(waypoint(a.sot_continued[j], a.sot_logit[j], t.waypoints.back().box, true));
       if (++t.sot_run > config_.max_sot_frames) continue;  // ends: too long on single-object tracking alone
     } else {
       continue;  // no candidate cell left on the grid
@@ -376,8 +411,8 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     t.identity = ids[i];
     t.length = 1;
     t.score = dets[i].score;
-    t.waypoints.push_back(
-        waypoint(index_select(det_xy, 0, IndexTensor::from_data({1}, {int64_t(i)})), info.to_world.apply(dets[i].box), false));
+    const IndexTensor at = IndexTensor::from_data({1}, {int64_t(i)});
+    t.waypoints.push_back(waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[i].box), false));
     next.push_back(std::move(t));
   }
   for (OnlineTrack<T>& t : next)

@@ -12,8 +12,9 @@
 //               best by MLP_pair(f(cell), h(P_j), cell - last) continues it (the cell centre plus
 //               the header's offset; size and heading from the track).
 //   refinement  h over the updated tracks -> new score and offsets of the last T0 waypoints
-//               (frame t's axes), applied; rotated NMS on the new scores, top M per class; a track
-//               also ends after more than max_sot_frames consecutive SOT frames.
+//               (frame t's axes), applied; the new score logit is MLP_refine's (with
+//               tracking.residual_score, plus the header's at the track's observation); rotated NMS on the new scores, top M per class; a
+//               track also ends after more than max_sot_frames consecutive SOT frames.
 //   forecast    MLP_predict(h) -> the next W positions relative to the current one, frame t.
 //
 // Note [Positions on the tape]
@@ -26,6 +27,17 @@
 //     velocity 0 (the spec's newborn); the pair score sees the displacement instead.
 //   * a detection with no ground truth within the identity gate takes part in no affinity term;
 //     a track carries the identity of its latest matched detection (none when that one had none).
+//   * with tracking.gate_pairs, a detection whose identity's track lies beyond the gate has no
+//     pair with that track (it could not be matched to it online either): its positive is then
+//     the newborn column (decision).
+// Note [Pair displacement]
+//   BEV features are translation-invariant, so MLP_pair also sees where the observation lies
+//   relative to the track (spec item 6's decision). With tracking.pair_displacement "last"
+//   (default) that is the displacement from the track's last position; with "predicted" it is
+//   measured from the track's constant-velocity prediction, its last position plus its last
+//   step's motion scaled to this frame's time step (a newborn's prediction is its last
+//   position). Both carry gradient into the positions. The pair gate and the SOT candidates stay
+//   around the last position (the maximum-speed bound).
 // Losses (training, with the frame's labels), unweighted, in frame t's ego coordinates:
 //   affinity, sot, refine_score (max-margin, margin `margin`), refine_reg, predict (smooth l1).
 // Discrete choices go through a DecisionLog (Note [Recorded decisions], pnpnet.h).
@@ -74,6 +86,7 @@ template <class T>
 struct Waypoint {
   int64_t frame = 0;  // the loop's frame counter
   Var<T> position;    // [1, 2] world x, y
+  Var<T> logit;       // [1] the header's score logit at the observation's cell (the base of the track's score)
   BevBox box;         // world; x, y are the position's value
   bool from_sot = false;
 };
@@ -116,23 +129,31 @@ class OnlineTracker {
     std::vector<std::array<int64_t, 2>> pairs;  // [P] (detection, track) of the same class
     Var<T> scores;                              // [P + N] pair affinities, then the newborn column
     std::vector<Var<T>> sot_continued;          // [M] the SOT position [1, 2] ego, undefined when none
+    std::vector<Var<T>> sot_logit;              // [M] the header's logit [1] at the SOT cell
   };
   Var<T> cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const;  // [K, 2] ego
+  Var<T> cell_logits(const Var<T>& header, const std::vector<Detection>& cells) const;     // [K] the class's score logit
   Var<T> observation_features(const Var<T>& map, const Var<T>& ego_xy, const TrackerFrame& info) const;
   Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
   Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
+  Var<T> pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;    // [M, 2] Note [Pair displacement]
   std::vector<Detection> detections(const Var<T>& header, DecisionLog& log) const;
   std::vector<Row> identities(const std::vector<Detection>& detections, DecisionLog& log) const;
   Association associate(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& f_det, const Var<T>& h,
-                        const Var<T>& last_xy, DecisionLog& log);
+                        const Var<T>& last_xy, const Var<T>& origin_xy, DecisionLog& log);
   Var<T> affinity_loss(const std::vector<Detection>& dets, const std::vector<Row>& ids, const Association& a, DecisionLog& log) const;
-  void single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, Association& a, DecisionLog& log);
+  void single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, const Var<T>& origin_xy, Association& a,
+                              DecisionLog& log);
   Var<T> sot_loss(const std::vector<int64_t>& unmatched, const std::vector<std::vector<int64_t>>& candidates,
                   const std::vector<Detection>& cells, const Var<T>& scores, DecisionLog& log) const;
-  void update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const std::vector<Row>& ids, const Association& a);
+  void update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit, const std::vector<Row>& ids,
+                     const Association& a);
   std::vector<TrackReport> refine_and_forecast(DecisionLog& log);
-  void refinement_losses(const Refinement<T>& refinement, DecisionLog& log);
-  Var<T> predict_loss(const Var<T>& forecast) const;  // forecast [K, W, 2] of the kept tracks
+  Var<T> apply_refinement(const Refinement<T>& refinement);        // moves the last T0 waypoints, sets the scores; -> [M] logits
+  std::vector<int64_t> keep_tracks(DecisionLog& log) const;        // the NMS and top-M survivors, by index
+  std::vector<TrackReport> reports(const Var<T>& forecast) const;  // forecast [K, W, 2] of the kept tracks
+  void refinement_losses(const Var<T>& score, DecisionLog& log);   // score [M] the tracks' new logits
+  Var<T> predict_loss(const Var<T>& forecast) const;               // forecast [K, W, 2] of the kept tracks
   Var<T> hinge(const Var<T>& scores, const std::vector<std::array<int64_t, 2>>& pairs, const std::string& name, DecisionLog& log) const;
   const BoxLabel* truth(int64_t frame, Row instance) const;  // a memory frame's label of an instance, nullptr if absent
 

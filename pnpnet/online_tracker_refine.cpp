@@ -37,7 +37,7 @@ Var<T> OnlineTracker<T>::hinge(const Var<T>& scores, const std::vector<std::arra
     for (int64_t p = 0; p < P; ++p) on.push_back(terms.value().data()[p] > 0 ? 1 : 0);
     return on;
   });
-  Tensor<T> mask = Tensor<T>::zeros({P});
+  Tensor<T> mask = Tensor<T>::zeros({P});  // [P] 1 where the hinge is active
   for (int64_t p = 0; p < P; ++p) mask.data()[p] = T(active[size_t(p)]);
   return sum(terms * Var<T>(mask)) * (1.0 / double(P));  // the mean of max(0, m - (a_pos - a_neg)) over the pairs
 }
@@ -54,16 +54,42 @@ const BoxLabel* OnlineTracker<T>::truth(int64_t frame, Row instance) const {
 
 template <class T>
 std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log) {
-  const TrackerFrame& info = memory_.back().info;
-  const bool training = training_;
-  const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
+  const int64_t M = int64_t(tracks_.size());
   if (M == 0) {
-    if (training)
+    if (training_)
       for (const char* name : {"refine_score", "refine_reg", "predict"}) losses_.emplace_back(name, zero_loss<T>());
     return {};
   }
-  const Var<T> h = trajectory_features(tracks_);  // [M, H], frame t included
-  const Refinement<T> refinement = model_.heads().refine(h);
+  const Var<T> h = trajectory_features(tracks_);                    // [M, H], frame t included
+  const Var<T> score = apply_refinement(model_.heads().refine(h));  // [M]
+  if (training_) refinement_losses(score, log);
+  const std::vector<int64_t> kept = keep_tracks(log);
+  const int64_t K = int64_t(kept.size());
+  std::vector<OnlineTrack<T>> survivors;
+  for (int64_t m : kept) survivors.push_back(tracks_[size_t(m)]);
+  tracks_ = std::move(survivors);
+  if (K == 0) {
+    if (training_) losses_.emplace_back("predict", zero_loss<T>());
+    return {};
+  }
+  // Forecasts: the next W positions, frame t's ego coordinates, from the current (refined) one.
+  const Var<T> current = last_positions(tracks_, memory_.back().info.to_world.inverse());               // [K, 2]
+  const Var<T> delta = model_.heads().forecast(index_select(h, 0, IndexTensor::from_data({K}, kept)));  // [K, W, 2]
+  const Var<T> forecast = reshape(current, {K, 1, 2}) + delta;                                          // [K, W, 2]
+  if (training_) losses_.emplace_back("predict", predict_loss(forecast));
+  return reports(forecast);
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>& refinement) {
+  const TrackerFrame& info = memory_.back().info;
+  const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
+  Var<T> score = refinement.score;  // [M] the tracks' new logits
+  if (config_.residual_score) {
+    std::vector<Var<T>> base;  // per track: [1]
+    for (const OnlineTrack<T>& t : tracks_) base.push_back(t.waypoints.back().logit);
+    score = score + concat(base, 0);
+  }
   const Var<T> offsets = info.to_world.rotate(reshape(refinement.offsets, {M * T0, 2}));  // [M T0, 2] world axes
   for (int64_t m = 0; m < M; ++m) {
     auto& w = tracks_[size_t(m)].waypoints;
@@ -73,44 +99,37 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
       wp.position = wp.position + index_select(offsets, 0, IndexTensor::from_data({1}, {m * T0 + T0 - 1 - k}));
       wp.box.x = double(wp.position.value().data()[0]), wp.box.y = double(wp.position.value().data()[1]);
     }
-    tracks_[size_t(m)].score = 1.0 / (1.0 + std::exp(-double(refinement.score.value().data()[m])));
+    tracks_[size_t(m)].score = 1.0 / (1.0 + std::exp(-double(score.value().data()[m])));
   }
-  if (training) refinement_losses(refinement, log);
+  return score;
+}
 
+template <class T>
+std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog& log) const {
   // Rank by the new score, rotated NMS and the top M within each class.
-  const std::vector<int64_t> kept = log.decide(frame_, "keep", [&] {
+  return log.decide(frame_, "keep", [&] {
     std::vector<int64_t> keep;
     for (int64_t c = 0; c < classes_; ++c) {
       std::vector<int64_t> members;
       std::vector<BevBox> boxes;
       std::vector<double> scores;
-      for (int64_t m = 0; m < M; ++m)
+      for (int64_t m = 0; m < int64_t(tracks_.size()); ++m)
         if (tracks_[size_t(m)].class_index == c)
           members.push_back(m), boxes.push_back(tracks_[size_t(m)].waypoints.back().box), scores.push_back(tracks_[size_t(m)].score);
       for (int64_t k : rotated_nms(boxes, scores, config_.nms_iou, config_.max_tracks)) keep.push_back(members[size_t(k)]);
     }
     return keep;
   });
-  const int64_t K = int64_t(kept.size());
-  std::vector<OnlineTrack<T>> survivors;
-  for (int64_t m : kept) survivors.push_back(tracks_[size_t(m)]);
-  tracks_ = std::move(survivors);
-  if (K == 0) {
-    if (training) losses_.emplace_back("predict", zero_loss<T>());
-    return {};
-  }
+}
 
-  // Forecasts: the next W positions, frame t's ego coordinates, from the current (refined) one.
+template <class T>
+std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>& forecast) const {
+  const TrackerFrame& info = memory_.back().info;
   const Pose2 to_ego = info.to_world.inverse();
-  const Var<T> current = last_positions(tracks_, to_ego);                                               // [K, 2]
-  const Var<T> delta = model_.heads().forecast(index_select(h, 0, IndexTensor::from_data({K}, kept)));  // [K, W, 2]
-  const int64_t W = delta.size(1);
-  const Var<T> forecast = reshape(current, {K, 1, 2}) + delta;  // [K, W, 2]
-  if (training) losses_.emplace_back("predict", predict_loss(forecast));
-
-  std::vector<TrackReport> reports;
-  for (int64_t k = 0; k < K; ++k) {
-    const OnlineTrack<T>& t = tracks_[size_t(k)];
+  const int64_t W = forecast.size(1);
+  std::vector<TrackReport> out;
+  for (size_t k = 0; k < tracks_.size(); ++k) {
+    const OnlineTrack<T>& t = tracks_[k];
     TrackReport r;
     r.id = t.id, r.class_index = t.class_index, r.score = t.score, r.length = t.length, r.from_sot = t.waypoints.back().from_sot;
     r.box_world = t.waypoints.back().box;
@@ -120,17 +139,17 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
       r.vx_ego = (r.box_ego.x - prev.x) / info.dt_s, r.vy_ego = (r.box_ego.y - prev.y) / info.dt_s;
     }
     for (int64_t s = 0; s < W; ++s) {
-      const double x = double(forecast.value().at({k, s, 0})), y = double(forecast.value().at({k, s, 1}));
+      const double x = double(forecast.value().at({int64_t(k), s, 0})), y = double(forecast.value().at({int64_t(k), s, 1}));
       r.forecast_ego.push_back({x, y});
       r.forecast_world.push_back(info.to_world.apply(x, y));
     }
-    reports.push_back(std::move(r));
+    out.push_back(std::move(r));
   }
-  return reports;
+  return out;
 }
 
 template <class T>
-void OnlineTracker<T>::refinement_losses(const Refinement<T>& refinement, DecisionLog& log) {
+void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) {
   const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
   const Pose2 to_ego = memory_.back().info.to_world.inverse();
   // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by different IoU.
@@ -149,7 +168,7 @@ void OnlineTracker<T>::refinement_losses(const Refinement<T>& refinement, Decisi
   });
   std::vector<std::array<int64_t, 2>> pairs;
   for (size_t p = 0; p + 1 < flat.size(); p += 2) pairs.push_back({flat[p], flat[p + 1]});
-  losses_.emplace_back("refine_score", hinge(refinement.score, pairs, "score_active", log));
+  losses_.emplace_back("refine_score", hinge(score, pairs, "score_active", log));
 
   // Waypoint regression: the refined last T0 waypoints against their objects' positions at those frames.
   std::vector<Var<T>> predicted;
@@ -201,7 +220,10 @@ Var<T> OnlineTracker<T>::predict_loss(const Var<T>& forecast) const {
       const;                                                                                                                           \
   template const BoxLabel* OnlineTracker<T>::truth(int64_t, Row) const;                                                                \
   template std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog&);                                               \
-  template void OnlineTracker<T>::refinement_losses(const Refinement<T>&, DecisionLog&);                                               \
+  template Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>&);                                                            \
+  template std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog&) const;                                                     \
+  template std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>&) const;                                                    \
+  template void OnlineTracker<T>::refinement_losses(const Var<T>&, DecisionLog&);                                                      \
   template Var<T> OnlineTracker<T>::predict_loss(const Var<T>&) const;
 PNP_ONLINE_TRACKER_REFINE(float)
 PNP_ONLINE_TRACKER_REFINE(double)

@@ -21,6 +21,8 @@ void TrackerConfig::validate() const {
   PNP_CHECK(max_tracks >= 1, "'tracking.max_tracks' must be >= 1, got ", max_tracks);
   PNP_CHECK(max_sot_frames >= 0, "'tracking.max_sot_frames' must be >= 0, got ", max_sot_frames);
   PNP_CHECK(identity_gate_m > 0, "'tracking.identity_gate_m' must be > 0, got ", identity_gate_m);
+  PNP_CHECK(pair_displacement == "predicted" || pair_displacement == "last",
+            "'tracking.pair_displacement' must be \"predicted\" or \"last\", got \"", pair_displacement, "\"");
 }
 
 Pose2 Pose2::from_rigid(const RigidTransform& m) {

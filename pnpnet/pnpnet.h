@@ -43,6 +43,12 @@ struct TrackerConfig {
   int64_t max_sot_frames =
       15;                  // a track ends after more consecutive frames kept alive by single-object tracking alone (decision, measured)
   bool gate_pairs = true;  // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
+  // What MLP_pair's displacement is measured from (decision, measured; Note [Pair displacement] in
+  // online_tracker.h): "last" (the last position) or "predicted" (moved on at the last step's velocity).
+  std::string pair_displacement = "last";
+  // A track's new score logit is MLP_refine's score plus the header's logit at its observation
+  // (decision: re-scoring as a residual on the detector's calibrated score); false: MLP_refine's alone.
+  bool residual_score = true;
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
   void validate() const;         // throws naming the key (tracking.*)
 };

@@ -22,10 +22,12 @@ std::vector<int64_t> widths(int64_t in, const std::vector<int64_t>& hidden, int6
 
 void TrackHeadsConfig::validate() const {
   PNP_CHECK(bev_channels > 0, "tracking: the BEV feature map needs channels");
-  PNP_CHECK(object_feature > 0 && trajectory_feature > 0, "'tracking.object_feature' and 'tracking.trajectory_feature' must be > 0");
-  PNP_CHECK(refine_waypoints >= 1 && forecast_waypoints >= 1, "'tracking.refine_waypoints' and the forecast waypoints must be >= 1");
+  PNP_CHECK(object_feature > 0 && trajectory_feature > 0,
+            "'tracking.heads.object_feature' and 'tracking.heads.trajectory_feature' must be > 0");
+  PNP_CHECK(refine_waypoints >= 1 && forecast_waypoints >= 1,
+            "'tracking.heads.refine_waypoints' must be >= 1 and 'predict.horizon_s' / 'predict.step_s' give >= 1 forecast waypoint");
   for (const auto* hidden : {&merge_hidden, &pair_hidden, &unary_hidden, &refine_hidden, &predict_hidden})
-    for (int64_t w : *hidden) PNP_CHECK(w > 0, "tracking: every hidden width must be > 0, got ", w);
+    for (int64_t w : *hidden) PNP_CHECK(w > 0, "'tracking.heads': every hidden width must be > 0, got ", w);
 }
 
 template <class T>
@@ -41,6 +43,14 @@ TrackHeads<T>::TrackHeads(const TrackHeadsConfig& c, Rng& rng) : config_(c) {
       this->register_module("refine", std::make_shared<MLP<T>>(MLPOptions(widths(H, c.refine_hidden, 1 + 2 * c.refine_waypoints)), &rng));
   predict_ =
       this->register_module("predict", std::make_shared<MLP<T>>(MLPOptions(widths(H, c.predict_hidden, 2 * c.forecast_waypoints)), &rng));
+  if (c.zero_init_outputs) {
+    const std::string refine_out = "fc" + std::to_string(c.refine_hidden.size()) + ".";
+    const std::string predict_out = "fc" + std::to_string(c.predict_hidden.size()) + ".";
+    for (auto& [name, p] : refine_->named_parameters())
+      if (name.rfind(refine_out, 0) == 0) p->mutable_value().fill(T(0));
+    for (auto& [name, p] : predict_->named_parameters())
+      if (name.rfind(predict_out, 0) == 0) p->mutable_value().fill(T(0));
+  }
 }
 
 template <class T>

@@ -37,7 +37,11 @@ struct TrackHeadsConfig {
   std::vector<int64_t> predict_hidden = {128};   // MLP_predict
   int64_t refine_waypoints = 4;                  // T0 [4]
   int64_t forecast_waypoints = 6;                // [3 s at 0.5 s]
-  void validate() const;                         // throws naming the key (tracking.*)
+  // MLP_refine's and MLP_predict's output layers start at zero (decision, measured): a new model
+  // neither moves a detection nor forecasts motion, so the refinement starts from the detector's
+  // boxes instead of random offsets of ~0.5 m; Adam moves the output layer from the first step.
+  bool zero_init_outputs = true;
+  void validate() const;  // throws naming the key (tracking.*)
 };
 
 constexpr int64_t kVelocityFeatures = 6;  // object vx, vy, ego vx, vy, cos w, sin w

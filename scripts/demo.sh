@@ -39,7 +39,8 @@ EOF
 else
   bash scripts/setup.sh
   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
-  cmake --build build -j "$(nproc)"
+  # The tools alone (scripts/test.sh builds the tests and benchmarks).
+  cmake --build build -j "$(nproc)" --target pnp_train_tool pnp_eval pnp_track pnp_data_tool pnp_synth
 fi
 
 echo

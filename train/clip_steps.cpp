@@ -44,7 +44,7 @@ double ClipLoss::term(const std::string& name) const {
 
 ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc) {
   const DetectionGrid grid = rc.detection_grid();
-  Var<float> total;
+  Var<float> total;  // [] the clip's weighted loss
   NamedSums frames;
   for (const ClipFrame& frame : clip.frames) {
     const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
@@ -88,21 +88,16 @@ ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfi
   OnlineTracker<float> tracker(model, grid, rc.decode, w, rc.predict.step_s);
   const int64_t L = int64_t(clip.frames.size()), memory = rc.train.memory_frames;
   PNP_CHECK(memory < L, "pnpnet_clip_loss: a clip of ", L, " frames has no frame after its ", memory, " memory frames");
-  Var<float> total;
+  Var<float> total;  // [] the clip's weighted loss
   NamedSums frames;
   for (int32_t t = 0; t < int32_t(L); ++t) {
     const ClipFrame& frame = clip.frames[size_t(t)];
     const bool with_loss = t >= memory;
     std::unique_ptr<NoGradGuard> no_grad;
     if (!with_loss) no_grad = std::make_unique<NoGradGuard>();
-    DetectorOutput<float> out;
-    if (backbone_on_tape(t - memory, L - memory, rc.train.tape_frames)) {
-      out.features = model.backbone().forward(frame.voxels);
-    } else {
-      NoGradGuard detached;  // the backbone pass leaves the tape; the header still trains on this frame
-      out.features = model.backbone().forward(frame.voxels);
-    }
-    out.header = model.header().forward(out.features);
+    // Past the tape_frames most recent ones, the backbone pass leaves the tape; the header still trains on the frame.
+    const DetectorOutput<float> out =
+        model.forward_with_features(frame.voxels, backbone_on_tape(t - memory, L - memory, rc.train.tape_frames));
     TrackerFrame info = tracker_frame(clip, t);
     info.with_losses = with_loss;
     tracker.step(out, info);

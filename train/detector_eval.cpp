@@ -21,10 +21,7 @@
 
 namespace pnp {
 
-namespace {
-
-// The checkpoint records the config it was trained with: the grid and model must be the same.
-void check_trained_config(const CheckpointMeta& meta, const Json& config, const DetectorEvalOptions& options) {
+void check_trained_config(const CheckpointMeta& meta, const Json& config, const std::string& checkpoint, const std::string& config_path) {
   if (meta.config_json.empty() || meta.config_json == "{}") return;
   Json trained = Json::parse(meta.config_json);
   if (trained.contains("model") && !trained["model"].contains("kind")) {  // checkpoints from before model kinds were detectors
@@ -33,11 +30,13 @@ void check_trained_config(const CheckpointMeta& meta, const Json& config, const 
     trained["model"] = model;
   }
   for (const char* key : {"voxels", "model"})
-    PNP_CHECK(!trained.contains(key) || trained[key] == config[key], options.checkpoint, " was trained with another '", key,
-              "' section than ", options.config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
-  PNP_CHECK(!trained.contains("data") || trained["data"]["sweeps"] == config["data"]["sweeps"], options.checkpoint,
+    PNP_CHECK(!trained.contains(key) || trained[key] == config[key], checkpoint, " was trained with another '", key, "' section than ",
+              config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
+  PNP_CHECK(!trained.contains("data") || trained["data"]["sweeps"] == config["data"]["sweeps"], checkpoint,
             " was trained with data.sweeps = ", trained["data"]["sweeps"].dump(), ", the config says ", config["data"]["sweeps"].dump());
 }
+
+namespace {
 
 std::array<double, 4> yaw_quaternion(double yaw) { return {std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)}; }
 
@@ -200,7 +199,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
     else
       model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), rng);
     load_checkpoint<float>(options.checkpoint, *model, nullptr, &meta, true);
-    check_trained_config(meta, config, options);
+    check_trained_config(meta, config, options.checkpoint, options.config_path);
     model->eval();
   }
   const NuScenes ns(rc.data.dataroot, rc.data.version);
@@ -217,6 +216,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   out.predictions.resize(classes), out.truth.resize(classes);
   ProgressBar progress("pnp_eval", index.frame_count(), "frames", options.quiet);
   const auto t0 = std::chrono::steady_clock::now();
+  double model_seconds = 0;  // the model's share: detector forward + decoding (+ the KF), or PnPNet's whole online step
   for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s) {
     KalmanTracker tracker(rc.tracker);
     std::unique_ptr<OnlinePnPNet<float>> online;
@@ -228,6 +228,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
       const std::string token = frame.frame.is_keyframe ? ns.token("sample", frame.frame.sample) : "";
       std::vector<Detection> detections;
       std::vector<TrackOutput> tracks;
+      const auto model_start = std::chrono::steady_clock::now();
       if (online) {
         pnpnet_frame(*online, frame, f == 0, detections, tracks);
       } else if (!tracker_name.empty()) {
@@ -238,6 +239,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
       } else {
         detections = frame_detections(model.get(), frame, rc);
       }
+      model_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - model_start).count();
       collect_frame(frame, token, detections, tracker_name.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
       progress.tick();
     }
@@ -279,6 +281,10 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
                        {"tracker", tracker_name.empty() ? "none" : tracker_name}};
   if (model) metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
   metrics["inference"] = {{"frames", out.frames}, {"seconds", seconds}, {"frames_per_s", double(out.frames) / seconds}};
+  if (model && model_seconds > 0) {  // loading excluded (oracle detections have no model)
+    metrics["inference"]["model_seconds"] = model_seconds;
+    metrics["inference"]["model_frames_per_s"] = double(out.frames) / model_seconds;
+  }
   write_file_atomic(options.out_dir + "/metrics.json", metrics.dump(2) + "\n");
   return metrics;
 }

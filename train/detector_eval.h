@@ -23,6 +23,7 @@
 
 #include <string>
 
+#include "layers/checkpoint.h"
 #include "train/config.h"
 
 namespace pnp {
@@ -35,6 +36,10 @@ struct DetectorEvalOptions {
 };
 
 Json evaluate_detector(const DetectorEvalOptions& options);
+
+// A checkpoint records the config it was trained with: its 'voxels' and 'model' sections and
+// data.sweeps must be the config's, or it stops naming the checkpoint, the config and the key.
+void check_trained_config(const CheckpointMeta& meta, const Json& config, const std::string& checkpoint, const std::string& config_path);
 
 // The paper's Table 3 layout (AP, max recall, ADE, FDE) of metrics.json's "system" as text.
 std::string format_system_table(const Json& metrics, const std::string& method);

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <set>
 
@@ -90,10 +91,12 @@ Image render_tracking_frame(const Tensor<float>& points, const std::vector<BoxLa
   const auto ego = to_px(0, 0);
   image.fill_rect(int(ego[0]) - 3, int(ego[1]) - 3, int(ego[0]) + 4, int(ego[1]) + 4, {255, 60, 60});
   image.text(8, 8, title, {230, 230, 230}, 2);
-  image.text(8, pixels - 24,
-             "tracks: coloured by id (thin box: kept by single-object tracking), trail = last 2 s, dots = forecast every 0.5 s; grey "
-             "boxes = ground truth; red = ego",
-             {200, 200, 200}, 1);
+  char legend[200];
+  std::snprintf(legend, sizeof legend,
+                "tracks: coloured by id (thin box: kept by single-object tracking), trail = last %g s, dots = forecast every %g s; grey "
+                "boxes = ground truth; red = ego",
+                options.trail_s, options.forecast_step_s);
+  image.text(8, pixels - 24, legend, {200, 200, 200}, 1);
   return image;
 }
 

@@ -149,6 +149,9 @@ Phases run_phases(const RunConfig& rc, const std::string& where) {
   PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\"");
   PNP_CHECK(rc.train.init_from.empty() || rc.train.detector_steps == 0, where,
             ": give 'train.init_from' (a trained detector) or 'train.detector_steps' (train one first), not both");
+  PNP_CHECK(!p.pnpnet || !rc.train.init_from.empty() || rc.train.detector_steps > 0, where,
+            ": model.kind \"pnpnet\" tracks the detections of a trained detector: give 'train.init_from' (a detector checkpoint) or "
+            "'train.detector_steps' > 0 (train one first in this run)");
   p.detector_steps = p.pnpnet ? rc.train.detector_steps : 0;
   p.total = p.detector_steps + rc.train.steps;
   return p;
@@ -212,6 +215,39 @@ double term_or(const std::vector<std::pair<std::string, double>>& terms, const s
   return fallback;
 }
 
+// The model of the config's kind, initialised from train.init_from when given (and not resuming).
+std::unique_ptr<Detector<float>> make_model(const RunConfig& rc, const Phases& phases, const TrainOptions& options) {
+  Rng init_rng(rc.train.seed);
+  std::unique_ptr<Detector<float>> model;
+  if (phases.pnpnet)
+    model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), init_rng);
+  else
+    model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), init_rng);
+  if (!options.resume && !rc.train.init_from.empty()) initialise_from(rc.train.init_from, *model, options.config_path);
+  return model;
+}
+
+// The progress bar's status: the step's loss and its main terms.
+std::string progress_status(const std::vector<std::pair<std::string, double>>& terms, bool detector_phase) {
+  char status[160];
+  std::snprintf(status, sizeof status, "%sloss %.4f (cls %.4f, reg %.4f, aff %.4f)", detector_phase ? "detector " : "",
+                term_or(terms, "loss", 0), term_or(terms, "classification", 0), term_or(terms, "regression", 0),
+                term_or(terms, "affinity", 0));
+  return status;
+}
+
+// One metrics.jsonl line: the window's mean of every logged term, the lr, the rate and the
+// loader's wait; the window starts again.
+void write_log_line(std::ofstream& metrics, int64_t step, NamedSums& window, double lr, double seconds, double loader_wait_s) {
+  Json line{{"step", step}};
+  for (const auto& [name, mean] : window.means()) line[name] = mean;
+  line["lr"] = lr;
+  line["steps_per_s"] = double(window.steps()) / seconds;
+  line["loader_wait_s"] = loader_wait_s;
+  metrics << line.dump() << "\n" << std::flush;
+  window.reset();
+}
+
 }  // namespace
 
 TrainResult run_training(const TrainOptions& options) {
@@ -224,6 +260,7 @@ TrainResult run_training(const TrainOptions& options) {
   TrainResult result;
   result.run_dir = options.out_dir.empty() ? "runs/" + fs::path(options.config_path).stem().string() : options.out_dir;
   const fs::path run(result.run_dir), checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
+  const std::unique_ptr<Detector<float>> model = make_model(rc, phases, options);  // before any data work: a wrong init_from is named first
   fs::create_directories(checkpoints);
 
   ensure_dataset(rc, options.quiet);
@@ -237,18 +274,11 @@ TrainResult run_training(const TrainOptions& options) {
   const ClipSampler sampler(index, int32_t(tc.clip_length), tc.seed, tc.augment);
   const ClipSampler detector_sampler(index, phases.pnpnet ? 1 : int32_t(tc.clip_length), tc.seed,
                                      tc.augment);  // PnPNet's detector phase: single frames
-  Rng init_rng(tc.seed);
-  std::unique_ptr<Detector<float>> model;
-  if (phases.pnpnet)
-    model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), init_rng);
-  else
-    model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), init_rng);
   Adam<float> adam(model->named_parameters(), AdamOptions(tc.lr));
   const StepDecaySchedule detector_schedule = phase_schedule(tc, std::max<int64_t>(1, phases.detector_steps));
   const StepDecaySchedule schedule = phase_schedule(tc, tc.steps);
   auto lr_at = [&](int64_t s) { return s < phases.detector_steps ? detector_schedule.lr(s) : schedule.lr(s - phases.detector_steps); };
 
-  if (!options.resume && !tc.init_from.empty()) initialise_from(tc.init_from, *model, options.config_path);
   int64_t step = start_or_resume(options, run, *model, adam, result);
   result.first_step = result.last_step = step;
   if (step >= phases.total) {
@@ -290,19 +320,11 @@ TrainResult run_training(const TrainOptions& options) {
     for (const auto& [name, value] : terms) window.add(name, value);
     window.add("grad_norm", grad_norm);
     window.end_step();
-    char status[160];
-    std::snprintf(status, sizeof status, "%sloss %.4f (cls %.4f, reg %.4f, aff %.4f)",
-                  phases.detection_only(step - 1) && phases.pnpnet ? "detector " : "", term_or(terms, "loss", 0),
-                  term_or(terms, "classification", 0), term_or(terms, "regression", 0), term_or(terms, "affinity", 0));
-    progress.tick(1, status);
-    if (step % tc.log_every == 0 || step == end) {
-      Json line{{"step", step}};
-      for (const auto& [name, mean] : window.means()) line[name] = mean;
-      line["lr"] = lr_at(step - 1);
-      line["steps_per_s"] = double(window.steps()) / std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
-      line["loader_wait_s"] = background.wait_seconds();
-      metrics << line.dump() << "\n" << std::flush;
-      window.reset();
+    progress.tick(1, progress_status(terms, phases.detection_only(step - 1) && phases.pnpnet));
+    // A logging window ends at the switch from the detector phase too, so its means never mix phases.
+    if (step % tc.log_every == 0 || step == end || step == phases.detector_steps) {
+      const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
+      write_log_line(metrics, step, window, lr_at(step - 1), seconds, background.wait_seconds());
       window_start = std::chrono::steady_clock::now();
     }
     result.final_loss = term_or(terms, "loss", 0);

@@ -5,17 +5,7 @@
 #   test_data_tools.sh BIN_DIR
 set -uo pipefail
 bin="$1"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-failures=0
-fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
-# expect_fail NEEDLE CMD...: CMD must exit non-zero and print NEEDLE on stderr or stdout.
-expect_fail() {
-  local needle="$1"; shift
-  local out
-  if out="$("$@" 2>&1)"; then fail "expected a failure: $*"; return; fi
-  grep -qF -- "$needle" <<<"$out" || fail "message of '$*' lacks '$needle': $out"
-}
+source "$(dirname "$0")/lib.sh"
 
 "$bin/pnp_synth" --out "$work/d" --scenes 2 --seconds 3 --seed 1 --quiet >"$work/synth.json" || fail "pnp_synth"
 grep -q '"scenes": 2' "$work/synth.json" || fail "pnp_synth summary: $(cat "$work/synth.json")"

@@ -17,6 +17,7 @@ TrackHeadsConfig tiny() {
   TrackHeadsConfig c;
   c.bev_channels = 5, c.object_feature = 4, c.merge_hidden = {6}, c.trajectory_feature = 3, c.pair_hidden = {5};
   c.unary_hidden = {4}, c.refine_hidden = {4}, c.predict_hidden = {4}, c.refine_waypoints = 2, c.forecast_waypoints = 3;
+  c.zero_init_outputs = false;  // random output layers: every weight's gradient is nonzero in the checks
   return c;
 }
 
@@ -60,6 +61,23 @@ TEST(TrackHeads, ShapesAndOneCallPerPair) {
     for (auto& [n, p] : heads.named_parameters()) found |= n == name;
     EXPECT_TRUE(found) << name;
   }
+}
+
+TEST(TrackHeads, ANewModelNeitherMovesNorForecastsMotion) {
+  TrackHeadsConfig c = tiny();
+  c.zero_init_outputs = true;
+  Rng rng(5);
+  TrackHeads<double> heads(c, rng);
+  const Var<double> h(Tensor<double>::normal({3, c.trajectory_feature}, rng));  // [M, H]
+  const Refinement<double> r = heads.refine(h);
+  for (const Tensor<double>* t : {&r.score.value(), &r.offsets.value(), &heads.forecast(h).value()})
+    for (int64_t i = 0; i < t->numel(); ++i) EXPECT_EQ(t->data()[i], 0.0);
+  // The hidden layers keep their random initialisation.
+  double hidden = 0;
+  for (auto& [name, p] : heads.named_parameters())
+    if (name.rfind("refine.fc0.weight", 0) == 0)
+      for (int64_t i = 0; i < p->value().numel(); ++i) hidden += std::abs(p->value().data()[i]);
+  EXPECT_GT(hidden, 0.0);
 }
 
 TEST(TrackHeads, SampleBevReadsTheDetectionGridsCells) {

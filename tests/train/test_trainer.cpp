@@ -72,6 +72,16 @@ TEST(Trainer, AMissingDatasetIsNamed) {
   EXPECT_NE(error_of([&] { run_training(o); }).find("does not exist"), std::string::npos);
 }
 
+TEST(Trainer, ASyntheticWorldOfAnotherSizeIsRefusedByName) {
+  // The workspace's world has 2 scenes (1 train, 1 val); a config asking for 3 must not train on it silently.
+  const std::string bigger = write_config("bigger_world", [](Json& c) { c["data"]["synth_scenes"] = 3; });
+  TrainOptions o;
+  o.config_path = bigger, o.out_dir = workspace().root + "/run_bigger", o.quiet = true;
+  const std::string error = error_of([&] { run_training(o); });
+  EXPECT_NE(error.find("splits.json has 1 + 1 train + val scenes"), std::string::npos) << error;
+  EXPECT_NE(error.find("data.synth_scenes = 3"), std::string::npos) << error;
+}
+
 TEST(Trainer, ResumeGivesTheLossesOfAnUninterruptedRun) {
   const std::string config = write_config("resume");
   TrainOptions straight;
@@ -173,6 +183,7 @@ TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
   auto error_for = [](const std::string& name, const std::function<void(Json&)>& edit) {
     const std::string config = write_config(name, [&](Json& c) {
       c["model"]["kind"] = "pnpnet";
+      c["train"]["detector_steps"] = 1;
       edit(c);
     });
     TrainOptions o;
@@ -182,6 +193,7 @@ TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
   EXPECT_NE(error_for("t0", [](Json& c) { c["tracking"]["track_length"] = 2; }).find("'tracking.heads.refine_waypoints' (T0 = 4)"),
             std::string::npos);
   EXPECT_NE(error_for("memory", [](Json& c) { c["tracking"]["feature_memory"] = 8; }).find("'tracking.feature_memory'"), std::string::npos);
+  EXPECT_NE(error_for("untrained", [](Json& c) { c["train"].erase("detector_steps"); }).find("give 'train.init_from'"), std::string::npos);
   EXPECT_NE(error_for("long", [](Json& c) { c["train"]["clip_length"] = 100000; })
                 .find("'train.clip_length' (100000) is longer than every scene"),
             std::string::npos);
@@ -191,14 +203,26 @@ TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
   o.config_path = other, o.out_dir = workspace().root + "/other_run", o.quiet = true, o.steps_override = 1;
   run_training(o);
   const std::string init = workspace().root + "/other_run/checkpoints/step_00000001.h5";
-  EXPECT_NE(error_for("init", [&](Json& c) { c["train"]["init_from"] = init; }).find("is a model of other shapes"), std::string::npos);
-  EXPECT_NE(error_for("init_missing", [](Json& c) { c["train"]["init_from"] = "/nonexistent.h5"; }).find("does not exist"),
+  EXPECT_NE(error_for("init", [&](Json& c) { c["train"].erase("detector_steps"), c["train"]["init_from"] = init; })
+                .find("is a model of other shapes"),
+            std::string::npos);
+  // Named before any data work: the same checkpoint with a dataset that does not exist.
+  EXPECT_NE(error_for("init_first",
+                      [&](Json& c) {
+                        c["train"].erase("detector_steps"), c["train"]["init_from"] = init;
+                        c["data"]["dataroot"] = "/nonexistent/data";
+                      })
+                .find("is a model of other shapes"),
+            std::string::npos);
+  EXPECT_NE(error_for("init_missing", [](Json& c) { c["train"].erase("detector_steps"), c["train"]["init_from"] = "/nonexistent.h5"; })
+                .find("does not exist"),
             std::string::npos);  // A detector of the same widths on another voxel grid: every shape fits, the grid does not.
   const std::string finer = write_config("finer", [](Json& c) { c["voxels"]["size"] = Json::parse("[0.25, 0.25, 1.0]"); });
   TrainOptions f;
   f.config_path = finer, f.out_dir = workspace().root + "/finer_run", f.quiet = true, f.steps_override = 1;
   run_training(f);
   const std::string finer_init = workspace().root + "/finer_run/checkpoints/step_00000001.h5";
-  EXPECT_NE(error_for("init_grid", [&](Json& c) { c["train"]["init_from"] = finer_init; }).find("was trained on another voxel grid"),
+  EXPECT_NE(error_for("init_grid", [&](Json& c) { c["train"].erase("detector_steps"), c["train"]["init_from"] = finer_init; })
+                .find("was trained on another voxel grid"),
             std::string::npos);
 }

@@ -4,7 +4,9 @@
 // death (frame 3: a second SOT frame past max_sot_frames = 1). The loss is the sum of every
 // term: detection, affinity, SOT, score ranking, waypoint regression, forecasting. The tiny grid
 // has fewer cells than min_negatives, so the detection loss uses every negative (no mining to
-// record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories.
+// record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories,
+// and with only the last backbone pass on the tape (train.tape_frames = 1) the header and the
+// tracking heads still get the whole loop's gradient.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -41,6 +43,8 @@ Scenario scenario() {
   TrackHeadsConfig& h = s.tracker.heads;
   h.object_feature = 3, h.merge_hidden = {4}, h.trajectory_feature = 3, h.pair_hidden = {4}, h.unary_hidden = {3};
   h.refine_hidden = {4}, h.predict_hidden = {4}, h.refine_waypoints = 2, h.forecast_waypoints = 2;
+  h.zero_init_outputs = false;  // random output layers, so every weight's gradient is nonzero
+  s.tracker.pair_displacement = "predicted", s.tracker.residual_score = true;  // the options with the most paths to check
   s.tracker.track_length = 3, s.tracker.feature_memory = 3, s.tracker.max_sot_frames = 1, s.tracker.identity_gate_m = 5;
   s.grid.x_min = -4, s.grid.y_min = -4, s.grid.cell_x = 1, s.grid.cell_y = 1, s.grid.rows = 8, s.grid.columns = 8;
   for (int64_t t = 0; t < 3; ++t) {
@@ -92,20 +96,15 @@ struct LoopRun {
   std::map<std::string, double> term_sums;  // each term's value summed over the frames
 };
 
-// The three frames; `on_tape[t]` says whether frame t's detector pass keeps its tape, and
+// The three frames; `on_tape[t]` says whether frame t's backbone pass keeps its tape (the header
+// always does, as in training with train.tape_frames), and
 // `feature_shift[t]` (when defined) is added to frame t's F_bev (a probe of the gradient there).
 LoopRun run_loop(PnPNet<double>& model, const Scenario& s, DecisionLog& log, const std::vector<bool>& on_tape = {true, true, true},
                  const std::vector<Var<double>>& feature_shift = {}) {
   OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
   LoopRun run;
   for (size_t t = 0; t < 3; ++t) {
-    DetectorOutput<double> out;
-    if (on_tape[t]) {
-      out = model.forward_with_features(s.voxels[t]);
-    } else {
-      NoGradGuard no_grad;
-      out = model.forward_with_features(s.voxels[t]);
-    }
+    DetectorOutput<double> out = model.forward_with_features(s.voxels[t], on_tape[t]);  // as train.tape_frames runs it
     if (t < feature_shift.size() && feature_shift[t].defined()) out.features = out.features + feature_shift[t];
     TrackerFrame f = s.frames[t];
     f.labels = &s.labels[t];
@@ -184,6 +183,31 @@ TEST(OnlineTracker, WholeLoopGradientInDouble) {
       inputs, options);
   EXPECT_TRUE(r.ok) << r.message;
   EXPECT_GT(r.comparisons, int64_t(params.size()));
+}
+
+// train.tape_frames = 1: frames 1 and 2 run their backbone off the tape, so the backbone's
+// gradient is cut there on purpose (the next test measures exactly what is cut); every other
+// parameter (header, tracking heads) still gets the whole loop's gradient.
+TEST(OnlineTracker, WholeLoopGradientWithOnlyTheLastBackbonePassOnTheTape) {
+  const Scenario s = scenario();
+  Rng rng(4);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log = recorded(model, s);
+  std::vector<Var<double>*> params;
+  std::vector<Tensor<double>> inputs;
+  GradcheckOptions options;
+  options.max_full = 0;
+  options.projections = 2;
+  for (auto& [name, p] : model.named_parameters())
+    if (name.rfind("backbone.", 0) != 0) params.push_back(p), inputs.push_back(p->value().clone()), options.input_names.push_back(name);
+  const GradcheckResult r = gradcheck(
+      "whole loop, tape_frames 1",
+      [&](const std::vector<Var<double>>& v) {
+        for (size_t i = 0; i < params.size(); ++i) *params[i] = v[i];
+        return run_loop(model, s, log, {false, false, true}).total;
+      },
+      inputs, options);
+  EXPECT_TRUE(r.ok) << r.message;
 }
 
 TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {

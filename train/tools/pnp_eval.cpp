@@ -48,9 +48,13 @@ void evaluate_model(const pnp::DetectorEvalOptions& o) {
   std::printf("%s", pnp::format_detection_table(metrics, method).c_str());
   if (metrics.contains("nusc_tracking")) std::printf("%s", pnp::format_tracking_table(metrics, method).c_str());
   std::printf("%s", pnp::format_system_table(metrics, method).c_str());
-  std::printf("wrote %s/metrics.json, results_nusc_det.json%s (%.1f frames/s)\n", o.out_dir.c_str(),
-              tracker == "none" ? "" : ", results_nusc_track.json, fde_vs_recall_CLASS.png",
-              metrics["inference"]["frames_per_s"].get<double>());
+  const pnp::Json& inference = metrics["inference"];
+  char model_rate[64] = "";
+  if (inference.contains("model_frames_per_s"))
+    std::snprintf(model_rate, sizeof model_rate, ", the model alone %.1f", inference["model_frames_per_s"].get<double>());
+  std::printf("wrote %s/metrics.json, results_nusc_det.json%s (%.1f frames/s with loading%s)\n", o.out_dir.c_str(),
+              tracker == "none" ? "" : ", results_nusc_track.json, fde_vs_recall_CLASS.png", inference["frames_per_s"].get<double>(),
+              model_rate);
 }
 
 struct ResultsOptions {

@@ -9,6 +9,7 @@
 // predict.step_s seconds up to predict.horizon_s). --render DIR writes DIR/frame_NNNN.png per frame
 // and DIR/SCENE.gif of the whole scene (train/track_render.h). The dataset defaults to the config's.
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -20,6 +21,7 @@
 #include "layers/checkpoint.h"
 #include "train/clip_steps.h"
 #include "train/config.h"
+#include "train/detector_eval.h"
 #include "train/track_render.h"
 
 namespace {
@@ -63,14 +65,18 @@ int run(const TrackOptions& o) {
   const pnp::Row scene = find_scene_or_list(ns, o.scene);
   pnp::Rng rng(0);
   pnp::PnPNet<float> model(rc.backbone(), rc.header(), rc.tracker_config(), rng);
-  pnp::load_checkpoint<float>(o.checkpoint, model, nullptr, nullptr, true);
+  pnp::CheckpointMeta meta;
+  pnp::load_checkpoint<float>(o.checkpoint, model, nullptr, &meta, true);
+  pnp::check_trained_config(meta, config, o.checkpoint, o.config_path);
   model.eval();
   const pnp::DatasetIndex index(ns, {scene}, rc.frames());
   pnp::LoaderConfig loader_config = rc.loader();
   loader_config.cache_path = "";
   const pnp::FrameLoader loader(ns, index, loader_config);
   pnp::OnlinePnPNet<float> pnpnet(model, rc.detection_grid(), rc.decode, rc.predict.step_s);
-  pnp::TrackHistory history;
+  pnp::RenderOptions render = o.render;
+  render.forecast_step_s = rc.predict.step_s;
+  pnp::TrackHistory history(size_t(std::lround(render.trail_s * rc.data.frame_rate_hz)));
   std::vector<pnp::Image> pictures;
   if (!o.render_dir.empty()) std::filesystem::create_directories(o.render_dir);
   const int32_t frames = int32_t(index.scenes[0].frames.size());
@@ -95,7 +101,7 @@ int run(const TrackOptions& o) {
       char title[160], name[32];
       std::snprintf(title, sizeof title, "%s frame %d  t=%.1f s  %zu tracks", o.scene.c_str(), f,
                     1e-6 * double(frame.frame.timestamp - index.scenes[0].frames.front().timestamp), tracks.size());
-      pictures.push_back(pnp::render_tracking_frame(points, frame.labels, tracks, history, info.to_world.inverse(), title, o.render));
+      pictures.push_back(pnp::render_tracking_frame(points, frame.labels, tracks, history, info.to_world.inverse(), title, render));
       std::snprintf(name, sizeof name, "/frame_%04d.png", f);
       pictures.back().save_png(o.render_dir + name);
     }
@@ -123,6 +129,7 @@ int main(int argc, char** argv) {
   app.add_option("--render", o.render_dir, "write a BEV PNG per frame and a GIF of the scene into this folder");
   app.add_option("--range", o.render.range_m, "render: metres from the ego to the picture's edge");
   app.add_option("--pixels", o.render.pixels, "render: picture width and height");
+  app.add_option("--trail", o.render.trail_s, "render: seconds of history drawn behind each track");
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
   try {
