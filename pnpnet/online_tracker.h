@@ -6,10 +6,11 @@
 //               gradient, in the tracker's world frame), score, id, length and identity.
 //   detections  the header decoded (threshold, top-K, NMS, N per class); a detection's position
 //               is the cell centre plus the header's offset there, on the tape.
-//   association C[i, j] = MLP_pair(f(D_i), h(P_j), D_i - P_j's last position) within a class,
+//   association C[i, j] = MLP_pair(f(D_i), h(P_j), D_i - o_j) within a class, o_j the track's
+//               last position or its prediction (Note [Pair displacement]),
 //               C[i, M + i] = MLP_unary(f(D_i)); exact assignment, maximising.
 //   SOT         each unmatched track: the cells within max speed x dt of its last position, the
-//               best by MLP_pair(f(cell), h(P_j), cell - last) continues it (the cell centre plus
+//               best by MLP_pair(f(cell), h(P_j), cell - o_j) continues it (the cell centre plus
 //               the header's offset; size and heading from the track).
 //   refinement  h over the updated tracks -> new score and offsets of the last T0 waypoints
 //               (frame t's axes), applied; the new score logit is MLP_refine's (with

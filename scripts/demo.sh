@@ -44,7 +44,7 @@ else
 fi
 
 echo
-echo "== train PnPNet ($config: the detector first, then the whole model on clips; the dataset is generated first when datasets/synth is missing)"
+echo "== train PnPNet ($config: the detector first, then the whole model on clips; the config's dataset is generated first when it is missing)"
 rm -rf "$run/checkpoints" "$run/metrics.jsonl"
 build/bin/pnp_train --config "$config" --out "$run"
 checkpoint="$(ls "$run"/checkpoints/step_*.h5 | tail -1)"

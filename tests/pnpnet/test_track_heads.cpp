@@ -70,7 +70,8 @@ TEST(TrackHeads, ANewModelNeitherMovesNorForecastsMotion) {
   TrackHeads<double> heads(c, rng);
   const Var<double> h(Tensor<double>::normal({3, c.trajectory_feature}, rng));  // [M, H]
   const Refinement<double> r = heads.refine(h);
-  for (const Tensor<double>* t : {&r.score.value(), &r.offsets.value(), &heads.forecast(h).value()})
+  const Var<double> forecast = heads.forecast(h);  // [M, W, 2]
+  for (const Tensor<double>* t : {&r.score.value(), &r.offsets.value(), &forecast.value()})
     for (int64_t i = 0; i < t->numel(); ++i) EXPECT_EQ(t->data()[i], 0.0);
   // The hidden layers keep their random initialisation.
   double hidden = 0;

@@ -79,6 +79,24 @@ TEST(Config, AFileListsOnlyWhatItChanges) {
   EXPECT_EQ(s.train.lr_milestones, (std::vector<double>{0.7, 0.9}));
 }
 
+TEST(Config, TheTrackersDecisionsAreKeys) {
+  const Json merged = load_config(
+      write_json("tracker_options",
+                 R"({"tracking": {"pair_displacement": "predicted", "residual_score": false, "heads": {"zero_init_outputs": false}}})"));
+  const RunConfig c = run_config(merged);
+  EXPECT_EQ(c.tracking.pair_displacement, "predicted");
+  EXPECT_FALSE(c.tracking.residual_score);
+  EXPECT_FALSE(c.tracking.heads.zero_init_outputs);
+  const RunConfig d = run_config(load_config(write_json("tracker_defaults", "{}")));  // the measured defaults (README)
+  EXPECT_EQ(d.tracking.pair_displacement, "last");
+  EXPECT_TRUE(d.tracking.residual_score);
+  EXPECT_TRUE(d.tracking.heads.zero_init_outputs);
+  EXPECT_NE(error_of([&] {
+              run_config(load_config(write_json("bad_displacement", R"({"tracking": {"pair_displacement": "next"}})")));
+            }).find("'tracking.pair_displacement'"),
+            std::string::npos);
+}
+
 TEST(Config, ErrorsNameTheFileAndTheKey) {
   std::string e = load_error("unknown", R"({"train": {"stpes": 5}})");
   EXPECT_NE(e.find("unknown.json: unknown key 'train.stpes'"), std::string::npos) << e;
