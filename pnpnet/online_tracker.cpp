@@ -135,18 +135,9 @@ Var<T> OnlineTracker<T>::last_positions(const std::vector<OnlineTrack<T>>& track
 template <class T>
 Var<T> OnlineTracker<T>::pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
   if (config_.pair_displacement == "last") return last_positions(tracks, world_to_ego);
-  const double dt = memory_.back().info.dt_s;
-  std::vector<Var<T>> rows;  // per track: [1, 2] world
-  for (const OnlineTrack<T>& t : tracks) {
-    const auto& w = t.waypoints;
-    Var<T> origin = w.back().position;
-    double dt_last = 0;  // the time step that ended at the last waypoint
-    for (const MemoryFrame<T>& m : memory_)
-      if (m.frame == w.back().frame) dt_last = m.info.dt_s;
-    if (w.size() >= 2 && dt_last > 0) origin = origin + (w.back().position - w[w.size() - 2].position) * (dt / dt_last);
-    rows.push_back(origin);
-  }
-  return world_to_ego.apply(concat(rows, 0));  // [M, 2]
+  // Note [Pair displacement]: the last position moved on at the fitted velocity for this frame's step.
+  const Var<T> velocity = velocities(tracks, std::max<int64_t>(2, config_.forecast_velocity_frames));  // [M, 2] world, m/s
+  return world_to_ego.apply(last_positions(tracks, Pose2{}) + velocity * memory_.back().info.dt_s);    // [M, 2]
 }
 
 template <class T>
@@ -380,7 +371,7 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
                                      const std::vector<Row>& ids, const Association& a) {
   const TrackerFrame& info = memory_.back().info;
   auto waypoint = [&](const Var<T>& ego_xy, const Var<T>& logit, BevBox box, bool sot) {
-    Waypoint<T> w{frame_, info.to_world.apply(ego_xy), logit, box, sot};
+    Waypoint<T> w{frame_, info.timestamp_us, info.to_world.apply(ego_xy), logit, box, sot};
     w.box.x = double(w.position.value().data()[0]), w.box.y = double(w.position.value().data()[1]);
     return w;
   };

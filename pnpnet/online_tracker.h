@@ -16,7 +16,8 @@
 //               (frame t's axes), applied; the new score logit is MLP_refine's (with
 //               tracking.residual_score, plus the header's at the track's observation); rotated NMS on the new scores, top M per class; a
 //               track also ends after more than max_sot_frames consecutive SOT frames.
-//   forecast    MLP_predict(h) -> the next W positions relative to the current one, frame t.
+//   forecast    MLP_predict(h) -> the next W positions relative to the current one moved on at the
+//               track's velocity (Note [Forecast on velocity]), frame t.
 //
 // Note [Positions on the tape]
 //   * every position is a function of the weights: the detection's and the SOT cell's offsets
@@ -35,10 +36,23 @@
 //   BEV features are translation-invariant, so MLP_pair also sees where the observation lies
 //   relative to the track (spec item 6's decision). With tracking.pair_displacement "last"
 //   (default) that is the displacement from the track's last position; with "predicted" it is
-//   measured from the track's constant-velocity prediction, its last position plus its last
-//   step's motion scaled to this frame's time step (a newborn's prediction is its last
-//   position). Both carry gradient into the positions. The pair gate and the SOT candidates stay
-//   around the last position (the maximum-speed bound).
+//   measured from the track's constant-velocity prediction: its last position moved on for this
+//   frame's time step at the velocity of Note [Forecast on velocity], fitted over
+//   tracking.forecast_velocity_frames positions (over 2, the last step's motion, when that is 0;
+//   a newborn's prediction is its last position). Both carry gradient into the positions. The
+//   pair gate and the SOT candidates stay around the last position (the maximum-speed bound).
+// Note [Forecast on velocity]
+//   With tracking.forecast_velocity_frames n > 0 a track's forecast s steps ahead is its current
+//   position + v (s steps) + MLP_predict's waypoint s, v the least-squares slope of its last n
+//   (refined) positions against their timestamps (0 for a newborn). v is detached and computed
+//   off the tape: L_predict reaches the current position (as in the paper's form) and MLP_predict
+//   (and through h everything before it), not the past positions through the fit (decision,
+//   measured: with v on the tape the forecast loss pulled the refined boxes off their objects, AP
+//   at 0.5 m from the detector's ~77 to 37). With the output layer starting at zero
+//   (tracking.heads.zero_init_outputs) a fresh model forecasts constant velocity and MLP_predict
+//   learns what constant velocity gets wrong (decision, measured: the paper's MLP_predict starts
+//   from "stays put", and at this config's 300 steps that stayed behind the KF's
+//   constant-velocity forecasts). n = 0 gives the paper's form, MLP_predict alone.
 // Losses (training, with the frame's labels), unweighted, in frame t's ego coordinates:
 //   affinity, sot, refine_score (max-margin, margin `margin`), refine_reg, predict (smooth l1).
 // Discrete choices go through a DecisionLog (Note [Recorded decisions], pnpnet.h).
@@ -85,10 +99,11 @@ struct TrackReport {
 
 template <class T>
 struct Waypoint {
-  int64_t frame = 0;  // the loop's frame counter
-  Var<T> position;    // [1, 2] world x, y
-  Var<T> logit;       // [1] the header's score logit at the observation's cell (the base of the track's score)
-  BevBox box;         // world; x, y are the position's value
+  int64_t frame = 0;         // the loop's frame counter
+  int64_t timestamp_us = 0;  // the frame's, microseconds
+  Var<T> position;           // [1, 2] world x, y
+  Var<T> logit;              // [1] the header's score logit at the observation's cell (the base of the track's score)
+  BevBox box;                // world; x, y are the position's value
   bool from_sot = false;
 };
 
@@ -138,6 +153,8 @@ class OnlineTracker {
   Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
   Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
   Var<T> pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;    // [M, 2] Note [Pair displacement]
+  // [M, 2] world axes, m/s: the least-squares velocity of each track's last `frames` positions (Note [Forecast on velocity]).
+  Var<T> velocities(const std::vector<OnlineTrack<T>>& tracks, int64_t frames) const;
   std::vector<Detection> detections(const Var<T>& header, DecisionLog& log) const;
   std::vector<Row> identities(const std::vector<Detection>& detections, DecisionLog& log) const;
   Association associate(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& f_det, const Var<T>& h,

@@ -33,4 +33,18 @@ inline std::vector<std::pair<int64_t, int64_t>> cells_within(const DetectionGrid
   return out;
 }
 
+// The least-squares slope of positions p_k at times t_k is sum_k w_k p_k with
+// w_k = (t_k - mean t) / sum_j (t_j - mean t)^2 (Note [Forecast on velocity]); all zero when the
+// times do not spread (fewer than 2).
+inline std::vector<double> slope_weights(const std::vector<double>& seconds) {
+  const double n = double(seconds.size());
+  double mean = 0, spread = 0;
+  for (double s : seconds) mean += s / n;
+  for (double s : seconds) spread += (s - mean) * (s - mean);
+  std::vector<double> w(seconds.size(), 0.0);
+  if (seconds.size() >= 2 && spread > 0)
+    for (size_t k = 0; k < seconds.size(); ++k) w[k] = (seconds[k] - mean) / spread;
+  return w;
+}
+
 }  // namespace pnp::detail

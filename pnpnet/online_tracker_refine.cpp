@@ -6,6 +6,7 @@
 #include "autograd/error.h"
 #include "autograd/ops/elementwise.h"
 #include "autograd/ops/index_ops.h"
+#include "autograd/ops/linalg.h"
 #include "autograd/ops/loss.h"
 #include "autograd/ops/reduce.h"
 #include "autograd/ops/shape_ops.h"
@@ -72,12 +73,47 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
     if (training_) losses_.emplace_back("predict", zero_loss<T>());
     return {};
   }
-  // Forecasts: the next W positions, frame t's ego coordinates, from the current (refined) one.
-  const Var<T> current = last_positions(tracks_, memory_.back().info.to_world.inverse());               // [K, 2]
+  // Forecasts: the next W positions, frame t's ego coordinates, from the current (refined) one
+  // moved on at the track's velocity (Note [Forecast on velocity]).
+  const Pose2 to_ego = memory_.back().info.to_world.inverse();
   const Var<T> delta = model_.heads().forecast(index_select(h, 0, IndexTensor::from_data({K}, kept)));  // [K, W, 2]
-  const Var<T> forecast = reshape(current, {K, 1, 2}) + delta;                                          // [K, W, 2]
+  const int64_t W = delta.size(1);
+  const Var<T> current = reshape(last_positions(tracks_, to_ego), {K, 1, 2});  // [K, 1, 2]
+  Var<T> forecast = current + delta;                                           // [K, W, 2]
+  if (config_.forecast_velocity_frames > 0) {
+    Tensor<T> times = Tensor<T>::zeros({1, W, 1});  // [1, W, 1] seconds ahead
+    for (int64_t s = 0; s < W; ++s) times.data()[s] = T(double(s + 1) * forecast_step_s_);
+    Tensor<T> motion;  // [K, W, 2] off the tape
+    {
+      NoGradGuard off_the_tape;
+      const Var<T> velocity = to_ego.rotate(velocities(tracks_, config_.forecast_velocity_frames));  // [K, 2] frame t's axes
+      motion = (reshape(velocity, {K, 1, 2}) * Var<T>(times)).value();
+    }
+    forecast = current + Var<T>(motion) + delta;
+  }
   if (training_) losses_.emplace_back("predict", predict_loss(forecast));
   return reports(forecast);
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::velocities(const std::vector<OnlineTrack<T>>& tracks, int64_t frames) const {
+  std::vector<Var<T>> rows;  // per track: [1, 2] world axes, m/s
+  for (const OnlineTrack<T>& t : tracks) {
+    const auto& w = t.waypoints;
+    const size_t n = std::min<size_t>(size_t(frames), w.size()), first = w.size() - n;
+    std::vector<double> seconds;  // [n] from the last waypoint
+    for (size_t k = first; k < w.size(); ++k) seconds.push_back(1e-6 * double(w[k].timestamp_us - w.back().timestamp_us));
+    const std::vector<double> weight = detail::slope_weights(seconds);
+    if (std::all_of(weight.begin(), weight.end(), [](double x) { return x == 0; })) {  // a newborn, or no spread in time: 0
+      rows.push_back(Var<T>(Tensor<T>::zeros({1, 2})));
+      continue;
+    }
+    std::vector<Var<T>> positions;  // n x [1, 2]
+    for (size_t k = first; k < w.size(); ++k) positions.push_back(w[k].position);
+    const std::vector<T> row(weight.begin(), weight.end());                                            // [1, n]
+    rows.push_back(matmul(Var<T>(Tensor<T>::from_data({1, int64_t(n)}, row)), concat(positions, 0)));  // [1, 2]
+  }
+  return concat(rows, 0);  // [M, 2]
 }
 
 template <class T>
@@ -220,6 +256,7 @@ Var<T> OnlineTracker<T>::predict_loss(const Var<T>& forecast) const {
       const;                                                                                                                           \
   template const BoxLabel* OnlineTracker<T>::truth(int64_t, Row) const;                                                                \
   template std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog&);                                               \
+  template Var<T> OnlineTracker<T>::velocities(const std::vector<OnlineTrack<T>>&, int64_t) const;                                     \
   template Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>&);                                                            \
   template std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog&) const;                                                     \
   template std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>&) const;                                                    \

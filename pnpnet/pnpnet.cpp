@@ -20,6 +20,9 @@ void TrackerConfig::validate() const {
   PNP_CHECK(nms_iou > 0 && nms_iou <= 1, "'tracking.nms_iou' must be in (0, 1], got ", nms_iou);
   PNP_CHECK(max_tracks >= 1, "'tracking.max_tracks' must be >= 1, got ", max_tracks);
   PNP_CHECK(max_sot_frames >= 0, "'tracking.max_sot_frames' must be >= 0, got ", max_sot_frames);
+  PNP_CHECK(forecast_velocity_frames == 0 || forecast_velocity_frames >= 2,
+            "'tracking.forecast_velocity_frames' must be 0 (MLP_predict alone) or >= 2 (positions in the velocity fit), got ",
+            forecast_velocity_frames);
   PNP_CHECK(identity_gate_m > 0, "'tracking.identity_gate_m' must be > 0, got ", identity_gate_m);
   PNP_CHECK(pair_displacement == "predicted" || pair_displacement == "last",
             "'tracking.pair_displacement' must be \"predicted\" or \"last\", got \"", pair_displacement, "\"");

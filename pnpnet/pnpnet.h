@@ -40,15 +40,23 @@ struct TrackerConfig {
   double max_speed_kmh = 110;   // [110 km/h]: the single-object-tracking radius is this speed times the time step
   double nms_iou = 0.1;         // [0.1] rotated NMS over the refined tracks
   int64_t max_tracks = 50;      // [M = 50] kept per class after NMS
-  int64_t max_sot_frames =
-      15;                  // a track ends after more consecutive frames kept alive by single-object tracking alone (decision, measured)
+  // A track ends after more consecutive frames kept alive by single-object tracking alone
+  // (decision, measured: 15, 30 and 50 on one model gave track recall at IoU 0.1 of 74.0, 78.0 and
+  // 80.9% over all objects, occluded ones included, and 58, 54 and 49 identity switches).
+  int64_t max_sot_frames = 50;
   bool gate_pairs = true;  // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
   // What MLP_pair's displacement is measured from (decision, measured; Note [Pair displacement] in
-  // online_tracker.h): "last" (the last position) or "predicted" (moved on at the last step's velocity).
+  // online_tracker.h): "last" (the last position) or "predicted" (moved on at its fitted velocity).
   std::string pair_displacement = "last";
   // A track's new score logit is MLP_refine's score plus the header's logit at its observation
   // (decision: re-scoring as a residual on the detector's calibrated score); false: MLP_refine's alone.
   bool residual_score = true;
+  // Forecasts start from constant velocity (decision, measured; Note [Forecast on velocity] in
+  // online_tracker.h): MLP_predict's waypoints are added to the track's motion at the
+  // least-squares velocity of its last `forecast_velocity_frames` positions (values above T + 1 use
+  // the T + 1 a track keeps; fewer for a younger track); 0: MLP_predict's alone, from the current
+  // position. The "predicted" pair displacement uses the same fit (over at least 2 positions).
+  int64_t forecast_velocity_frames = 10;
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
   void validate() const;         // throws naming the key (tracking.*)
 };

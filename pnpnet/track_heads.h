@@ -13,6 +13,7 @@
 //   newborn affinity    C[i, M + i] = MLP_unary(f_i)                                      [N]
 //   refinement          MLP_refine(h) -> a score and (du, dv) for the last T0 waypoints   [M], [M, T0, 2]
 //   forecast            MLP_predict(h) -> (du, dv) of the next waypoints from the last    [M, W, 2]
+//                       (the online loop adds them to constant velocity: Note [Forecast on velocity])
 // Every MLP has ReLU between its layers and a linear output. Positions are metres in the frame's
 // ego plane; sample_bev maps them onto the feature map's cells (detection.h's grid).
 #pragma once
@@ -38,8 +39,9 @@ struct TrackHeadsConfig {
   int64_t refine_waypoints = 4;                  // T0 [4]
   int64_t forecast_waypoints = 6;                // [3 s at 0.5 s]
   // MLP_refine's and MLP_predict's output layers start at zero (decision, measured): a new model
-  // neither moves a detection nor forecasts motion, so the refinement starts from the detector's
-  // boxes instead of random offsets of ~0.5 m; Adam moves the output layer from the first step.
+  // neither moves a detection nor adds to the forecast's constant velocity (none with
+  // tracking.forecast_velocity_frames 0), so the refinement starts from the detector's boxes
+  // instead of random offsets of ~0.5 m; Adam moves the output layer from the first step.
   bool zero_init_outputs = true;
   void validate() const;  // throws naming the key (tracking.*)
 };

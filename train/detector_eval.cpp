@@ -34,6 +34,16 @@ void check_trained_config(const CheckpointMeta& meta, const Json& config, const 
               config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
   PNP_CHECK(!trained.contains("data") || trained["data"]["sweeps"] == config["data"]["sweeps"], checkpoint,
             " was trained with data.sweeps = ", trained["data"]["sweeps"].dump(), ", the config says ", config["data"]["sweeps"].dump());
+  // MLP_predict learnt to add to constant velocity, or not (Note [Forecast on velocity]); a PnPNet
+  // checkpoint from before the key forecast without it (0).
+  if (trained.contains("model") && trained["model"].value("kind", "") == "pnpnet") {
+    auto frames = [](const Json& c, int64_t absent) {
+      return c.contains("tracking") ? c["tracking"].value("forecast_velocity_frames", absent) : absent;
+    };
+    const int64_t was = frames(trained, 0), now = frames(config, TrackerConfig{}.forecast_velocity_frames);
+    PNP_CHECK(was == now, checkpoint, " was trained with tracking.forecast_velocity_frames = ", was, ", ", config_path, " says ", now,
+              ": set it to ", was, " (its forecasts were learnt that way)");
+  }
 }
 
 namespace {

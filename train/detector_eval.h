@@ -38,7 +38,8 @@ struct DetectorEvalOptions {
 Json evaluate_detector(const DetectorEvalOptions& options);
 
 // A checkpoint records the config it was trained with: its 'voxels' and 'model' sections and
-// data.sweeps must be the config's, or it stops naming the checkpoint, the config and the key.
+// data.sweeps must be the config's (and a PnPNet's tracking.forecast_velocity_frames), or it stops
+// naming the checkpoint, the config and the key.
 void check_trained_config(const CheckpointMeta& meta, const Json& config, const std::string& checkpoint, const std::string& config_path);
 
 // The paper's Table 3 layout (AP, max recall, ADE, FDE) of metrics.json's "system" as text.

@@ -1,7 +1,9 @@
 // PnPNet's online entry point (OnlinePnPNet): a fresh model, whose refinement and forecast output
 // layers start at zero (tracking.heads.zero_init_outputs), reports its own detections' boxes
-// unchanged with forecasts at the current position, and with tracking.residual_score their
-// scores too; without the residual every score is 0.5. Reset starts the ids again.
+// unchanged with forecasts at the current position (one frame: every track is a newborn, with no
+// velocity), and with tracking.residual_score their scores too; without the residual every score
+// is 0.5. Reset starts the ids again. Also: the weights of the velocity fit the forecasts start
+// from (Note [Forecast on velocity]).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,6 +12,7 @@
 #include "autograd/autograd.h"
 #include "common/voxels.h"
 #include "pnpnet/online_tracker.h"
+#include "pnpnet/online_tracker_detail.h"
 
 using namespace pnp;
 using pnp::testing::random_voxels;
@@ -75,4 +78,19 @@ TEST(OnlinePnPNet, WithoutTheResidualAFreshModelScoresEveryTrackOneHalf) {
   const std::vector<TrackReport> reports = online.step(random_voxels(4, 32, 32, 0.08, 3), TrackerFrame{});
   ASSERT_FALSE(reports.empty());
   for (const TrackReport& r : reports) EXPECT_DOUBLE_EQ(r.score, 0.5);
+}
+
+TEST(OnlineTracker, TheVelocityFitRecoversAConstantVelocityAndIsAFiniteDifferenceForTwoPositions) {
+  // Note [Forecast on velocity]: the weights of the least-squares slope.
+  const std::vector<double> seconds = {-0.4, -0.3, -0.2, -0.1, 0.0};
+  const std::vector<double> w = detail::slope_weights(seconds);
+  double slope = 0, sum = 0;
+  for (size_t k = 0; k < seconds.size(); ++k) slope += w[k] * (2.5 - 3.0 * seconds[k]), sum += w[k];
+  EXPECT_NEAR(slope, -3.0, 1e-12);  // p = 2.5 - 3 t
+  EXPECT_NEAR(sum, 0.0, 1e-12);     // a constant offset has no velocity
+  const std::vector<double> two = detail::slope_weights({-0.1, 0.0});
+  EXPECT_NEAR(two[0], -10.0, 1e-12);
+  EXPECT_NEAR(two[1], 10.0, 1e-12);
+  for (double x : detail::slope_weights({0.0})) EXPECT_EQ(x, 0.0);       // a newborn
+  for (double x : detail::slope_weights({0.0, 0.0})) EXPECT_EQ(x, 0.0);  // no spread in time
 }

@@ -8,7 +8,9 @@
 
 #include "autograd/error.h"
 #include "common/errors.h"
+#include "layers/checkpoint.h"
 #include "train/config.h"
+#include "train/detector_eval.h"
 
 using namespace pnp;
 using pnp::testing::error_of;
@@ -80,21 +82,44 @@ TEST(Config, AFileListsOnlyWhatItChanges) {
 }
 
 TEST(Config, TheTrackersDecisionsAreKeys) {
-  const Json merged = load_config(
-      write_json("tracker_options",
-                 R"({"tracking": {"pair_displacement": "predicted", "residual_score": false, "heads": {"zero_init_outputs": false}}})"));
+  const Json merged = load_config(write_json(
+      "tracker_options",
+      R"({"tracking": {"pair_displacement": "predicted", "residual_score": false, "forecast_velocity_frames": 0, "max_sot_frames": 15,
+                     "heads": {"zero_init_outputs": false}}})"));
   const RunConfig c = run_config(merged);
   EXPECT_EQ(c.tracking.pair_displacement, "predicted");
   EXPECT_FALSE(c.tracking.residual_score);
   EXPECT_FALSE(c.tracking.heads.zero_init_outputs);
+  EXPECT_EQ(c.tracking.forecast_velocity_frames, 0);
+  EXPECT_EQ(c.tracking.max_sot_frames, 15);
   const RunConfig d = run_config(load_config(write_json("tracker_defaults", "{}")));  // the measured defaults (README)
   EXPECT_EQ(d.tracking.pair_displacement, "last");
   EXPECT_TRUE(d.tracking.residual_score);
   EXPECT_TRUE(d.tracking.heads.zero_init_outputs);
+  EXPECT_EQ(d.tracking.forecast_velocity_frames, 10);
+  EXPECT_EQ(d.tracking.max_sot_frames, 50);
   EXPECT_NE(error_of([&] {
               run_config(load_config(write_json("bad_displacement", R"({"tracking": {"pair_displacement": "next"}})")));
             }).find("'tracking.pair_displacement'"),
             std::string::npos);
+  EXPECT_NE(error_of([&] {
+              run_config(load_config(write_json("bad_velocity_frames", R"({"tracking": {"forecast_velocity_frames": 1}})")));
+            }).find("'tracking.forecast_velocity_frames'"),
+            std::string::npos);
+}
+
+// A PnPNet checkpoint trained before forecasts started from constant velocity (no such key: 0)
+// is refused by a config with the new default, naming the key; with the key it was trained with it loads.
+TEST(Config, APnPNetCheckpointKeepsItsForecastForm) {
+  const Json config = load_config(write_json("pnpnet_now", R"({"model": {"kind": "pnpnet"}})"));
+  Json old = config;  // the same model, from before the key
+  if (old.contains("tracking")) old["tracking"].erase("forecast_velocity_frames");
+  CheckpointMeta meta;
+  meta.config_json = old.dump();
+  EXPECT_NE(error_of([&] { check_trained_config(meta, config, "old.h5", "now.json"); }).find("tracking.forecast_velocity_frames = 0"),
+            std::string::npos);
+  const Json zero = load_config(write_json("pnpnet_zero", R"({"model": {"kind": "pnpnet"}, "tracking": {"forecast_velocity_frames": 0}})"));
+  check_trained_config(meta, zero, "old.h5", "zero.json");
 }
 
 TEST(Config, ErrorsNameTheFileAndTheKey) {

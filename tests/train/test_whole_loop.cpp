@@ -6,7 +6,7 @@
 // has fewer cells than min_negatives, so the detection loss uses every negative (no mining to
 // record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories,
 // and with only the last backbone pass on the tape (train.tape_frames = 1) the header and the
-// tracking heads still get the whole loop's gradient.
+// tracking heads still get the whole loop's gradient. A fresh model forecasts constant velocity.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -45,6 +45,10 @@ Scenario scenario() {
   h.refine_hidden = {4}, h.predict_hidden = {4}, h.refine_waypoints = 2, h.forecast_waypoints = 2;
   h.zero_init_outputs = false;  // random output layers, so every weight's gradient is nonzero
   s.tracker.pair_displacement = "predicted", s.tracker.residual_score = true;  // the options with the most paths to check
+  // The forecast's velocity is off the tape on purpose (Note [Forecast on velocity]), which finite
+  // differences would see, so the check runs the paper's form; the "predicted" pair origin keeps
+  // its fit (here over 2 positions, the last step's motion) on the tape.
+  s.tracker.forecast_velocity_frames = 0;
   s.tracker.track_length = 3, s.tracker.feature_memory = 3, s.tracker.max_sot_frames = 1, s.tracker.identity_gate_m = 5;
   s.grid.x_min = -4, s.grid.y_min = -4, s.grid.cell_x = 1, s.grid.cell_y = 1, s.grid.rows = 8, s.grid.columns = 8;
   for (int64_t t = 0; t < 3; ++t) {
@@ -147,6 +151,37 @@ TEST(OnlineTracker, WholeLoopScenarioHasABirthAMatchAnSotStepAndADeath) {
   // Every loss term takes part: none is 0 over all three frames.
   for (const char* name : {"affinity", "sot", "refine_score", "refine_reg", "predict"}) EXPECT_GT(run.term_sums.at(name), 0.0) << name;
   EXPECT_TRUE(std::isfinite(run.total.item()));
+}
+
+// Note [Forecast on velocity]: with the output layers at zero, a track's forecast is its current
+// position moved on at the least-squares velocity of its positions (over frames 1-3: (p3 - p1) / 0.2 s).
+TEST(OnlineTracker, AFreshModelForecastsConstantVelocity) {
+  Scenario s = scenario();
+  s.tracker.heads.zero_init_outputs = true, s.tracker.forecast_velocity_frames = 10;
+  Rng rng(3);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+  std::vector<TrackReport> reports;
+  for (size_t t = 0; t < 3; ++t) {
+    TrackerFrame f = s.frames[t];
+    f.labels = &s.labels[t];
+    reports = tracker.step(model.forward_with_features(s.voxels[t], true), f, &log);
+  }
+  ASSERT_EQ(reports.size(), 1u);
+  const OnlineTrack<double>& track = tracker.tracks().front();
+  ASSERT_EQ(track.waypoints.size(), 3u);
+  const Pose2 to_ego = s.frames[2].to_world.inverse();
+  const BevBox first = to_ego.apply(track.waypoints[0].box), last = to_ego.apply(track.waypoints[2].box);
+  const double vx = (last.x - first.x) / 0.2, vy = (last.y - first.y) / 0.2;
+  EXPECT_GT(std::hypot(vx, vy), 4.0);  // the scripted detections move about a cell per frame
+  const TrackReport& r = reports.front();
+  ASSERT_EQ(r.forecast_ego.size(), 2u);
+  for (size_t k = 0; k < 2; ++k) {
+    EXPECT_NEAR(r.forecast_ego[k][0], r.box_ego.x + vx * 0.5 * double(k + 1), 1e-9);
+    EXPECT_NEAR(r.forecast_ego[k][1], r.box_ego.y + vy * 0.5 * double(k + 1), 1e-9);
+  }
 }
 
 TEST(OnlineTracker, WholeLoopGradientInDouble) {
