@@ -137,7 +137,7 @@ Var<T> Backbone<T>::forward_dense(const Var<T>& occupancy) {
 }
 
 template <class T>
-DetectionHeader<T>::DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng) {
+DetectionHeader<T>::DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng, int64_t outputs_per_class) {
   config.validate();
   int64_t in = in_channels;
   for (int64_t l = 0; l < config.layers; ++l) {
@@ -145,14 +145,15 @@ DetectionHeader<T>::DetectionHeader(int64_t in_channels, const HeaderConfig& con
                                             std::make_shared<ConvBlock<T>>(in, config.channels, 3, 1, config.norm_groups, true, rng)));
     in = config.channels;
   }
-  output_ = this->register_module("output", std::make_shared<Conv2d<T>>(Conv2dLayerOptions(in, 7 * config.classes, 1), &rng));
+  output_ =
+      this->register_module("output", std::make_shared<Conv2d<T>>(Conv2dLayerOptions(in, outputs_per_class * config.classes, 1), &rng));
 }
 
 template <class T>
 Var<T> DetectionHeader<T>::forward(const Var<T>& features) {
   Var<T> x = features;
   for (auto& l : layers_) x = l->forward(x);
-  return output_->forward(x);  // [1, 7 C, H, W]
+  return output_->forward(x);  // [1, outputs_per_class C, H, W]
 }
 
 template <class T>

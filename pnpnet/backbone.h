@@ -26,6 +26,7 @@
 #include "layers/conv2d.h"
 #include "layers/norm.h"
 #include "layers/sequential.h"
+#include "pnpnet/detection.h"
 #include "pnpnet/sparse_input.h"
 
 namespace pnp {
@@ -93,8 +94,9 @@ class Backbone : public Module<T> {
 template <class T>
 class DetectionHeader : public Layer<T> {
  public:
-  DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng);
-  Var<T> forward(const Var<T>& features) override;  // [1, in, H, W] -> [1, 7 C, H, W]
+  // outputs_per_class: 7 for detection; the w/o-track baseline's forecast header (pnpnet/wo_track.h) has 2 W.
+  DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng, int64_t outputs_per_class = kBoxParams + 1);
+  Var<T> forward(const Var<T>& features) override;  // [1, in, H, W] -> [1, outputs_per_class C, H, W]
 
  private:
   std::vector<std::shared_ptr<ConvBlock<T>>> layers_;

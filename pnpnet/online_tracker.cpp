@@ -17,6 +17,8 @@
 
 namespace pnp {
 
+using detail::zero_loss;
+
 void TrackingLossConfig::validate() const {
   PNP_CHECK(margin >= 0, "'tracking_loss.margin' must be >= 0, got ", margin);
   for (double w : {detect, affinity, sot, refine_score, refine_reg, predict})
@@ -34,6 +36,7 @@ template <class T>
 void OnlineTracker<T>::reset() {
   memory_.clear();
   tracks_.clear();
+  held_.clear();
   losses_.clear();
   frame_ = -1;
   next_id_ = 0;
@@ -58,6 +61,10 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   // back T frames from there.
   while (int64_t(memory_.size()) > config_.feature_memory) memory_.erase(memory_.begin());
   memory_.push_back(std::move(m));
+  // Without single-object tracking, the tracks left unmatched before wait here for a match
+  // (Note [Ablation switches]); they take part in the association like the others.
+  tracks_.insert(tracks_.end(), std::make_move_iterator(held_.begin()), std::make_move_iterator(held_.end()));
+  held_.clear();
 
   const std::vector<Detection> dets = detections(out.header, log);
   const Pose2 to_ego = frame.to_world.inverse();
@@ -137,7 +144,16 @@ Var<T> OnlineTracker<T>::pair_origins(const std::vector<OnlineTrack<T>>& tracks,
   if (config_.pair_displacement == "last") return last_positions(tracks, world_to_ego);
   // Note [Pair displacement]: the last position moved on at the fitted velocity for this frame's step.
   const Var<T> velocity = velocities(tracks, std::max<int64_t>(2, config_.forecast_velocity_frames));  // [M, 2] world, m/s
-  return world_to_ego.apply(last_positions(tracks, Pose2{}) + velocity * memory_.back().info.dt_s);    // [M, 2]
+  Tensor<T> dt = Tensor<T>::zeros({int64_t(tracks.size()), 1});                                        // [M, 1] s since each last position
+  for (size_t j = 0; j < tracks.size(); ++j) dt.data()[j] = T(seconds_since_last(tracks[j]));
+  return world_to_ego.apply(last_positions(tracks, Pose2{}) + velocity * Var<T>(dt));  // [M, 2]
+}
+
+template <class T>
+double OnlineTracker<T>::seconds_since_last(const OnlineTrack<T>& track) const {
+  const TrackerFrame& info = memory_.back().info;
+  if (track.waypoints.back().frame == frame_ - 1) return info.dt_s;  // continued at the last frame
+  return 1e-6 * double(info.timestamp_us - track.waypoints.back().timestamp_us);
 }
 
 template <class T>
@@ -152,14 +168,23 @@ Var<T> OnlineTracker<T>::trajectory_features(const std::vector<OnlineTrack<T>>& 
     const Pose2 to_ego = mem.info.to_world.inverse();
     for (int64_t m = 0; m < M; ++m) {
       const auto& w = tracks[size_t(m)].waypoints;
-      const int64_t n = std::min<int64_t>(length, int64_t(w.size()));
+      int64_t in_memory = 0;  // a track that waited for a match (Note [Ablation switches]) may hold older waypoints
+      while (in_memory < int64_t(w.size()) && w[w.size() - 1 - size_t(in_memory)].frame >= memory_.front().frame) ++in_memory;
+      const int64_t n = std::min<int64_t>(length, in_memory);
       lengths.data()[m] = n;
       for (int64_t s = 0; s < n; ++s) {
         const size_t k = w.size() - size_t(n - s);
         if (w[k].frame != mem.frame) continue;
         row_of[size_t(m * length + s)] = rows++;
         xy.push_back(w[k].position);
-        motion.push_back(k > 0 ? w[k].position - w[k - 1].position : Var<T>(Tensor<T>::zeros({1, 2})));
+        if (k == 0) {
+          motion.push_back(Var<T>(Tensor<T>::zeros({1, 2})));
+        } else if (w[k - 1].frame == w[k].frame - 1) {
+          motion.push_back(w[k].position - w[k - 1].position);
+        } else {  // a gap: the displacement per frame step of this frame's time step
+          const double gap_s = 1e-6 * double(w[k].timestamp_us - w[k - 1].timestamp_us), dt = mem.info.dt_s > 0 ? mem.info.dt_s : 1.0;
+          motion.push_back((w[k].position - w[k - 1].position) * (dt / gap_s));
+        }
       }
     }
     if (xy.empty()) continue;
@@ -207,7 +232,9 @@ typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::ve
   if (N == 0) return a;
   // The pairs: same class, and (tracking.gate_pairs) within the distance the maximum speed allows
   // in this time step plus a cell's diagonal, the bound single-object tracking searches within.
-  const double gate = config_.max_speed_kmh / 3.6 * memory_.back().info.dt_s + std::hypot(grid_.cell_x, grid_.cell_y);
+  std::vector<double> gate;  // [M] metres, over each track's time since its last position
+  for (const OnlineTrack<T>& t : tracks_)
+    gate.push_back(config_.max_speed_kmh / 3.6 * seconds_since_last(t) + std::hypot(grid_.cell_x, grid_.cell_y));
   const std::vector<int64_t> flat = log.decide(frame_, "pairs", [&] {
     std::vector<int64_t> chosen;
     for (int64_t i = 0; i < N; ++i)
@@ -215,7 +242,7 @@ typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::ve
         if (tracks_[size_t(j)].class_index != dets[size_t(i)].class_index) continue;
         const double dx = double(det_xy.value().at({i, 0}) - last_xy.value().at({j, 0}));
         const double dy = double(det_xy.value().at({i, 1}) - last_xy.value().at({j, 1}));
-        if (!config_.gate_pairs || std::hypot(dx, dy) <= gate) chosen.insert(chosen.end(), {i, j});
+        if (!config_.gate_pairs || std::hypot(dx, dy) <= gate[size_t(j)]) chosen.insert(chosen.end(), {i, j});
       }
     return chosen;
   });
@@ -280,6 +307,12 @@ template <class T>
 void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, const Var<T>& origin_xy,
                                               Association& a, DecisionLog& log) {
   const TrackerFrame& info = memory_.back().info;
+  a.sot_continued.assign(tracks_.size(), Var<T>());
+  a.sot_logit.assign(tracks_.size(), Var<T>());
+  if (!config_.single_object_tracking) {  // Note [Ablation switches]
+    if (training_) losses_.emplace_back("sot", zero_loss<T>());
+    return;
+  }
   const double radius = config_.max_speed_kmh / 3.6 * info.dt_s;
   std::vector<Detection> cells;
   std::vector<int64_t> owner, unmatched;
@@ -309,8 +342,6 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
       owner.push_back(j);
     }
   }
-  a.sot_continued.assign(tracks_.size(), Var<T>());
-  a.sot_logit.assign(tracks_.size(), Var<T>());
   const int64_t K = int64_t(cells.size());
   Var<T> scores;   // [K] each candidate's pair score with its track
   Var<T> cand_xy;  // [K, 2] ego
@@ -388,6 +419,10 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     } else if (a.sot_continued[j].defined()) {
       t.waypoints.push_back(waypoint(a.sot_continued[j], a.sot_logit[j], t.waypoints.back().box, true));
       if (++t.sot_run > config_.max_sot_frames) continue;  // ends: too long on single-object tracking alone
+    } else if (!config_.single_object_tracking) {          // waits for a later match while its last position is in the feature memory
+      if (++t.sot_run <= config_.max_sot_frames && t.waypoints.back().frame > frame_ - config_.feature_memory)
+        held_.push_back(std::move(t));
+      continue;
     } else {
       continue;  // no candidate cell left on the grid
     }

@@ -53,6 +53,18 @@
 //   learns what constant velocity gets wrong (decision, measured: the paper's MLP_predict starts
 //   from "stays put", and at this config's 300 steps that stayed behind the KF's
 //   constant-velocity forecasts). n = 0 gives the paper's form, MLP_predict alone.
+// Note [Ablation switches]
+//   The paper's Table 4 removes one module at a time; each tracking.* switch below removes only
+//   its own (tests/train/test_ablations.cpp), and a removed module's loss term is logged as 0:
+//   * motion_feature false: MLP_merge reads the sampled BEV feature alone (no object or ego velocity);
+//   * single_object_tracking false: an unmatched track is not continued at that frame: it is not
+//     reported, keeps its history and takes part in the next frames' association (its pair gate
+//     and "predicted" origin over the time since its last position, its object velocity over the
+//     real time between waypoints) until it is matched, or ends after more than max_sot_frames
+//     frames without a match or when its last waypoint leaves the feature memory;
+//   * rescore false: a track's score is the header's at its observation (the detection's, or the
+//     SOT cell's), which ranks the NMS and is reported; no refine_score loss;
+//   * refine_offsets false: MLP_refine's offsets are not applied; no refine_reg loss.
 // Losses (training, with the frame's labels), unweighted, in frame t's ego coordinates:
 //   affinity, sot, refine_score (max-margin, margin `margin`), refine_reg, predict (smooth l1).
 // Discrete choices go through a DecisionLog (Note [Recorded decisions], pnpnet.h).
@@ -136,6 +148,8 @@ class OnlineTracker {
   // The last step's unweighted terms: affinity, sot, refine_score, refine_reg, predict (scalars; 0 without pairs).
   const std::vector<std::pair<std::string, Var<T>>>& losses() const { return losses_; }
   const std::vector<OnlineTrack<T>>& tracks() const { return tracks_; }
+  // Without single-object tracking: the tracks unmatched at the last frame, waiting for a match (not reported).
+  const std::vector<OnlineTrack<T>>& waiting() const { return held_; }
   int64_t frame() const { return frame_; }
 
  private:
@@ -153,6 +167,7 @@ class OnlineTracker {
   Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
   Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
   Var<T> pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;    // [M, 2] Note [Pair displacement]
+  double seconds_since_last(const OnlineTrack<T>& track) const;  // from its last waypoint to this frame (the frame's dt when continued)
   // [M, 2] world axes, m/s: the least-squares velocity of each track's last `frames` positions (Note [Forecast on velocity]).
   Var<T> velocities(const std::vector<OnlineTrack<T>>& tracks, int64_t frames) const;
   std::vector<Detection> detections(const Var<T>& header, DecisionLog& log) const;
@@ -184,6 +199,7 @@ class OnlineTracker {
   int64_t classes_ = 1;
   std::vector<MemoryFrame<T>> memory_;
   std::vector<OnlineTrack<T>> tracks_;
+  std::vector<OnlineTrack<T>> held_;  // without SOT: tracks unmatched at this frame, waiting for a match (Note [Ablation switches])
   int64_t frame_ = -1, next_id_ = 0;
   bool training_ = false;  // the frame has labels: losses are computed
   std::vector<std::pair<std::string, Var<T>>> losses_;

@@ -11,6 +11,12 @@
 
 namespace pnp::detail {
 
+// A loss term of a frame without anything to compare: the scalar 0.
+template <class T>
+Var<T> zero_loss() {
+  return Var<T>(Tensor<T>::scalar(T(0)));
+}
+
 // The ego's motion features of a frame: vx, vy (m/s) and its yaw rate w (rad/s) as cos w, sin w.
 template <class T>
 std::array<T, 4> ego_features(const TrackerFrame& f) {

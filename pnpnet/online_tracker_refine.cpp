@@ -15,14 +15,7 @@
 
 namespace pnp {
 
-namespace {
-
-template <class T>
-Var<T> zero_loss() {
-  return Var<T>(Tensor<T>::scalar(T(0)));
-}
-
-}  // namespace
+using detail::zero_loss;
 
 template <class T>
 Var<T> OnlineTracker<T>::hinge(const Var<T>& scores, const std::vector<std::array<int64_t, 2>>& pairs, const std::string& name,
@@ -120,14 +113,17 @@ template <class T>
 Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>& refinement) {
   const TrackerFrame& info = memory_.back().info;
   const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
+  std::vector<Var<T>> base;  // per track: [1] the header's logit at its observation
+  for (const OnlineTrack<T>& t : tracks_) base.push_back(t.waypoints.back().logit);
   Var<T> score = refinement.score;  // [M] the tracks' new logits
-  if (config_.residual_score) {
-    std::vector<Var<T>> base;  // per track: [1]
-    for (const OnlineTrack<T>& t : tracks_) base.push_back(t.waypoints.back().logit);
+  if (!config_.rescore)             // Note [Ablation switches]: the observation's score
+    score = concat(base, 0);
+  else if (config_.residual_score)
     score = score + concat(base, 0);
-  }
   const Var<T> offsets = info.to_world.rotate(reshape(refinement.offsets, {M * T0, 2}));  // [M T0, 2] world axes
   for (int64_t m = 0; m < M; ++m) {
+    tracks_[size_t(m)].score = 1.0 / (1.0 + std::exp(-double(score.value().data()[m])));
+    if (!config_.refine_offsets) continue;
     auto& w = tracks_[size_t(m)].waypoints;
     const int64_t n = std::min<int64_t>(T0, int64_t(w.size()));
     for (int64_t k = 0; k < n; ++k) {  // offsets[m, T0 - 1] moves the current waypoint, offsets[m, T0 - 1 - k] the k-th before it
@@ -135,7 +131,6 @@ Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>& refinement) {
       wp.position = wp.position + index_select(offsets, 0, IndexTensor::from_data({1}, {m * T0 + T0 - 1 - k}));
       wp.box.x = double(wp.position.value().data()[0]), wp.box.y = double(wp.position.value().data()[1]);
     }
-    tracks_[size_t(m)].score = 1.0 / (1.0 + std::exp(-double(score.value().data()[m])));
   }
   return score;
 }
@@ -188,6 +183,9 @@ template <class T>
 void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) {
   const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
   const Pose2 to_ego = memory_.back().info.to_world.inverse();
+  // A removed module has no loss (Note [Ablation switches]): the observation's score and unrefined
+  // positions would otherwise train the header instead.
+  if (!config_.rescore) losses_.emplace_back("refine_score", zero_loss<T>());
   // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by different IoU.
   const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
     std::vector<double> iou(size_t(M), 0.0);
@@ -204,7 +202,11 @@ void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) 
   });
   std::vector<std::array<int64_t, 2>> pairs;
   for (size_t p = 0; p + 1 < flat.size(); p += 2) pairs.push_back({flat[p], flat[p + 1]});
-  losses_.emplace_back("refine_score", hinge(score, pairs, "score_active", log));
+  if (config_.rescore) losses_.emplace_back("refine_score", hinge(score, pairs, "score_active", log));
+  if (!config_.refine_offsets) {
+    losses_.emplace_back("refine_reg", zero_loss<T>());
+    return;
+  }
 
   // Waypoint regression: the refined last T0 waypoints against their objects' positions at those frames.
   std::vector<Var<T>> predicted;

@@ -89,6 +89,7 @@ template <class T>
 PnPNet<T>::PnPNet(const BackboneConfig& backbone, const HeaderConfig& header, const TrackerConfig& tracker, Rng& rng)
     : Detector<T>(backbone, header, rng), config_(tracker) {
   config_.heads.bev_channels = backbone.output_channels;
+  config_.heads.motion_feature = tracker.motion_feature;
   config_.validate();
   heads_ = this->register_module("tracking", std::make_shared<TrackHeads<T>>(config_.heads, rng));
 }

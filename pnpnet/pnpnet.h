@@ -42,7 +42,8 @@ struct TrackerConfig {
   int64_t max_tracks = 50;      // [M = 50] kept per class after NMS
   // A track ends after more consecutive frames kept alive by single-object tracking alone
   // (decision, measured: 15, 30 and 50 on one model gave track recall at IoU 0.1 of 74.0, 78.0 and
-  // 80.9% over all objects, occluded ones included, and 58, 54 and 49 identity switches).
+  // 80.9% over all objects, occluded ones included, and 58, 54 and 49 identity switches); without
+  // single_object_tracking, after more consecutive frames without a match.
   int64_t max_sot_frames = 50;
   bool gate_pairs = true;  // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
   // What MLP_pair's displacement is measured from (decision, measured; Note [Pair displacement] in
@@ -58,7 +59,12 @@ struct TrackerConfig {
   // position. The "predicted" pair displacement uses the same fit (over at least 2 positions).
   int64_t forecast_velocity_frames = 10;
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
-  void validate() const;         // throws naming the key (tracking.*)
+  // The Table 4 ablations (Note [Ablation switches] in online_tracker.h), each removing one module; all on by default.
+  bool motion_feature = true;          // object and ego velocity enter MLP_merge
+  bool single_object_tracking = true;  // an unmatched track is continued by SOT (false: it waits for a later match)
+  bool rescore = true;                 // MLP_refine's score ranks the tracks (false: a track keeps its observation's header score)
+  bool refine_offsets = true;          // MLP_refine's waypoint offsets are applied
+  void validate() const;               // throws naming the key (tracking.*)
 };
 
 // A rigid motion of the ground plane: p -> R(yaw) p + t.

@@ -34,8 +34,9 @@ template <class T>
 TrackHeads<T>::TrackHeads(const TrackHeadsConfig& c, Rng& rng) : config_(c) {
   c.validate();
   const int64_t F = c.object_feature, H = c.trajectory_feature;
-  merge_ = this->register_module("merge",
-                                 std::make_shared<MLP<T>>(MLPOptions(widths(c.bev_channels + kVelocityFeatures, c.merge_hidden, F)), &rng));
+  merge_ = this->register_module(
+      "merge",
+      std::make_shared<MLP<T>>(MLPOptions(widths(c.bev_channels + (c.motion_feature ? kVelocityFeatures : 0), c.merge_hidden, F)), &rng));
   lstm_ = this->register_module("lstm", std::make_shared<LSTM<T>>(LSTMOptions(F, H), &rng));
   pair_ = this->register_module("pair", std::make_shared<MLP<T>>(MLPOptions(widths(F + H + 2, c.pair_hidden, 1)), &rng));
   unary_ = this->register_module("unary", std::make_shared<MLP<T>>(MLPOptions(widths(F, c.unary_hidden, 1)), &rng));
@@ -59,7 +60,7 @@ Var<T> TrackHeads<T>::object_features(const Var<T>& bev, const Var<T>& velocity)
             shape_str(bev.shape()));
   PNP_CHECK(velocity.shape() == (Shape{bev.size(0), kVelocityFeatures}), "object_features: velocity must be [", bev.size(0), ", ",
             kVelocityFeatures, "], got ", shape_str(velocity.shape()));
-  return merge_->forward(concat<T>({bev, velocity}, 1));  // [K, F]
+  return config_.motion_feature ? merge_->forward(concat<T>({bev, velocity}, 1)) : merge_->forward(bev);  // [K, F]
 }
 
 template <class T>

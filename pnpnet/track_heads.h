@@ -43,7 +43,8 @@ struct TrackHeadsConfig {
   // tracking.forecast_velocity_frames 0), so the refinement starts from the detector's boxes
   // instead of random offsets of ~0.5 m; Adam moves the output layer from the first step.
   bool zero_init_outputs = true;
-  void validate() const;  // throws naming the key (tracking.*)
+  bool motion_feature = true;  // f_velocity enters MLP_merge (derived from tracking.motion_feature, not a key)
+  void validate() const;       // throws naming the key (tracking.*)
 };
 
 constexpr int64_t kVelocityFeatures = 6;  // object vx, vy, ego vx, vy, cos w, sin w
@@ -59,7 +60,7 @@ class TrackHeads : public Module<T> {
  public:
   TrackHeads(const TrackHeadsConfig& config, Rng& rng);
   // bev [K, C] sampled features, velocity [K, 6] -> [K, F] (the velocity may carry gradient: it
-  // is a finite difference of refined positions).
+  // is a finite difference of refined positions; without motion_feature MLP_merge reads bev alone).
   Var<T> object_features(const Var<T>& bev, const Var<T>& velocity);
   // sequences [M, T, F] (ragged: lengths [M], 1 <= length <= T) -> [M, H].
   Var<T> trajectory_features(const Var<T>& sequences, const IndexTensor& lengths);

@@ -7,7 +7,7 @@
 #                                  tests never need them)
 set -euo pipefail
 
-packages=(cmake g++ make libeigen3-dev libhdf5-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev
+packages=(cmake g++ make python3 libeigen3-dev libhdf5-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev
           libcli11-dev libstb-dev libgif-dev clang-format)
 if [[ "${1:-}" == "--with-torch" ]]; then
   # OpenBLAS built on OpenMP: PyTorch then shares one thread pool (libgomp) instead of two.

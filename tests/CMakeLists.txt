@@ -41,6 +41,8 @@ pnp_add_test(NAME test_nusc_tracking SOURCES ${T}/test_nusc_tracking.cpp LIBS pn
 pnp_add_test(NAME test_tracker_eval SOURCES ${T}/test_tracker_eval.cpp LIBS pnp_train LABELS slow)
 pnp_add_test(NAME test_clear_mot SOURCES ${T}/test_clear_mot.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_whole_loop SOURCES ${T}/test_whole_loop.cpp LIBS pnp_train LABELS gradcheck)
+pnp_add_test(NAME test_ablations SOURCES ${T}/test_ablations.cpp LIBS pnp_train LABELS unit)
+pnp_add_test(NAME test_forecast_targets SOURCES ${T}/test_forecast_targets.cpp LIBS pnp_train LABELS unit gradcheck)
 
 # The sources follow .clang-format (checked where clang-format is installed; scripts/setup.sh installs it).
 find_program(PNP_CLANG_FORMAT NAMES clang-format clang-format-14)

@@ -5,6 +5,7 @@
 #include "autograd/ops/elementwise.h"
 #include "autograd/tape.h"
 #include "train/detection_targets.h"
+#include "train/forecast_targets.h"
 
 namespace pnp {
 
@@ -17,6 +18,15 @@ double weight_of(const TrackingLossConfig& w, const std::string& name) {
   if (name == "refine_reg") return w.refine_reg;
   if (name == "predict") return w.predict;
   throw Error("tracking_loss: no weight for the term '" + name + "'");
+}
+
+// The clip's loss: the frames' summed loss over their count, logged first, then each term's mean.
+ClipLoss mean_over_frames(const Var<float>& total, double frames, const NamedSums& terms) {
+  ClipLoss out;
+  out.total = total / frames;
+  out.terms = {{"loss", double(out.total.item())}};
+  for (const auto& term : terms.means()) out.terms.push_back(term);
+  return out;
 }
 
 }  // namespace
@@ -53,11 +63,7 @@ ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const Run
     for (const auto& [name, value] : loss.log_terms()) frames.add(name, value);
     frames.end_step();
   }
-  ClipLoss out;
-  out.total = total / double(clip.frames.size());
-  out.terms = {{"loss", double(out.total.item())}};
-  for (const auto& term : frames.means()) out.terms.push_back(term);
-  return out;
+  return mean_over_frames(total, double(clip.frames.size()), frames);
 }
 
 bool backbone_on_tape(int64_t t, int64_t frames, int64_t tape_frames) { return tape_frames < 0 || t >= frames - tape_frames; }
@@ -115,11 +121,30 @@ ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfi
     frames.end_step();
     total = total.defined() ? total + frame_total : frame_total;
   }
-  ClipLoss out;
-  out.total = total / double(L - memory);
-  out.terms = {{"loss", double(out.total.item())}};
-  for (const auto& term : frames.means()) out.terms.push_back(term);
-  return out;
+  return mean_over_frames(total, double(L - memory), frames);
+}
+
+ClipLoss wo_track_clip_loss(WoTrackNet<float>& model, const Clip& clip, const RunConfig& rc) {
+  const DetectionGrid grid = rc.detection_grid();
+  const TrackingLossConfig& w = rc.tracking_loss;
+  const int64_t L = int64_t(clip.frames.size()), memory = rc.train.memory_frames;
+  PNP_CHECK(memory < L, "wo_track_clip_loss: a clip of ", L, " frames has no frame after its ", memory, " memory frames");
+  Var<float> total;  // [] the clip's weighted loss
+  NamedSums frames;
+  for (int32_t t = int32_t(memory); t < int32_t(L); ++t) {  // no memories to fill: the frames with losses alone
+    const ClipFrame& frame = clip.frames[size_t(t)];
+    const WoTrackOutput<float> out = model.forward_with_forecast(frame.voxels);
+    const DetectionTargets targets = make_detection_targets(frame.labels, grid, int64_t(rc.model.classes.size()), rc.targets);
+    const DetectionLoss<float> detect = detection_loss(out.header, targets, rc.loss);
+    const Var<float> predict = forecast_loss(out.forecast, make_forecast_targets(targets, frame.labels, model.waypoints()));
+    frames.add("detect", double(detect.total.item()));
+    for (const auto& [name, value] : detect.log_terms()) frames.add(name, value);
+    frames.add("predict", double(predict.item()));
+    frames.end_step();
+    const Var<float> frame_total = detect.total * w.detect + predict * w.predict;
+    total = total.defined() ? total + frame_total : frame_total;
+  }
+  return mean_over_frames(total, double(L - memory), frames);
 }
 
 }  // namespace pnp

@@ -10,6 +10,10 @@
 //     their backbone pass on the tape (-1: all; the header trains on every one). The loss is the mean
 //     over the frames with losses of sum_k w_k L_k (tracking_loss: detect, affinity, sot,
 //     refine_score, refine_reg, predict).
+//   * wo_track_clip_loss: the w/o-track baseline on the same clips: the frames with losses alone
+//     (after train.memory_frames; nothing to remember without tracks), each with its detection
+//     loss and the forecast header's (train/forecast_targets.h), weighted by tracking_loss.detect
+//     and .predict; the mean over those frames.
 // Positions live in the clip's first frame (Clip::transform: ego motion and augmentation).
 #pragma once
 
@@ -19,6 +23,7 @@
 
 #include "data/clips.h"
 #include "pnpnet/pnpnet.h"
+#include "pnpnet/wo_track.h"
 #include "train/config.h"
 
 namespace pnp {
@@ -46,6 +51,7 @@ struct ClipLoss {
 
 ClipLoss detection_clip_loss(Detector<float>& model, const Clip& clip, const RunConfig& rc);
 ClipLoss pnpnet_clip_loss(PnPNet<float>& model, const Clip& clip, const RunConfig& rc);
+ClipLoss wo_track_clip_loss(WoTrackNet<float>& model, const Clip& clip, const RunConfig& rc);
 
 // Whether frame t of the `frames` frames with losses keeps its backbone pass on the tape
 // (train.tape_frames: the most recent ones; memory frames never do).

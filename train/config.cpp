@@ -27,11 +27,12 @@ PNP_CONFIG_KEYS(DataConfig, dataroot, version, train_split, val_split, synth_sce
 PNP_CONFIG_KEYS(VoxelsConfig, x_range, y_range, z_range, size)
 PNP_CONFIG_KEYS(BackboneConfig, stem_channels, scale_channels, cross_scale_modules, output_channels, norm_groups)
 PNP_CONFIG_KEYS(HeaderConfig, layers, channels, norm_groups)
-PNP_CONFIG_KEYS(ModelConfig, kind, classes, backbone, header)
+PNP_CONFIG_KEYS(ModelConfig, kind, classes, backbone, header, forecast_header)
 PNP_CONFIG_KEYS(TrackHeadsConfig, object_feature, merge_hidden, trajectory_feature, pair_hidden, unary_hidden, refine_hidden,
                 predict_hidden, refine_waypoints, zero_init_outputs)
 PNP_CONFIG_KEYS(TrackerConfig, heads, track_length, feature_memory, max_speed_kmh, nms_iou, max_tracks, max_sot_frames, gate_pairs,
-                pair_displacement, residual_score, forecast_velocity_frames, identity_gate_m)
+                pair_displacement, residual_score, forecast_velocity_frames, identity_gate_m, motion_feature, single_object_tracking,
+                rescore, refine_offsets)
 PNP_CONFIG_KEYS(TrackingLossConfig, margin, detect, affinity, sot, refine_score, refine_reg, predict)
 PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)
 PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_weight, smooth_l1_beta)
@@ -151,8 +152,9 @@ void validate_model(const RunConfig& c, const std::string& where) {
   }
   checked(where, "model.backbone", [&] { c.backbone().validate(); });
   checked(where, "model.header", [&] { c.header().validate(); });
-  PNP_CHECK(c.model.kind == "detector" || c.model.kind == "pnpnet", where, ": 'model.kind' must be \"detector\" or \"pnpnet\", got \"",
-            c.model.kind, "\"");
+  PNP_CHECK(c.model.kind == "detector" || c.model.kind == "pnpnet" || c.model.kind == "wo_track", where,
+            ": 'model.kind' must be \"pnpnet\", \"detector\" or \"wo_track\", got \"", c.model.kind, "\"");
+  checked(where, "model.forecast_header", [&] { c.forecast_header().validate(); });
   checked(where, "tracking", [&] { c.tracker_config().validate(); });
   checked(where, "tracking_loss", [&] { c.tracking_loss.validate(); });
 }
@@ -251,10 +253,18 @@ HeaderConfig RunConfig::header() const {
   return h;
 }
 
+HeaderConfig RunConfig::forecast_header() const {
+  HeaderConfig h = model.forecast_header;
+  h.classes = int64_t(model.classes.size());
+  return h;
+}
+
+int64_t RunConfig::forecast_waypoints() const { return int64_t(std::lround(predict.horizon_s / predict.step_s)); }
+
 TrackerConfig RunConfig::tracker_config() const {
   TrackerConfig t = tracking;
   t.heads.bev_channels = model.backbone.output_channels;
-  t.heads.forecast_waypoints = int64_t(std::lround(predict.horizon_s / predict.step_s));
+  t.heads.forecast_waypoints = forecast_waypoints();
   return t;
 }
 

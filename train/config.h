@@ -56,10 +56,13 @@ struct VoxelsConfig {
 };
 
 struct ModelConfig {
-  std::string kind = "pnpnet";                               // "pnpnet" (detector + tracker + forecaster) or "detector" (detection only)
+  // "pnpnet" (detector + tracker + forecaster), "detector" (detection only) or "wo_track" (the
+  // paper's w/o-track baseline: detector + a conv forecast header, pnpnet/wo_track.h)
+  std::string kind = "pnpnet";
   std::vector<std::string> classes = LabelConfig{}.classes;  // nuScenes detection names; the header has one output group each
   BackboneConfig backbone;
   HeaderConfig header;
+  HeaderConfig forecast_header;  // "wo_track": the forecast header's convs (decision: the detection header's [4 x 128])
 };
 
 struct PredictConfig {  // the forecast horizon [3 s at 0.5 s steps: 6 waypoints]; also the labels' futures
@@ -78,7 +81,7 @@ struct TrainConfig {
   int64_t log_every = 20;
   int64_t checkpoint_every = 2000;  // a multiple of log_every
   AugmentConfig augment;
-  // PnPNet training (model.kind "pnpnet"):
+  // PnPNet training (model.kind "pnpnet", and "wo_track" alike):
   std::string init_from;       // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
   int64_t detector_steps = 0;  // without init_from: detection-only steps (clips of 1 frame) run first in the same run
   int64_t batch_clips = 1;     // clips a step; their gradients add in clip order (decision: the paper's 8 does not fit 2 cores)
@@ -104,8 +107,10 @@ struct RunConfig {
   VoxelGridConfig voxel_grid() const;
   FrameConfig frames() const;
   LoaderConfig loader() const;
-  BackboneConfig backbone() const;  // model.backbone with input_channels from the voxel grid
-  HeaderConfig header() const;      // model.header with one output group per class
+  BackboneConfig backbone() const;       // model.backbone with input_channels from the voxel grid
+  HeaderConfig header() const;           // model.header with one output group per class
+  HeaderConfig forecast_header() const;  // model.forecast_header with one output group per class
+  int64_t forecast_waypoints() const;    // predict.horizon_s / predict.step_s
   DetectionGrid detection_grid() const;
   TrackerConfig tracker_config() const;  // tracking with the derived widths
 };

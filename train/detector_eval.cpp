@@ -29,6 +29,10 @@ void check_trained_config(const CheckpointMeta& meta, const Json& config, const 
     for (const auto& [key, value] : trained["model"].items()) model[key] = value;
     trained["model"] = model;
   }
+  // Checkpoints from before the w/o-track baseline: no forecast header, which only "wo_track" reads.
+  if (trained.contains("model") && !trained["model"].contains("forecast_header") && config.contains("model") &&
+      config["model"].contains("forecast_header"))
+    trained["model"]["forecast_header"] = config["model"]["forecast_header"];
   for (const char* key : {"voxels", "model"})
     PNP_CHECK(!trained.contains(key) || trained[key] == config[key], checkpoint, " was trained with another '", key, "' section than ",
               config_path, ": evaluate it with the config it was trained with (RUN_DIR/config.json)");
@@ -92,6 +96,17 @@ std::vector<Detection> frame_detections(Detector<float>* model, const ClipFrame&
   return decode_detections(model->forward(frame.voxels).value(), rc.detection_grid(), rc.decode);
 }
 
+// The w/o-track baseline's detections of a frame and each one's forecast (ego), from one forward pass.
+std::vector<Detection> forecast_detections(WoTrackNet<float>& model, const ClipFrame& frame, const RunConfig& rc,
+                                           std::vector<std::vector<std::array<double, 2>>>& forecasts) {
+  NoGradGuard no_grad;
+  const WoTrackOutput<float> out = model.forward_with_forecast(frame.voxels);
+  std::vector<Detection> detections = decode_detections(out.header.value(), rc.detection_grid(), rc.decode);
+  forecasts.clear();
+  for (const Detection& d : detections) forecasts.push_back(decode_forecast(out.forecast.value(), d, model.waypoints()));
+  return detections;
+}
+
 // What a run over the split collects, per class.
 struct SplitOutputs {
   DetectionResults detections;
@@ -103,8 +118,10 @@ struct SplitOutputs {
 
 // One frame's outputs: the system boxes (tracks with forecasts, or detections), and at keyframes
 // the submission boxes.
+// `forecasts` (the w/o-track baseline's, ego; may be empty) go with the detections when there are no tracks.
 void collect_frame(const ClipFrame& frame, const std::string& token, const std::vector<Detection>& detections,
-                   const std::vector<TrackOutput>* tracks, const std::string& scene, const RunConfig& rc, SplitOutputs& out) {
+                   const std::vector<std::vector<std::array<double, 2>>>& forecasts, const std::vector<TrackOutput>* tracks,
+                   const std::string& scene, const RunConfig& rc, SplitOutputs& out) {
   const RigidTransform global_to_ego = frame.ego_to_global.inverse();
   const int64_t waypoints = rc.loader().labels.future_waypoints();
   for (const BoxLabel& b : frame.labels)
@@ -126,7 +143,11 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
       out.predictions[size_t(t.class_index)].push_back(f);
     }
   } else {
-    for (const Detection& d : detections) out.predictions[size_t(d.class_index)].push_back({{out.frames, d.box, d.score}, {}});
+    for (size_t i = 0; i < detections.size(); ++i) {
+      const Detection& d = detections[i];
+      out.predictions[size_t(d.class_index)].push_back(
+          {{out.frames, d.box, d.score}, i < forecasts.size() ? forecasts[i] : ForecastBox{}.future});
+    }
   }
   if (!frame.frame.is_keyframe) return;
   out.detections.sample_order.push_back(token);
@@ -194,7 +215,9 @@ void plot_fde(const std::string& path, const std::vector<ForecastBox>& predictio
 
 Json evaluate_detector(const DetectorEvalOptions& options) {
   const Json config = load_config(options.config_path);
-  const RunConfig rc = run_config(config, options.config_path);
+  RunConfig rc = run_config(config, options.config_path);
+  if (!options.dataroot.empty()) rc.data.dataroot = options.dataroot;  // scored on another dataset: the model's config stays
+  if (!options.version.empty()) rc.data.version = options.version;
   PNP_CHECK(options.tracker.empty() || options.tracker == "kf", "--tracker: '", options.tracker, "' is not a tracker here (kf)");
   const std::string split = options.split.empty() ? rc.data.val_split : options.split;
   // A PnPNet checkpoint runs its own tracker unless --tracker kf puts the KF baseline on its detector.
@@ -206,6 +229,8 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   if (!options.oracle_detections) {
     if (pnpnet)
       model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), rng);
+    else if (rc.model.kind == "wo_track")
+      model = std::make_unique<WoTrackNet<float>>(rc.backbone(), rc.header(), rc.forecast_header(), rc.forecast_waypoints(), rng);
     else
       model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), rng);
     load_checkpoint<float>(options.checkpoint, *model, nullptr, &meta, true);
@@ -237,6 +262,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
       const ClipFrame frame = loader.load(s, f, Augmentation{});
       const std::string token = frame.frame.is_keyframe ? ns.token("sample", frame.frame.sample) : "";
       std::vector<Detection> detections;
+      std::vector<std::vector<std::array<double, 2>>> forecasts;  // the w/o-track baseline's, per detection
       std::vector<TrackOutput> tracks;
       const auto model_start = std::chrono::steady_clock::now();
       if (online) {
@@ -246,11 +272,13 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
         std::vector<GlobalDetection> global;
         for (const Detection& d : detections) global.push_back({d.class_index, to_global(d.box, frame.ego_to_global), d.score});
         tracks = tracker.step(global, frame.frame.timestamp);
+      } else if (rc.model.kind == "wo_track" && model) {
+        detections = forecast_detections(static_cast<WoTrackNet<float>&>(*model), frame, rc, forecasts);
       } else {
         detections = frame_detections(model.get(), frame, rc);
       }
       model_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - model_start).count();
-      collect_frame(frame, token, detections, tracker_name.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
+      collect_frame(frame, token, detections, forecasts, tracker_name.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
       progress.tick();
     }
   }
@@ -278,7 +306,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   int64_t n_gt = 0, n_pred = 0;
   for (size_t c = 0; c < classes; ++c) {
     metrics["system"][rc.model.classes[c]] = forecast_system_metrics(out.predictions[c], out.truth[c], forecast);
-    if (!tracker_name.empty())
+    if (!tracker_name.empty() || rc.model.kind == "wo_track")
       plot_fde(options.out_dir + "/fde_vs_recall_" + rc.model.classes[c] + ".png", out.predictions[c], out.truth[c], rc.model.classes[c],
                forecast);
     n_gt += int64_t(out.truth[c].size()), n_pred += int64_t(out.predictions[c].size());
@@ -287,9 +315,11 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   metrics["counts"]["frames"] = out.frames;
   metrics["counts"]["system_gt"] = n_gt;
   metrics["counts"]["system_predictions"] = n_pred;
-  metrics["method"] = {{"detections", options.oracle_detections ? "oracle (ground truth with points)" : "detector"},
+  metrics["method"] = {{"model", options.oracle_detections ? "none" : rc.model.kind},
+                       {"detections", options.oracle_detections ? "oracle (ground truth with points)" : "detector"},
                        {"tracker", tracker_name.empty() ? "none" : tracker_name}};
   if (model) metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
+  metrics["dataset"] = {{"dataroot", rc.data.dataroot}, {"version", rc.data.version}, {"split", split}};
   metrics["inference"] = {{"frames", out.frames}, {"seconds", seconds}, {"frames_per_s", double(out.frames) / seconds}};
   if (model && model_seconds > 0) {  // loading excluded (oracle detections have no model)
     metrics["inference"]["model_seconds"] = model_seconds;

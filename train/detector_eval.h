@@ -14,9 +14,10 @@
 //     anyway;
 //   * DIR/metrics.json: nuScenes detection AP (nusc_eval.h), tracking metrics (nusc_tracking.h),
 //     and the system metrics over every 10 Hz frame on all objects (forecast_metrics.h: of the
-//     tracks, with their constant-velocity forecasts, or of the detections without forecasts),
-//     for every class of model.classes; DIR/fde_vs_recall_CLASS.png (with a tracker): the FDE at
-//     1, 2 and 3 s of the true positives against recall.
+//     tracks, with their constant-velocity forecasts, or of the detections: with the w/o-track
+//     baseline's forecasts (model.kind "wo_track", pnpnet/wo_track.h), else without), for every
+//     class of model.classes; DIR/fde_vs_recall_CLASS.png (with a tracker or the w/o-track
+//     baseline): the FDE at 1, 2 and 3 s of the true positives against recall.
 //   A detection that updates a track takes its velocity once the track has one (seen twice); a
 //   newborn's detection keeps the velocity prior and no attribute.
 #pragma once
@@ -30,6 +31,7 @@ namespace pnp {
 
 struct DetectorEvalOptions {
   std::string config_path, checkpoint, out_dir, split;  // split "" = the config's val_split
+  std::string dataroot, version;                        // "" = the config's data.dataroot / data.version (any nuScenes-format dataset)
   std::string tracker;                                  // "" (detections only) or "kf"
   bool oracle_detections = false;                       // ground truth with points instead of the detector (no checkpoint)
   bool quiet = false;

@@ -134,23 +134,23 @@ int64_t start_or_resume(const TrainOptions& options, const fs::path& run, Detect
   return 0;
 }
 
-// The phases of a run: PnPNet without train.init_from first trains its detector alone for
-// train.detector_steps steps (clips of one frame, with its own schedule), then the whole model for
-// train.steps; every other run is one phase of train.steps.
+// The phases of a run: PnPNet (and the w/o-track baseline) without train.init_from first trains
+// its detector alone for train.detector_steps steps (clips of one frame, with its own schedule),
+// then the whole model for train.steps; a detector's run is one phase of train.steps.
 struct Phases {
   int64_t detector_steps = 0, total = 0;
-  bool pnpnet = false;
+  bool pnpnet = false;  // a model of two phases: "pnpnet" or "wo_track"
   bool detection_only(int64_t step) const { return !pnpnet || step < detector_steps; }
 };
 
 Phases run_phases(const RunConfig& rc, const std::string& where) {
   Phases p;
-  p.pnpnet = rc.model.kind == "pnpnet";
-  PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\"");
+  p.pnpnet = rc.model.kind == "pnpnet" || rc.model.kind == "wo_track";
+  PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\" and \"wo_track\"");
   PNP_CHECK(rc.train.init_from.empty() || rc.train.detector_steps == 0, where,
             ": give 'train.init_from' (a trained detector) or 'train.detector_steps' (train one first), not both");
-  PNP_CHECK(!p.pnpnet || !rc.train.init_from.empty() || rc.train.detector_steps > 0, where,
-            ": model.kind \"pnpnet\" tracks the detections of a trained detector: give 'train.init_from' (a detector checkpoint) or "
+  PNP_CHECK(!p.pnpnet || !rc.train.init_from.empty() || rc.train.detector_steps > 0, where, ": model.kind \"", rc.model.kind,
+            "\" builds on a trained detector: give 'train.init_from' (a detector checkpoint) or "
             "'train.detector_steps' > 0 (train one first in this run)");
   p.detector_steps = p.pnpnet ? rc.train.detector_steps : 0;
   p.total = p.detector_steps + rc.train.steps;
@@ -191,8 +191,9 @@ std::vector<std::pair<std::string, double>> train_step(Detector<float>& model, A
                                                        const std::string& last_checkpoint, double& grad_norm) {
   NamedSums terms;
   for (const Clip& clip : clips) {
-    const ClipLoss loss =
-        detection_only ? detection_clip_loss(model, clip, rc) : pnpnet_clip_loss(static_cast<PnPNet<float>&>(model), clip, rc);
+    const ClipLoss loss = detection_only                ? detection_clip_loss(model, clip, rc)
+                          : rc.model.kind == "wo_track" ? wo_track_clip_loss(static_cast<WoTrackNet<float>&>(model), clip, rc)
+                                                        : pnpnet_clip_loss(static_cast<PnPNet<float>&>(model), clip, rc);
     const double loss_value = loss.term("loss");
     PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip.spec),
               "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
@@ -216,11 +217,13 @@ double term_or(const std::vector<std::pair<std::string, double>>& terms, const s
 }
 
 // The model of the config's kind, initialised from train.init_from when given (and not resuming).
-std::unique_ptr<Detector<float>> make_model(const RunConfig& rc, const Phases& phases, const TrainOptions& options) {
+std::unique_ptr<Detector<float>> make_model(const RunConfig& rc, const TrainOptions& options) {
   Rng init_rng(rc.train.seed);
   std::unique_ptr<Detector<float>> model;
-  if (phases.pnpnet)
+  if (rc.model.kind == "pnpnet")
     model = std::make_unique<PnPNet<float>>(rc.backbone(), rc.header(), rc.tracker_config(), init_rng);
+  else if (rc.model.kind == "wo_track")
+    model = std::make_unique<WoTrackNet<float>>(rc.backbone(), rc.header(), rc.forecast_header(), rc.forecast_waypoints(), init_rng);
   else
     model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), init_rng);
   if (!options.resume && !rc.train.init_from.empty()) initialise_from(rc.train.init_from, *model, options.config_path);
@@ -260,7 +263,7 @@ TrainResult run_training(const TrainOptions& options) {
   TrainResult result;
   result.run_dir = options.out_dir.empty() ? "runs/" + fs::path(options.config_path).stem().string() : options.out_dir;
   const fs::path run(result.run_dir), checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
-  const std::unique_ptr<Detector<float>> model = make_model(rc, phases, options);  // before any data work: a wrong init_from is named first
+  const std::unique_ptr<Detector<float>> model = make_model(rc, options);  // before any data work: a wrong init_from is named first
   fs::create_directories(checkpoints);
 
   ensure_dataset(rc, options.quiet);

@@ -81,6 +81,49 @@ TEST(Config, AFileListsOnlyWhatItChanges) {
   EXPECT_EQ(s.train.lr_milestones, (std::vector<double>{0.7, 0.9}));
 }
 
+TEST(Config, TheAblationSwitchesAreKeysOnByDefault) {
+  const RunConfig d = run_config(load_config(write_json("ablation_defaults", "{}")));
+  EXPECT_TRUE(d.tracking.motion_feature && d.tracking.single_object_tracking && d.tracking.rescore && d.tracking.refine_offsets);
+  for (const char* key : {"motion_feature", "single_object_tracking", "rescore", "refine_offsets"}) {
+    const RunConfig c =
+        run_config(load_config(write_json(std::string("ablation_") + key, std::string(R"({"tracking": {")") + key + R"(": false}})")));
+    const TrackerConfig& t = c.tracking;
+    EXPECT_EQ(int(!t.motion_feature) + int(!t.single_object_tracking) + int(!t.rescore) + int(!t.refine_offsets), 1) << key;
+  }
+}
+
+// Table 4 and Figure 4 (configs/ablations, configs/track_length): each config is
+// configs/synthetic_pnpnet.json's tracker phase from one detector checkpoint and differs from
+// ablations/full.json in its one switch (or T and T0) alone.
+TEST(Config, EachAblationDiffersFromTheFullModelInItsSwitchAlone) {
+  const std::string dir = std::string(PNP_SOURCE_DIR) + "/configs/";
+  auto read = [](const std::string& path) {
+    Json j = Json::parse(std::ifstream(path));
+    j.erase("_comment");
+    return j;
+  };
+  Json base = read(dir + "synthetic_pnpnet.json");
+  base["train"]["detector_steps"] = 0;
+  base["train"]["init_from"] = "runs/reproduce/pnpnet_seed0/checkpoints/step_00003000.h5";
+  const Json full = read(dir + "ablations/full.json");
+  EXPECT_EQ(full, base);
+  const std::vector<std::pair<std::string, Json>> changes = {
+      {"ablations/no_motion_feature.json", {{"motion_feature", false}}},
+      {"ablations/no_sot.json", {{"single_object_tracking", false}}},
+      {"ablations/no_rescore.json", {{"rescore", false}}},
+      {"ablations/no_refinement.json", {{"refine_offsets", false}}},
+      {"track_length/T01.json", {{"track_length", 1}, {"heads", {{"refine_waypoints", 1}}}}},
+      {"track_length/T02.json", {{"track_length", 2}, {"heads", {{"refine_waypoints", 2}}}}},
+      {"track_length/T04.json", {{"track_length", 4}, {"heads", {{"refine_waypoints", 4}}}}},
+      {"track_length/T08.json", {{"track_length", 8}, {"heads", {{"refine_waypoints", 4}}}}}};
+  for (const auto& [name, tracking] : changes) {
+    Json expected = full;
+    expected["tracking"] = tracking;
+    EXPECT_EQ(read(dir + name), expected) << name;
+    run_config(load_config(dir + name), name);  // a valid config
+  }
+}
+
 TEST(Config, TheTrackersDecisionsAreKeys) {
   const Json merged = load_config(write_json(
       "tracker_options",

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "autograd/error.h"
 #include "data/synth/dataset_writer.h"
 #include "train/detector_eval.h"
 #include "train/nusc_eval.h"
@@ -69,5 +70,35 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const int64_t observed = count(tracking_results_from_json(read_results_json(observed_path), observed_path));
   const int64_t with_coasted = count(tracking_results_from_json(read_results_json(coasted_path), coasted_path));
   EXPECT_GT(with_coasted, observed);
+  fs::remove_all(root);
+}
+
+// --dataroot / --version: a model's config scored on another dataset (a world of another seed).
+TEST(TrackerEval, ScoresAnotherDatasetThanTheConfigs) {
+  const std::string root = (fs::temp_directory_path() / ("pnp_eval_elsewhere_" + std::to_string(::getpid()))).string();
+  fs::remove_all(root);
+  synth::SynthOptions o;
+  o.out = root + "/other", o.scenes = 2, o.seed = 21, o.scene_seconds = 4, o.quiet = true, o.val_fraction = 0.5;
+  synth::write_synthetic_dataset(o);
+  Json config = Json::parse(R"({"data": {"dataroot": "no/such/world", "version": "v1.0-synth", "val_split": "synth_val", "sweeps": 1},
+                                "voxels": {"size": [0.625, 0.625, 1.0]}})");
+  const std::string config_path = root + "/config.json";
+  std::ofstream(config_path) << config.dump();
+  DetectorEvalOptions options;
+  options.config_path = config_path, options.out_dir = root + "/eval", options.tracker = "kf", options.oracle_detections = true;
+  options.quiet = true;
+  EXPECT_THROW(evaluate_detector(options), Error);  // the config's own dataroot does not exist
+  options.dataroot = root + "/other";
+  const Json m = evaluate_detector(options);
+  EXPECT_EQ(m["dataset"]["dataroot"], root + "/other");
+  EXPECT_EQ(m["dataset"]["split"], "synth_val");
+  EXPECT_NEAR(m["nusc_detection"]["car"]["AP"].get<double>(), 1.0, 1e-12);
+  options.version = "v1.0-elsewhere";
+  try {
+    evaluate_detector(options);
+    ADD_FAILURE() << "a missing version folder must stop";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("v1.0-elsewhere"), std::string::npos) << e.what();
+  }
   fs::remove_all(root);
 }

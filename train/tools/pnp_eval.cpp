@@ -1,8 +1,9 @@
 // pnp_eval: the paper's metrics, printed in its Tables 1-3 layouts and written to DIR/metrics.json.
-//   pnp_eval --config C --checkpoint CK --out DIR [--split S] [--tracker kf] [--oracle-detections]
+//   pnp_eval --config C --checkpoint CK --out DIR [--split S] [--dataroot D --version V] [--tracker kf] [--oracle-detections]
 //       runs the trained detector (or the ground truth with points) over every frame of the split
-//       (default: the config's val_split), with the KF tracker when asked, writes the results
-//       files and scores them (see train/detector_eval.h);
+//       (default: the config's val_split) of the config's dataset or of another one (--dataroot,
+//       --version), with the KF tracker when asked, writes the results files and scores them (see
+//       train/detector_eval.h);
 //   pnp_eval --results FILE.json --dataroot D --version V --split S --out DIR [--classes car,pedestrian]
 //       scores a nuScenes results file from any method: a detection submission with the devkit's
 //       detection AP (train/nusc_eval.h), a tracking one (boxes with tracking_id) with its tracking
@@ -42,9 +43,9 @@ std::vector<std::string> classes_in(const pnp::DetectionResults& results) {
 void evaluate_model(const pnp::DetectorEvalOptions& o) {
   const nlohmann::ordered_json metrics = pnp::evaluate_detector(o);
   const std::string tracker = metrics["method"]["tracker"].get<std::string>();
-  const std::string method = tracker == "pnpnet" ? std::string("PnPNet")
-                                                 : std::string(o.oracle_detections ? "oracle detections" : "PnPNet detector") +
-                                                       (tracker == "none" ? "" : " + " + tracker);
+  const std::string model = metrics["method"]["model"].get<std::string>();
+  const std::string detector = o.oracle_detections ? "oracle detections" : model == "wo_track" ? "PnPNet, w/o track" : "PnPNet detector";
+  const std::string method = tracker == "pnpnet" ? std::string("PnPNet") : detector + (tracker == "none" ? "" : " + " + tracker);
   std::printf("%s", pnp::format_detection_table(metrics, method).c_str());
   if (metrics.contains("nusc_tracking")) std::printf("%s", pnp::format_tracking_table(metrics, method).c_str());
   std::printf("%s", pnp::format_system_table(metrics, method).c_str());
@@ -114,8 +115,9 @@ int main(int argc, char** argv) {
   auto* results_opt = app.add_option("--results", r.results_path, "a nuScenes detection or tracking results file (submission format)");
   auto* config_opt = app.add_option("--config", m.config_path, "the training config of the checkpoint");
   app.add_option("--checkpoint", m.checkpoint, "checkpoint from pnp_train (RUN_DIR/checkpoints/step_N.h5)");
-  app.add_option("--dataroot", r.dataroot, "dataset root (with --results)");
-  app.add_option("--version", r.version, "VERSION folder, e.g. v1.0-trainval or v1.0-synth (with --results)");
+  app.add_option("--dataroot", r.dataroot, "dataset root (with --results; with --config: instead of the config's data.dataroot)");
+  app.add_option("--version", r.version,
+                 "VERSION folder, e.g. v1.0-trainval or v1.0-synth (with --results; with --config: instead of data.version)");
   app.add_option("--split", r.split, "split name (VERSION/splits.json or the official lists)");
   app.add_option("--out", r.out, "folder for metrics.json")->required();
   app.add_option("--classes", r.classes, "classes to score (with --results; default: those in the file)")->delimiter(',');
@@ -130,7 +132,7 @@ int main(int argc, char** argv) {
   try {
     if (!m.config_path.empty()) {
       PNP_CHECK(!m.checkpoint.empty() || m.oracle_detections, "--config needs --checkpoint (or --oracle-detections)");
-      m.out_dir = r.out, m.split = r.split;
+      m.out_dir = r.out, m.split = r.split, m.dataroot = r.dataroot, m.version = r.version;
       evaluate_model(m);
       return 0;
     }

@@ -1,5 +1,7 @@
-// pnp_train: trains the detector from a JSON config (see train/trainer.h, train/config.h).
-//   pnp_train --config configs/synthetic_det.json [--out RUN_DIR] [--resume] [--steps N]
+// pnp_train: trains a model from a JSON config (see train/trainer.h, train/config.h): PnPNet
+// (model.kind "pnpnet", the default: its detector first unless train.init_from, then the whole
+// online loop on clips), the detector alone ("detector") or the w/o-track baseline ("wo_track").
+//   pnp_train --config configs/synthetic_pnpnet.json [--out RUN_DIR] [--resume] [--steps N]
 //   pnp_train --config C --print-config      the merged config: every key, the file's values over the defaults
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -9,10 +11,12 @@
 #include "train/trainer.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"pnp_train: train PnPNet's detector"};
+  CLI::App app{"pnp_train: train PnPNet, its detector or the w/o-track baseline"};
   pnp::TrainOptions options;
   bool print_config = false;
-  app.add_option("--config", options.config_path, "JSON config (configs/synthetic_det.json)")->required();
+  app.add_option("--config", options.config_path,
+                 "JSON config (configs/synthetic_pnpnet.json, synthetic_det.json, synthetic_wo_track.json)")
+      ->required();
   app.add_option("--out", options.out_dir, "run folder (default runs/<config name>)");
   app.add_flag("--resume", options.resume, "continue from the newest checkpoint of the run folder");
   app.add_option("--steps", options.steps_override, "override train.steps");

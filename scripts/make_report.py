@@ -1,0 +1,307 @@
+#!/usr/bin/env python3
+"""results/REPORT.md from scripts/reproduce.sh's run records (RESULTS/runs/NAME.json).
+
+The paper's Tables 1-4 in its layout, our rows beside its nuScenes rows, Figure 4 (metrics
+against the track length T) and Appendix C's curves as PNGs (drawn with build/bin/pnp_plot), the
+held-out world, a verdict per claim of the paper with the seed spread, and every run's config
+hash, checkpoint hash and training time. Runs not recorded yet show as "-" and their claims as
+"not measured yet". Python's standard library only.
+
+  python3 scripts/make_report.py --results results --out results/REPORT.md --plot build/bin/pnp_plot [--quick] [--seconds S]
+"""
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+
+PAPER = {  # the paper's nuScenes car rows (Tables 1-3) and Table 4's changes
+    "table1": {"Megvii": 82.3, "PnPNet, det only": 82.7},
+    "table2": {"PnPNet, KF tracker": {"amota": 76.1, "amotp": 0.52, "ids": 802, "recall": 79.1, "mota": 64.8},
+               "PnPNet": {"amota": 81.5, "amotp": 0.44, "ids": 152, "recall": 81.6, "mota": 69.7}},
+    "table3": {"PnPNet, w/o track": [84.9, 79.8, 90.9, 84.6, 0.69, 0.75, 1.09, 1.14],
+               "PnPNet": [87.1, 82.1, 95.3, 88.4, 0.58, 0.68, 0.93, 1.04]},
+    "table4": {"no_motion_feature": ("motion feature", -0.2, -0.1, 6.2, 5.5),
+               "no_sot": ("single object track", -1.7, -1.7, 2.0, 2.0),
+               "no_rescore": ("trajectory rescore", -7.9, -0.4, 4.7, 4.8),
+               "no_refinement": ("trajectory refine", -2.1, -1.6, 4.8, 4.7),
+               "wo_track": ("whole track module", -2.2, -1.6, 18.0, 17.0)},
+}
+SYSTEM_KEYS = ["AP@IoU0.1", "AP@IoU0.5", "max_recall@IoU0.1", "max_recall@IoU0.5", "ADE@recall0.6", "ADE@recall0.9", "FDE@recall0.6",
+               "FDE@recall0.9"]
+
+
+def load_runs(results):
+    runs = {}
+    folder = os.path.join(results, "runs")
+    for f in sorted(os.listdir(folder)) if os.path.isdir(folder) else []:
+        if f.endswith(".json"):
+            r = json.load(open(os.path.join(folder, f)))
+            runs[r["name"]] = r
+    return runs
+
+
+def metric(runs, name, evaluation, path):
+    """A number of a run's evaluation (path through metrics.json), or None."""
+    try:
+        v = runs[name]["evaluations"][evaluation]
+        for p in path:
+            v = v[p]
+        return float(v) if v is not None else None
+    except (KeyError, TypeError):
+        return None
+
+
+def system(runs, name, evaluation, key):
+    return metric(runs, name, evaluation, ["system", "car", key])
+
+
+def pct(v):
+    return None if v is None else 100 * v
+
+
+def fmt(v, digits=1, suffix=""):
+    return "-" if v is None else ("%." + str(digits) + "f%s") % (v, suffix)
+
+
+def seeds(runs, names, evaluation, get):
+    """Values over the seeds' runs, their mean and half-range (None where missing)."""
+    values = [get(runs, n, evaluation) for n in names]
+    known = [v for v in values if v is not None]
+    if not known:
+        return values, None, None
+    return values, sum(known) / len(known), (max(known) - min(known)) / 2 if len(known) > 1 else None
+
+
+def with_spread(mean, spread, digits=1, suffix=""):
+    if mean is None:
+        return "-"
+    return fmt(mean, digits, suffix) + ("" if spread is None else " ± " + fmt(spread, digits))
+
+
+MAIN = {"pnpnet": ["pnpnet_seed0", "pnpnet_seed1"], "wo_track": ["wo_track_seed0", "wo_track_seed1"]}
+
+
+def table1(runs):
+    det = lambda r, n, e: pct(metric(r, n, e, ["nusc_detection", "car", "AP"]))
+    rows = ["| method | AP (mean of 0.5/1/2/4 m) | paper (nuScenes) |", "|---|---|---|"]
+    _, m, s = seeds(runs, MAIN["pnpnet"], "eval_kf", det)
+    rows.append("| PnPNet, det only (its detector's boxes) | %s | %s |" % (with_spread(m, s), PAPER["table1"]["PnPNet, det only"]))
+    _, m, s = seeds(runs, MAIN["pnpnet"], "eval_pnpnet", det)
+    rows.append("| PnPNet (the tracks' boxes) | %s | - |" % with_spread(m, s))
+    _, m, s = seeds(runs, MAIN["wo_track"], "eval", det)
+    rows.append("| PnPNet, w/o track | %s | - |" % with_spread(m, s))
+    return rows
+
+
+def table2(runs):
+    keys = [("amota", 100, 1, "%"), ("amotp", 1, 2, " m"), ("recall", 100, 1, "%"), ("mota", 100, 1, "%"), ("motp", 1, 2, " m"),
+            ("mt", 1, 0, ""), ("ml", 1, 0, ""), ("fp", 1, 0, ""), ("ids", 1, 0, ""), ("frag", 1, 0, ""), ("tid", 1, 2, " s"),
+            ("lgd", 1, 2, " s")]
+    rows = ["| method | " + " | ".join(k.upper() for k, _, _, _ in keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    for label, evaluation in [("PnPNet, KF tracker", "eval_kf"), ("PnPNet", "eval_pnpnet")]:
+        cells = []
+        for k, scale, digits, suffix in keys:
+            get = lambda r, n, e, k=k, scale=scale: (lambda v: None if v is None else scale * v)(metric(r, n, e, ["nusc_tracking", "car", k]))
+            _, m, s = seeds(runs, MAIN["pnpnet"], evaluation, get)
+            cells.append(with_spread(m, s, digits, suffix))
+        rows.append("| %s (ours) | %s |" % (label, " | ".join(cells)))
+    for label, p in PAPER["table2"].items():
+        rows.append("| %s (paper) | %.1f%% | %.2f m | %.1f%% | %.1f%% | | | | | %d | | | |" % (label, p["amota"], p["amotp"], p["recall"], p["mota"], p["ids"]))
+    return rows
+
+
+def system_cells(runs, names, evaluation):
+    cells = []
+    for k in SYSTEM_KEYS:
+        scale, digits = (100, 1) if k.startswith(("AP", "max")) else (1, 2)
+        get = lambda r, n, e, k=k, scale=scale: (lambda v: None if v is None else scale * v)(system(r, n, e, k))
+        _, m, s = seeds(runs, names, evaluation, get)
+        cells.append(with_spread(m, s, digits))
+    return cells
+
+
+def table3(runs):
+    head = "| method | AP@0.1 | AP@0.5 | max recall@0.1 | max recall@0.5 | ADE 60% | ADE 90% | FDE 60% | FDE 90% |"
+    rows = [head, "|---" * 9 + "|"]
+    rows.append("| PnPNet, w/o track (ours) | " + " | ".join(system_cells(runs, MAIN["wo_track"], "eval")) + " |")
+    rows.append("| PnPNet (ours) | " + " | ".join(system_cells(runs, MAIN["pnpnet"], "eval_pnpnet")) + " |")
+    rows.append("| PnPNet, KF tracker (ours) | " + " | ".join(system_cells(runs, MAIN["pnpnet"], "eval_kf")) + " |")
+    for label, p in PAPER["table3"].items():
+        rows.append("| %s (paper, nuScenes) | %s |" % (label, " | ".join(str(x) for x in p)))
+    return rows
+
+
+def prediction_level(runs, names):
+    """The highest recall level (0.9, else 0.6) at which every named run has ADE."""
+    for level in ("0.9", "0.6"):
+        if all(system(runs, n, e, "ADE@recall" + level) is not None for n, e in names):
+            return level
+    return None
+
+
+def table4(runs):
+    rows = ["| module removed | AP@0.5 IoU | max recall@0.1 | ADE | FDE | paper: AP | max recall | ADE 90% | FDE 90% |", "|---" * 9 + "|"]
+    names = [("full", "eval")] + [(n, "eval") for n in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement")]
+    level = prediction_level(runs, [x for x in names if x[0] in runs] + ([("wo_track_seed0", "eval")] if "wo_track_seed0" in runs else []))
+    for name, label in [(n, PAPER["table4"][n][0]) for n in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement", "wo_track")]:
+        run, evaluation = (name, "eval") if name != "wo_track" else ("wo_track_seed0", "eval")
+        base = ("full", "eval") if name != "wo_track" else ("pnpnet_seed0", "eval_pnpnet")
+        cells = []
+        for key, relative in [("AP@IoU0.5", False), ("max_recall@IoU0.1", False), ("ADE@recall" + (level or "0.6"), True),
+                              ("FDE@recall" + (level or "0.6"), True)]:
+            a, b = system(runs, run, evaluation, key), system(runs, base[0], base[1], key)
+            if a is None or b is None:
+                cells.append("-")
+            elif relative:
+                cells.append("%+.1f%%" % (100 * (a - b) / b))
+            else:
+                cells.append("%+.1f" % (100 * (a - b)))
+        p = PAPER["table4"][name]
+        rows.append("| %s | %s | %+.1f | %+.1f | %+.1f%% | %+.1f%% |" % (label, " | ".join(cells), p[1], p[2], p[3], p[4]))
+    note = ("ADE and FDE at %s%% recall (the highest level every run reaches)" % ("90" if level == "0.9" else "60")) if level else "ADE and FDE not measured yet"
+    return rows, note
+
+
+def track_length(runs):
+    points = []
+    for name, T in [("T01", 1), ("T02", 2), ("T04", 4), ("T08", 8), ("full", 16)]:
+        values = [system(runs, name, "eval", k) for k in ("AP@IoU0.5", "max_recall@IoU0.1", "ADE@recall0.6", "FDE@recall0.6")]
+        points.append((T, name, values))
+    return points
+
+
+def plot(tool, out, title, x_label, series):
+    spec = out[:-4] + ".plot.json"
+    json.dump({"title": title, "x_label": x_label, "log_y": False, "series": series}, open(spec, "w"))
+    subprocess.run([tool, "--spec", spec, "--out", out], check=True)
+    os.remove(spec)
+
+
+def figure4(runs, results, tool):
+    points = track_length(runs)
+    known = [(T, v) for T, _, v in points if all(x is not None for x in v)]
+    if len(known) < 2:
+        return None
+    colours = [[40, 110, 220], [220, 90, 40]]
+    perception = [{"name": n, "colour": colours[i], "points": [[T, 100 * v[i]] for T, v in known]}
+                  for i, n in enumerate(["AP@0.5 IoU (%)", "max recall@0.1 IoU (%)"])]
+    prediction = [{"name": n, "colour": colours[i], "points": [[T, v[2 + i]] for T, v in known]}
+                  for i, n in enumerate(["ADE@60% recall (m)", "FDE@60% recall (m)"])]
+    plot(tool, os.path.join(results, "figure4_perception.png"), "perception against the track length T", "T (frames)", perception)
+    plot(tool, os.path.join(results, "figure4_prediction.png"), "prediction against the track length T", "T (frames)", prediction)
+    return points
+
+
+def claims(runs):
+    """Each claim of the paper: the measured differences, the seed spread, and a verdict."""
+    out = []
+
+    def diff(name_a, eval_a, name_b, eval_b, get):
+        _, a, sa = seeds(runs, name_a, eval_a, get)
+        _, b, sb = seeds(runs, name_b, eval_b, get)
+        if a is None or b is None:
+            return None
+        return a - b, max(x for x in (sa, sb, 0) if x is not None)
+
+    def verdict(d, better_if_negative=False, unit=""):
+        if d is None:
+            return "not measured yet"
+        delta, spread = d
+        good = delta < 0 if better_if_negative else delta > 0
+        size = "beyond" if abs(delta) > spread else "within"
+        return "%s (%+.2f%s, %s the seed spread ±%.2f)" % ("holds" if good else "does not hold", delta, unit, size, spread)
+
+    P, W = MAIN["pnpnet"], MAIN["wo_track"]
+    rec = lambda r, n, e: pct(system(r, n, e, "max_recall@IoU0.1"))
+    ade = lambda r, n, e: system(r, n, e, "ADE@recall0.6")
+    fde = lambda r, n, e: system(r, n, e, "FDE@recall0.6")
+    out.append("- Tracking in the loop beats w/o track on max recall at IoU 0.1: " + verdict(diff(P, "eval_pnpnet", W, "eval", rec), unit=" points"))
+    out.append("- ... and on ADE at 60%% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", ade), True, " m"))
+    out.append("- ... and on FDE at 60%% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", fde), True, " m"))
+    amota = lambda r, n, e: pct(metric(r, n, e, ["nusc_tracking", "car", "amota"]))
+    ids = lambda r, n, e: metric(r, n, e, ["nusc_tracking", "car", "ids"])
+    out.append("- PnPNet beats the KF tracker on AMOTA: " + verdict(diff(P, "eval_pnpnet", P, "eval_kf", amota), unit=" points"))
+    out.append("- PnPNet beats the KF tracker on IDS: " + verdict(diff(P, "eval_pnpnet", P, "eval_kf", ids), True))
+    for name in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement"):
+        label = PAPER["table4"][name][0]
+        d = diff(["full"], "eval", [name], "eval", lambda r, n, e: pct(system(r, n, e, "AP@IoU0.5")))
+        e = diff(["full"], "eval", [name], "eval", ade)
+        out.append("- The %s helps (one seed; full minus ablated): AP@0.5 %s; ADE %s" %
+                   (label, verdict(d, unit=" points"), verdict(e, True, " m")))
+    return out
+
+
+def machine():
+    model = ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return "%s, %d logical CPUs, %s" % (model or platform.processor(), os.cpu_count() or 0, platform.platform())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--plot", default="build/bin/pnp_plot")
+    ap.add_argument("--seconds", type=int, default=0)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    runs = load_runs(a.results)
+    lines = ["# PnPNet on the synthetic world: the paper's evaluation reproduced", ""]
+    if a.quick:
+        lines += ["**`scripts/reproduce.sh --quick`: a 3-scene world and tiny step counts; these numbers mean nothing.**", ""]
+    lines += ["Written by `scripts/make_report.py` from the run records in `%s/runs/` (%s); every number below is read from" % (a.results, datetime.date.today()),
+              "them. `scripts/reproduce.sh` makes them; main rows are the mean ± half the range of two seeds.", "",
+              "Machine: " + machine() + ".", ""]
+    lines += ["## Table 1: detection (nuScenes detection AP, car, synth_val)", ""] + table1(runs) + [""]
+    lines += ["## Table 2: tracking (nuScenes tracking metrics, car, synth_val)", ""] + table2(runs) + [""]
+    lines += ["## Table 3: perception and prediction (all objects, every 10 Hz frame)", ""] + table3(runs) + [""]
+    rows, note = table4(runs)
+    lines += ["## Table 4: ablations (changes relative to the full model, one seed)", "",
+              "Each row differs from `configs/ablations/full.json` in one switch and starts from the same detector; the last row is the",
+              "w/o-track baseline against PnPNet (both from scratch, seed 0). AP and recall in points, %s in percent." % note, ""] + rows + [""]
+    points = figure4(runs, a.results, a.plot)
+    lines += ["## Figure 4: track length", ""]
+    lines += ["| T | run | AP@0.5 | max recall@0.1 | ADE@60% | FDE@60% |", "|---|---|---|---|---|---|"]
+    for T, name, v in track_length(runs):
+        lines.append("| %d | %s | %s | %s | %s | %s |" % (T, name, fmt(pct(v[0])), fmt(pct(v[1])), fmt(v[2], 2), fmt(v[3], 2)))
+    if points:
+        lines += ["", "![perception against T](figure4_perception.png) ![prediction against T](figure4_prediction.png)"]
+    lines += ["", "## Appendix C: FDE against recall", ""]
+    for name, evaluation in [("pnpnet_seed0", "eval_pnpnet"), ("pnpnet_seed0", "eval_kf"), ("wo_track_seed0", "eval")]:
+        png = "runs/%s_%s_fde_vs_recall_car.png" % (name, evaluation)
+        if os.path.exists(os.path.join(a.results, png)):
+            lines.append("![%s %s](%s)" % (name, evaluation, png))
+    lines += ["", "## Held-out world (another seed, no run trained on it)", "",
+              "| method | AP | AMOTA | IDS | max recall@0.1 | ADE@60% | FDE@60% |", "|---|---|---|---|---|---|---|"]
+    for label, evaluation in [("PnPNet", "eval_pnpnet"), ("PnPNet, KF tracker", "eval_kf")]:
+        g = lambda path: metric(runs, "heldout", evaluation, path)
+        lines.append("| %s | %s | %s | %s | %s | %s | %s |" % (label, fmt(pct(g(["nusc_detection", "car", "AP"]))), fmt(pct(g(["nusc_tracking", "car", "amota"])), 1, "%"),
+                                                            fmt(g(["nusc_tracking", "car", "ids"]), 0), fmt(pct(g(["system", "car", "max_recall@IoU0.1"]))),
+                                                            fmt(g(["system", "car", "ADE@recall0.6"]), 2), fmt(g(["system", "car", "FDE@recall0.6"]), 2)))
+    lines += ["", "## The paper's claims on our data", ""] + claims(runs) + [""]
+    discussion = os.path.join(a.results, "discussion.md")
+    if os.path.exists(discussion):
+        lines += open(discussion).read().rstrip().splitlines() + [""]
+    lines += ["## Runs", "", "| run | config (sha256, 16 hex) | last checkpoint (sha256, 16 hex) | training |", "|---|---|---|---|"]
+    for name, r in runs.items():
+        lines.append("| %s | %s | %s | %d min %d s |" % (name, r["config_sha256_16"], r["checkpoint_sha256"][:16], r["train_seconds"] // 60, r["train_seconds"] % 60))
+    lines += ["", "Commands: `scripts/reproduce.sh%s` (this report; the configs it derived are in the records);" % (" --quick" if a.quick else ""),
+              "each run is `build/bin/pnp_train --config RUNS/configs/NAME.json --out RUNS/NAME` and `build/bin/pnp_eval --config ... --checkpoint ...`",
+              "(`--tracker kf` for the KF rows, `--dataroot datasets/synth_heldout --version v1.0-synth` for the held-out world)."]
+    if a.seconds:
+        lines.append("This invocation of reproduce.sh took %d min %d s." % (a.seconds // 60, a.seconds % 60))
+    tmp = a.out + ".tmp"
+    open(tmp, "w").write("\n".join(lines) + "\n")
+    os.replace(tmp, a.out)
+
+
+if __name__ == "__main__":
+    main()
