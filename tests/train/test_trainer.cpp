@@ -1,6 +1,7 @@
 // pnp_train's trainer: a run writes its folder; a run interrupted and resumed from its checkpoint
 // logs exactly the losses of an uninterrupted run; resuming a finished run says so; a diverged
-// run (NaN) stops naming the step and the clip and keeps its last good checkpoint. Trains tiny
+// run (NaN) stops naming the step and the clip and keeps its last good checkpoint; two runs from one
+// seed are bit-identical; the w/o-track baseline trains through the same loop. Trains tiny
 // models for seconds: labelled slow.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -13,6 +14,7 @@
 #include "common/errors.h"
 #include "data/synth/dataset_writer.h"
 #include "layers/checkpoint.h"
+#include "pnpnet/wo_track.h"
 #include "train/trainer.h"
 
 using namespace pnp;
@@ -177,6 +179,60 @@ TEST(Trainer, PnPNetTrainsAfterItsDetectorAndResumesExactly) {
   Rng rng(0);
   PnPNet<float> model(rc.backbone(), rc.header(), rc.tracker_config(), rng);
   EXPECT_NO_THROW(load_checkpoint<float>(straight.out_dir + "/checkpoints/step_00000006.h5", model, nullptr, nullptr, true));
+}
+
+// Two runs from one seed log the same values (every term but the timings) and end on the same
+// weights, bit for bit; the w/o-track baseline trains through the same loop, its detector phase
+// the same as PnPNet's.
+TEST(Trainer, TwoRunsWithOneSeedAreBitIdenticalAndTheWoTrackBaselineSharesTheDetectorPhase) {
+  auto config_of = [](const std::string& name, const std::string& kind) {
+    return write_config(name, [&](Json& c) {
+      c["model"]["kind"] = kind;
+      c["model"]["forecast_header"] = Json::parse(R"({"layers": 1, "channels": 8, "norm_groups": 4})");
+      c["tracking"] = Json::parse(R"({"track_length": 3, "feature_memory": 3, "heads": {"object_feature": 8, "merge_hidden": [8],
+          "trajectory_feature": 8, "pair_hidden": [8], "unary_hidden": [8], "refine_hidden": [8], "predict_hidden": [8], "refine_waypoints": 2}})");
+      c["train"]["detector_steps"] = 2, c["train"]["steps"] = 3, c["train"]["clip_length"] = 4, c["train"]["memory_frames"] = 1;
+    });
+  };
+  auto run = [](const std::string& config, const std::string& out) {
+    TrainOptions o;
+    o.config_path = config, o.out_dir = workspace().root + "/" + out, o.quiet = true;
+    run_training(o);
+    std::vector<Json> lines;
+    std::ifstream in(o.out_dir + "/metrics.jsonl");
+    for (std::string line; std::getline(in, line);) {
+      Json j = Json::parse(line);
+      j.erase("steps_per_s"), j.erase("loader_wait_s");  // timings
+      lines.push_back(j);
+    }
+    return lines;
+  };
+  const std::string pnpnet = config_of("same_seed", "pnpnet");
+  const std::vector<Json> first = run(pnpnet, "same_seed_a"), second = run(pnpnet, "same_seed_b");
+  ASSERT_EQ(first.size(), 5u);
+  EXPECT_EQ(first, second);
+  const RunConfig rc = run_config(load_config(pnpnet), pnpnet);
+  Rng rng_a(3), rng_b(4);
+  PnPNet<float> a(rc.backbone(), rc.header(), rc.tracker_config(), rng_a), b(rc.backbone(), rc.header(), rc.tracker_config(), rng_b);
+  load_checkpoint<float>(workspace().root + "/same_seed_a/checkpoints/step_00000005.h5", a, nullptr, nullptr, true);
+  load_checkpoint<float>(workspace().root + "/same_seed_b/checkpoints/step_00000005.h5", b, nullptr, nullptr, true);
+  const auto pa = a.named_parameters(), pb = b.named_parameters();
+  for (size_t k = 0; k < pa.size(); ++k)
+    for (int64_t i = 0; i < pa[k].second->value().numel(); ++i)
+      ASSERT_EQ(pa[k].second->value().data()[i], pb[k].second->value().data()[i]) << pa[k].first;
+  const std::vector<Json> wo_track = run(config_of("wo_track", "wo_track"), "wo_track");
+  ASSERT_EQ(wo_track.size(), 5u);
+  for (size_t k = 0; k < 2; ++k) EXPECT_EQ(wo_track[k], first[k]) << "detector step " << k + 1;
+  for (size_t k = 2; k < 5; ++k) {
+    EXPECT_TRUE(wo_track[k].contains("predict") && wo_track[k].contains("detect")) << k;
+    EXPECT_FALSE(wo_track[k].contains("affinity")) << k;
+  }
+  // (This tiny world's cars near the ego are parked: its forecast loss is 0 here; train/test_forecast_targets.cpp checks the loss.)
+  const std::string wo_config = workspace().root + "/wo_track.json";
+  const RunConfig wc = run_config(load_config(wo_config), wo_config);
+  Rng rng_c(5);
+  WoTrackNet<float> baseline(wc.backbone(), wc.header(), wc.forecast_header(), wc.forecast_waypoints(), rng_c);
+  EXPECT_NO_THROW(load_checkpoint<float>(workspace().root + "/wo_track/checkpoints/step_00000005.h5", baseline, nullptr, nullptr, true));
 }
 
 TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
