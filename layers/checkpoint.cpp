@@ -216,8 +216,14 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 }
 
 template <class T>
-CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta,
-                                     bool strict) {
+CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta, bool strict,
+                                     const std::vector<std::string>& modules) {
+  auto selected = [&](const std::string& name) {
+    if (modules.empty()) return true;
+    for (const std::string& m : modules)
+      if (name.rfind(m + ".", 0) == 0) return true;
+    return false;
+  };
   quiet_hdf5();
   check(::access(path.c_str(), R_OK) == 0, path, "not found or not readable");
   check(H5Fis_hdf5(path.c_str()) > 0, path, "is not an HDF5 file (truncated, or not a checkpoint)");
@@ -240,7 +246,8 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
   Handle model_group(H5Gopen2(file, "model", H5P_DEFAULT), H5Gclose);
   std::vector<std::string> in_file = dataset_names(model_group);
   std::map<std::string, bool> seen;
-  for (const auto& n : in_file) seen[n] = false;
+  for (const auto& n : in_file)
+    if (selected(n)) seen[n] = false;
 
   CheckpointLoadReport report;
   std::vector<std::pair<std::string, Tensor<T>*>> targets;
@@ -248,6 +255,7 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
   for (auto& [name, b] : model.named_buffers()) targets.emplace_back(name, b);
   std::vector<std::pair<Tensor<T>*, std::string>> to_load;
   for (auto& [name, tensor] : targets) {
+    if (!selected(name)) continue;
     auto it = seen.find(name);
     if (it == seen.end()) {
       report.missing.push_back(name);
@@ -303,7 +311,9 @@ CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, 
 
 template void save_checkpoint(const std::string&, Module<float>&, Optimizer<float>*, const CheckpointMeta&);
 template void save_checkpoint(const std::string&, Module<double>&, Optimizer<double>*, const CheckpointMeta&);
-template CheckpointLoadReport load_checkpoint(const std::string&, Module<float>&, Optimizer<float>*, CheckpointMeta*, bool);
-template CheckpointLoadReport load_checkpoint(const std::string&, Module<double>&, Optimizer<double>*, CheckpointMeta*, bool);
+template CheckpointLoadReport load_checkpoint(const std::string&, Module<float>&, Optimizer<float>*, CheckpointMeta*, bool,
+                                              const std::vector<std::string>&);
+template CheckpointLoadReport load_checkpoint(const std::string&, Module<double>&, Optimizer<double>*, CheckpointMeta*, bool,
+                                              const std::vector<std::string>&);
 
 }  // namespace pnp

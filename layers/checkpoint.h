@@ -48,8 +48,10 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 // The optimizer state is loaded when `optimizer` is given and the file has one of the same type;
 // its entries are checked like the model's (skipped and reported when not strict). Everything is
 // checked before anything is loaded, so a load that throws leaves the model untouched.
+// `modules` (not empty): only the entries under these top-level names ("backbone" covers
+// "backbone.*") take part, in the model and in the file; the rest of either is left alone.
 template <class T>
 CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta,
-                                     bool strict = true);
+                                     bool strict = true, const std::vector<std::string>& modules = {});
 
 }  // namespace pnp

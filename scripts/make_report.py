@@ -18,8 +18,8 @@ import subprocess
 
 PAPER = {  # the paper's nuScenes car rows (Tables 1-3) and Table 4's changes
     "table1": {"Megvii": 82.3, "PnPNet, det only": 82.7},
-    "table2": {"PnPNet, KF tracker": {"amota": 76.1, "amotp": 0.52, "ids": 802, "recall": 79.1, "mota": 64.8},
-               "PnPNet": {"amota": 81.5, "amotp": 0.44, "ids": 152, "recall": 81.6, "mota": 69.7}},
+    "table2": {"PnPNet, KF tracker": ["76.1%", "0.52 m", "79.1%", "64.8%", "0.24 m", "2351", "745", "7555", "802", "628", "0.51 s", "0.97 s"],
+               "PnPNet": ["81.5%", "0.44 m", "81.6%", "69.7%", "0.26 m", "2518", "804", "6771", "152", "310", "0.30 s", "0.57 s"]},
     "table3": {"PnPNet, w/o track": [84.9, 79.8, 90.9, 84.6, 0.69, 0.75, 1.09, 1.14],
                "PnPNet": [87.1, 82.1, 95.3, 88.4, 0.58, 0.68, 0.93, 1.04]},
     "table4": {"no_motion_feature": ("motion feature", -0.2, -0.1, 6.2, 5.5),
@@ -108,7 +108,7 @@ def table2(runs):
             cells.append(with_spread(m, s, digits, suffix))
         rows.append("| %s (ours) | %s |" % (label, " | ".join(cells)))
     for label, p in PAPER["table2"].items():
-        rows.append("| %s (paper) | %.1f%% | %.2f m | %.1f%% | %.1f%% | | | | | %d | | | |" % (label, p["amota"], p["amotp"], p["recall"], p["mota"], p["ids"]))
+        rows.append("| %s (paper, nuScenes) | %s |" % (label, " | ".join(p)))
     return rows
 
 
@@ -203,23 +203,24 @@ def claims(runs):
         _, b, sb = seeds(runs, name_b, eval_b, get)
         if a is None or b is None:
             return None
-        return a - b, max(x for x in (sa, sb, 0) if x is not None)
+        spreads = [x for x in (sa, sb) if x is not None]
+        return a - b, max(spreads) if spreads else None
 
     def verdict(d, better_if_negative=False, unit=""):
         if d is None:
             return "not measured yet"
         delta, spread = d
         good = delta < 0 if better_if_negative else delta > 0
-        size = "beyond" if abs(delta) > spread else "within"
-        return "%s (%+.2f%s, %s the seed spread ±%.2f)" % ("holds" if good else "does not hold", delta, unit, size, spread)
+        where = "one seed so far" if spread is None else "%s the seed spread ±%.2f" % ("beyond" if abs(delta) > spread else "within", spread)
+        return "%s (%+.2f%s, %s)" % ("holds" if good else "does not hold", delta, unit, where)
 
     P, W = MAIN["pnpnet"], MAIN["wo_track"]
     rec = lambda r, n, e: pct(system(r, n, e, "max_recall@IoU0.1"))
     ade = lambda r, n, e: system(r, n, e, "ADE@recall0.6")
     fde = lambda r, n, e: system(r, n, e, "FDE@recall0.6")
     out.append("- Tracking in the loop beats w/o track on max recall at IoU 0.1: " + verdict(diff(P, "eval_pnpnet", W, "eval", rec), unit=" points"))
-    out.append("- ... and on ADE at 60%% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", ade), True, " m"))
-    out.append("- ... and on FDE at 60%% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", fde), True, " m"))
+    out.append("- ... and on ADE at 60% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", ade), True, " m"))
+    out.append("- ... and on FDE at 60% recall: " + verdict(diff(P, "eval_pnpnet", W, "eval", fde), True, " m"))
     amota = lambda r, n, e: pct(metric(r, n, e, ["nusc_tracking", "car", "amota"]))
     ids = lambda r, n, e: metric(r, n, e, ["nusc_tracking", "car", "ids"])
     out.append("- PnPNet beats the KF tracker on AMOTA: " + verdict(diff(P, "eval_pnpnet", P, "eval_kf", amota), unit=" points"))

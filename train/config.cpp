@@ -44,7 +44,7 @@ PNP_CONFIG_KEYS(KalmanConfig, position_noise_m, heading_noise_rad, acceleration_
                 size_smoothing)
 PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast_score_decay)
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
-                augment, init_from, detector_steps, batch_clips, memory_frames, tape_frames)
+                augment, init_from, init_modules, detector_steps, batch_clips, memory_frames, tape_frames)
 PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks)
 PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracking, tracking_loss, tracker, train, results)
 
@@ -56,6 +56,7 @@ namespace {
 const std::set<std::string>& variable_length_lists() {
   static const std::set<std::string> keys = {"model.classes",
                                              "train.lr_milestones",
+                                             "train.init_modules",
                                              "tracking.heads.merge_hidden",
                                              "tracking.heads.pair_hidden",
                                              "tracking.heads.unary_hidden",

@@ -82,11 +82,12 @@ struct TrainConfig {
   int64_t checkpoint_every = 2000;  // a multiple of log_every
   AugmentConfig augment;
   // PnPNet training (model.kind "pnpnet", and "wo_track" alike):
-  std::string init_from;       // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
-  int64_t detector_steps = 0;  // without init_from: detection-only steps (clips of 1 frame) run first in the same run
-  int64_t batch_clips = 1;     // clips a step; their gradients add in clip order (decision: the paper's 8 does not fit 2 cores)
-  int64_t memory_frames = 0;   // frames opening a clip run without gradient or loss, only to fill the memories
-  int64_t tape_frames = -1;    // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
+  std::string init_from;                  // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
+  std::vector<std::string> init_modules;  // with init_from: only these modules load (e.g. ["backbone", "header"]; empty: all that match)
+  int64_t detector_steps = 0;             // without init_from: detection-only steps (clips of 1 frame) run first in the same run
+  int64_t batch_clips = 1;                // clips a step; their gradients add in clip order (decision: the paper's 8 does not fit 2 cores)
+  int64_t memory_frames = 0;              // frames opening a clip run without gradient or loss, only to fill the memories
+  int64_t tape_frames = -1;               // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
 };
 
 struct RunConfig {

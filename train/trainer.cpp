@@ -166,10 +166,17 @@ StepDecaySchedule phase_schedule(const TrainConfig& tc, int64_t steps) {
 
 // train.init_from: the entries of another checkpoint that fit (a detector's into PnPNet), or a
 // clear error when nothing fits or a shape differs (another grid, other widths).
-void initialise_from(const std::string& path, Detector<float>& model, const std::string& where) {  // where: the config file
+void initialise_from(const std::string& path, const std::vector<std::string>& modules, Detector<float>& model,
+                     const std::string& where) {  // where: the config file
   PNP_CHECK(fs::exists(path), where, ": 'train.init_from' names ", path, ", which does not exist");
+  for (const std::string& m : modules) {  // train.init_modules: each names a module of this model
+    bool found = false;
+    for (const auto& [name, p] : model.named_parameters()) found |= name.rfind(m + ".", 0) == 0;
+    PNP_CHECK(found, where, ": 'train.init_modules' names '", m, "', which is not a module of model.kind's model (",
+              "backbone, header, and tracking for pnpnet or forecast for wo_track)");
+  }
   CheckpointMeta meta;
-  const CheckpointLoadReport report = load_checkpoint<float>(path, model, nullptr, &meta, false);
+  const CheckpointLoadReport report = load_checkpoint<float>(path, model, nullptr, &meta, false, modules);
   if (!meta.config_json.empty() && meta.config_json != "{}") {  // the same input grid, or the weights read other cells
     const Json trained = Json::parse(meta.config_json), ours = load_config(where);
     PNP_CHECK(!trained.contains("voxels") || trained["voxels"] == ours["voxels"], where, ": 'train.init_from' ", path,
@@ -226,7 +233,8 @@ std::unique_ptr<Detector<float>> make_model(const RunConfig& rc, const TrainOpti
     model = std::make_unique<WoTrackNet<float>>(rc.backbone(), rc.header(), rc.forecast_header(), rc.forecast_waypoints(), init_rng);
   else
     model = std::make_unique<Detector<float>>(rc.backbone(), rc.header(), init_rng);
-  if (!options.resume && !rc.train.init_from.empty()) initialise_from(rc.train.init_from, *model, options.config_path);
+  if (!options.resume && !rc.train.init_from.empty())
+    initialise_from(rc.train.init_from, rc.train.init_modules, *model, options.config_path);
   return model;
 }
 

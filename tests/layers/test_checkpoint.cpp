@@ -163,6 +163,28 @@ TEST(Checkpoint, PartialLoadReportsMissingAndUnexpected) {
   EXPECT_FALSE(back.unexpected.empty());
 }
 
+// A load of some modules alone: the others are left as they are, in the model and in the file,
+// even where their shapes differ (an end-to-end model's detector from a model of other heads).
+TEST(Checkpoint, ALoadOfSomeModulesLeavesTheOthersAlone) {
+  TinyModel source(8, 1), other_heads(16, 2);  // the LSTM and the head differ in shape
+  const std::string path = temp_path("modules.h5");
+  save_checkpoint<float>(path, source, nullptr, {});
+  const Tensor<float> lstm_before = other_heads.named_parameters()[2].second->value().clone();
+  EXPECT_THROW(load_checkpoint<float>(path, other_heads, nullptr, nullptr, true), Error);
+  const CheckpointLoadReport r = load_checkpoint<float>(path, other_heads, nullptr, nullptr, true, {"conv", "norm"});
+  EXPECT_TRUE(r.shape_mismatches.empty() && r.missing.empty() && r.unexpected.empty());
+  for (const std::string& name : r.loaded) EXPECT_TRUE(name.rfind("conv.", 0) == 0 || name.rfind("norm.", 0) == 0) << name;
+  const auto src = source.named_parameters(), dst = other_heads.named_parameters();
+  for (int64_t i = 0; i < src[0].second->value().numel(); ++i)
+    EXPECT_EQ(src[0].second->value().data()[i], dst[0].second->value().data()[i]);
+  const Tensor<float>& lstm_after = other_heads.named_parameters()[2].second->value();
+  for (int64_t i = 0; i < lstm_after.numel(); ++i) EXPECT_EQ(lstm_after.data()[i], lstm_before.data()[i]);
+  size_t selected = 0;  // conv's weight and bias, norm's weight, bias and running statistics
+  for (const auto& [name, p] : other_heads.named_parameters()) selected += name.rfind("conv.", 0) == 0 || name.rfind("norm.", 0) == 0;
+  for (const auto& [name, b] : other_heads.named_buffers()) selected += name.rfind("conv.", 0) == 0 || name.rfind("norm.", 0) == 0;
+  EXPECT_EQ(r.loaded.size(), selected);
+}
+
 TEST(Checkpoint, BadFilesAreClearErrors) {
   TinyModel model;
   const std::string missing = temp_path("does_not_exist.h5");

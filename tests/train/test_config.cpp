@@ -105,6 +105,7 @@ TEST(Config, EachAblationDiffersFromTheFullModelInItsSwitchAlone) {
   Json base = read(dir + "synthetic_pnpnet.json");
   base["train"]["detector_steps"] = 0;
   base["train"]["init_from"] = "runs/reproduce/pnpnet_seed0/checkpoints/step_00003000.h5";
+  base["train"]["init_modules"] = {"backbone", "header"};  // the detector alone: the tracking heads start from the seed
   const Json full = read(dir + "ablations/full.json");
   EXPECT_EQ(full, base);
   const std::vector<std::pair<std::string, Json>> changes = {

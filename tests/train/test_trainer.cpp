@@ -270,6 +270,13 @@ TEST(Trainer, PnPNetsBadInputIsNamedBeforeAnyWork) {
                       })
                 .find("is a model of other shapes"),
             std::string::npos);
+  EXPECT_NE(
+      error_for("init_modules",
+                [&](Json& c) {
+                  c["train"].erase("detector_steps"), c["train"]["init_from"] = init, c["train"]["init_modules"] = {"backbone", "heads"};
+                })
+          .find("'train.init_modules' names 'heads'"),
+      std::string::npos);
   EXPECT_NE(error_for("init_missing", [](Json& c) { c["train"].erase("detector_steps"), c["train"]["init_from"] = "/nonexistent.h5"; })
                 .find("does not exist"),
             std::string::npos);  // A detector of the same widths on another voxel grid: every shape fits, the grid does not.
