@@ -218,6 +218,7 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 template <class T>
 CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta, bool strict,
                                      const std::vector<std::string>& modules) {
+  check(modules.empty() || !optimizer, path, "a load of some modules alone takes no optimizer state (give no optimizer)");
   auto selected = [&](const std::string& name) {
     if (modules.empty()) return true;
     for (const std::string& m : modules)

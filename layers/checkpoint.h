@@ -49,7 +49,8 @@ void save_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* op
 // its entries are checked like the model's (skipped and reported when not strict). Everything is
 // checked before anything is loaded, so a load that throws leaves the model untouched.
 // `modules` (not empty): only the entries under these top-level names ("backbone" covers
-// "backbone.*") take part, in the model and in the file; the rest of either is left alone.
+// "backbone.*") take part, in the model and in the file; the rest of either is left alone; no
+// optimizer may be given then (its state belongs to every parameter).
 template <class T>
 CheckpointLoadReport load_checkpoint(const std::string& path, Module<T>& model, Optimizer<T>* optimizer, CheckpointMeta* meta,
                                      bool strict = true, const std::vector<std::string>& modules = {});

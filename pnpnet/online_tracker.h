@@ -103,9 +103,9 @@ struct TrackReport {
   int32_t class_index = 0;
   BevBox box_ego, box_world;
   double score = 0;
-  int64_t length = 0;                                               // frames since birth
-  bool from_sot = false;                                            // continued by single-object tracking at this frame
-  double vx_ego = 0, vy_ego = 0;                                    // finite difference of its last two positions, m/s (0 for a newborn)
+  int64_t length = 0;             // frames since birth
+  bool from_sot = false;          // continued by single-object tracking at this frame
+  double vx_ego = 0, vy_ego = 0;  // finite difference of its last two positions over their time apart, m/s (0 for a newborn)
   std::vector<std::array<double, 2>> forecast_ego, forecast_world;  // [W] x, y
 };
 

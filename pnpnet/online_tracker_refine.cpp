@@ -166,8 +166,11 @@ std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>& forecast) const
     r.box_world = t.waypoints.back().box;
     r.box_ego = to_ego.apply(r.box_world);
     if (t.waypoints.size() >= 2 && info.dt_s > 0) {
-      const BevBox prev = to_ego.apply(t.waypoints[t.waypoints.size() - 2].box);
-      r.vx_ego = (r.box_ego.x - prev.x) / info.dt_s, r.vy_ego = (r.box_ego.y - prev.y) / info.dt_s;
+      const Waypoint<T>& before = t.waypoints[t.waypoints.size() - 2];
+      const BevBox prev = to_ego.apply(before.box);
+      // Over the time between the two positions: a frame step, or longer for a track that waited for a match.
+      const double dt = before.frame == frame_ - 1 ? info.dt_s : 1e-6 * double(info.timestamp_us - before.timestamp_us);
+      r.vx_ego = (r.box_ego.x - prev.x) / dt, r.vy_ego = (r.box_ego.y - prev.y) / dt;
     }
     for (int64_t s = 0; s < W; ++s) {
       const double x = double(forecast.value().at({int64_t(k), s, 0})), y = double(forecast.value().at({int64_t(k), s, 1}));

@@ -4,7 +4,7 @@
 //   forecast header  the detection header's layout (model.forecast_header: 3x3 convs, GroupNorm,
 //                    ReLU), then a 1x1 conv to 2 W C channels; for class c and waypoint k,
 //                    channels 2 (c W + k) and 2 (c W + k) + 1 are (dx, dy) in metres of the object's
-//                    centre at +k steps from its centre now, in the frame's ego coordinates.
+//                    centre at +(k + 1) steps (k from 0) from its centre now, in the frame's ego coordinates.
 //   decoding         a detection's forecast is its decoded centre plus the offsets at its cell.
 // Decision: offsets from the object's current centre (not from the cell), so the forecast
 // header learns motion alone and a detection's localisation error is not counted twice; its

@@ -144,7 +144,8 @@ def prediction_level(runs, names):
 def table4(runs):
     rows = ["| module removed | AP@0.5 IoU | max recall@0.1 | ADE | FDE | paper: AP | max recall | ADE 90% | FDE 90% |", "|---" * 9 + "|"]
     names = [("full", "eval")] + [(n, "eval") for n in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement")]
-    level = prediction_level(runs, [x for x in names if x[0] in runs] + ([("wo_track_seed0", "eval")] if "wo_track_seed0" in runs else []))
+    extra = [x for x in (("wo_track_seed0", "eval"), ("pnpnet_seed0", "eval_pnpnet")) if x[0] in runs]
+    level = prediction_level(runs, [x for x in names if x[0] in runs] + extra)
     for name, label in [(n, PAPER["table4"][n][0]) for n in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement", "wo_track")]:
         run, evaluation = (name, "eval") if name != "wo_track" else ("wo_track_seed0", "eval")
         base = ("full", "eval") if name != "wo_track" else ("pnpnet_seed0", "eval_pnpnet")
@@ -225,12 +226,35 @@ def claims(runs):
     ids = lambda r, n, e: metric(r, n, e, ["nusc_tracking", "car", "ids"])
     out.append("- PnPNet beats the KF tracker on AMOTA: " + verdict(diff(P, "eval_pnpnet", P, "eval_kf", amota), unit=" points"))
     out.append("- PnPNet beats the KF tracker on IDS: " + verdict(diff(P, "eval_pnpnet", P, "eval_kf", ids), True))
+    ap5 = lambda r, n, e: pct(system(r, n, e, "AP@IoU0.5"))
     for name in ("no_motion_feature", "no_sot", "no_rescore", "no_refinement"):
         label = PAPER["table4"][name][0]
-        d = diff(["full"], "eval", [name], "eval", lambda r, n, e: pct(system(r, n, e, "AP@IoU0.5")))
-        e = diff(["full"], "eval", [name], "eval", ade)
-        out.append("- The %s helps (one seed; full minus ablated): AP@0.5 %s; ADE %s" %
+        # one run each: compared with the spread of the two PnPNet seeds on the same metric
+        spread = lambda get: seeds(runs, P, "eval_pnpnet", get)[2]
+        d, e = diff(["full"], "eval", [name], "eval", ap5), diff(["full"], "eval", [name], "eval", ade)
+        d = None if d is None else (d[0], spread(ap5))
+        e = None if e is None else (e[0], spread(ade))
+        out.append("- The %s helps (full minus ablated, one run each): AP@0.5 %s; ADE %s" %
                    (label, verdict(d, unit=" points"), verdict(e, True, " m")))
+    points = track_length(runs)
+    if all(all(x is not None for x in v) for _, _, v in points):
+        first, eight, last = points[0][2], points[3][2], points[-1][2]
+        perception = 100 * (last[0] - first[0]) / first[0]  # AP@0.5, relative
+        prediction = -100 * (last[2] - first[2]) / first[2]  # ADE, relative (a gain is a drop)
+        plateau = abs(last[2] - eight[2]) < abs(eight[2] - first[2])
+        out.append("- Longer tracks help prediction more than perception, plateauing: %s (T 1 -> 16: ADE %.1f%% lower, AP@0.5 %+.1f%%; "
+                   "ADE T 8 -> 16 %+.2f m against T 1 -> 8 %+.2f m)" % (
+                       "holds" if prediction > perception and plateau else "does not hold", prediction, perception, last[2] - eight[2],
+                       eight[2] - first[2]))
+    else:
+        out.append("- Longer tracks help prediction more than perception, plateauing: not measured yet")
+    a = metric(runs, "heldout", "eval_pnpnet", ["nusc_tracking", "car", "amota"])
+    k = metric(runs, "heldout", "eval_kf", ["nusc_tracking", "car", "amota"])
+    out.append("- On the held-out world PnPNet beats the KF tracker on AMOTA: " +
+               ("not measured yet" if a is None or k is None else "%s (%.1f%% against %.1f%%)" % ("holds" if a > k else "does not hold", 100 * a, 100 * k)))
+    detectors = {runs[n].get("init_from_sha256", "") for n in ("full", "no_motion_feature", "no_sot", "no_rescore", "no_refinement", "T01", "T02", "T04", "T08") if n in runs}
+    if len(detectors) > 1:
+        out.append("- **Warning**: the ablation and T-sweep runs started from different detector checkpoints (their records' init_from_sha256).")
     return out
 
 

@@ -53,7 +53,7 @@ c["_comment"] = "scripts/reproduce.sh run " + name + ": " + base + (", train.see
     (" (--quick: a 3-scene world, tiny step counts; its numbers mean nothing)" if quick else "")
 if seed:
     c["train"]["seed"] = int(seed)
-detector_steps = 3000
+detector_steps = json.load(open("configs/synthetic_pnpnet.json"))["train"]["detector_steps"]  # pnpnet_seed0's detector phase
 if quick:
     detector_steps = 120
     c["data"].update({"dataroot": "datasets/synth_quick", "synth_scenes": 3, "synth_val_fraction": 0.34})
@@ -70,10 +70,16 @@ EOF
 config_hash() { sha256sum "$1" | cut -c1-16; }
 last_checkpoint() { ls "$1"/checkpoints/step_*.h5 2>/dev/null | tail -1; }
 
-# train NAME CONFIG: a fresh run, or --resume of a stopped one (a finished one says so and returns).
+# train NAME CONFIG: a fresh run, or --resume of a stopped one (a finished one says so and returns);
+# a run folder trained from another config (RUN/derived_config_sha) starts afresh, evaluations and all.
 train() {
   local name=$1 config=$2 dir="$runs/$1" t0
   t0=$(date +%s)
+  if [[ -f "$dir/derived_config_sha" && "$(cat "$dir/derived_config_sha")" != "$(config_hash "$config")" ]]; then
+    echo "== $name: its folder was trained from another config; starting it again"
+    rm -rf "$dir"
+  fi
+  mkdir -p "$dir" && config_hash "$config" >"$dir/derived_config_sha"
   if [[ -n "$(last_checkpoint "$dir")" ]]; then
     build/bin/pnp_train --config "$config" --out "$dir" --resume
   else
@@ -102,7 +108,10 @@ d = os.path.join(runs, name)
 checkpoints = sorted(f for f in os.listdir(os.path.join(d, "checkpoints")) if f.endswith(".h5"))
 last = os.path.join(d, "checkpoints", checkpoints[-1])
 seconds = [int(x) for x in open(os.path.join(d, "train_seconds")).read().split()] if os.path.exists(os.path.join(d, "train_seconds")) else []
-out = {"name": name, "config": json.load(open(config)), "config_sha256_16": chash,
+cfg = json.load(open(config))
+init = cfg.get("train", {}).get("init_from", "")
+init_sha = hashlib.sha256(open(init, "rb").read()).hexdigest() if init and os.path.exists(init) else ""
+out = {"name": name, "config": cfg, "config_sha256_16": chash, "init_from_sha256": init_sha,
        "checkpoint": last, "checkpoint_sha256": hashlib.sha256(open(last, "rb").read()).hexdigest(),
        "train_seconds": sum(seconds), "evaluations": {}}
 for e in evals:
@@ -171,14 +180,24 @@ heldout_root=datasets/synth_heldout
 if wanted heldout; then
   config="$(derive pnpnet_seed0 configs/synthetic_pnpnet.json 0)"
   heldout_config="$runs/configs/heldout.json"
-  cp "$config" "$heldout_config"
+  # The held-out row is of pnpnet_seed0's finished model: its final checkpoint's hash goes into the config's.
+  if ! done_already pnpnet_seed0 "$config"; then
+    REPRODUCE_ONLY=pnpnet_seed0 run pnpnet_seed0 configs/synthetic_pnpnet.json 0 "eval_pnpnet:" "eval_kf:--tracker kf"
+  fi
+  final="$(last_checkpoint "$runs/pnpnet_seed0")"
+  [[ -n "$final" ]] || { train pnpnet_seed0 "$config" && final="$(last_checkpoint "$runs/pnpnet_seed0")"; }
+  python3 - "$config" "$heldout_config" "$final" <<'EOF'
+import hashlib, json, sys
+c = json.load(open(sys.argv[1]))
+c["_checkpoint_sha256"] = hashlib.sha256(open(sys.argv[3], "rb").read()).hexdigest()  # a comment key
+json.dump(c, open(sys.argv[2], "w"), indent=2)
+EOF
   if ! done_already heldout "$heldout_config"; then
     scenes=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["data"]["synth_scenes"])' "$config")
     fraction=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["data"]["synth_val_fraction"])' "$config")
     [[ -d "$heldout_root/v1.0-synth" ]] || build/bin/pnp_synth --out "$heldout_root" --scenes "$scenes" --seed 7 --val-fraction "$fraction"
-    [[ -n "$(last_checkpoint "$runs/pnpnet_seed0")" ]] || train pnpnet_seed0 "$config"
-    mkdir -p "$runs/heldout/checkpoints"
-    ln -sf "$(realpath "$(last_checkpoint "$runs/pnpnet_seed0")")" "$runs/heldout/checkpoints/"
+    rm -rf "$runs/heldout" && mkdir -p "$runs/heldout/checkpoints"
+    ln -sf "$(realpath "$final")" "$runs/heldout/checkpoints/"
     evaluate heldout "$heldout_config" eval_pnpnet --dataroot "$heldout_root" --version v1.0-synth
     evaluate heldout "$heldout_config" eval_kf --dataroot "$heldout_root" --version v1.0-synth --tracker kf
     record heldout "$heldout_config" eval_pnpnet eval_kf

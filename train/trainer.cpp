@@ -1,6 +1,7 @@
 // The detection trainer; see trainer.h.
 #include "train/trainer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -186,8 +187,11 @@ void initialise_from(const std::string& path, const std::vector<std::string>& mo
             " is a model of other shapes (another grid, other widths or classes): ", report.shape_mismatches.front(),
             report.shape_mismatches.size() > 1 ? " (and more)" : "");
   PNP_CHECK(!report.loaded.empty(), where, ": 'train.init_from' ", path, " holds none of this model's weights");
-  std::fprintf(stderr, "pnp_train: initialised %zu tensors from %s (%zu keep their initialisation: %s...)\n", report.loaded.size(),
-               path.c_str(), report.missing.size(), report.missing.empty() ? "none" : report.missing.front().c_str());
+  std::vector<std::string> kept;  // the model's entries not loaded (missing from the file, or outside train.init_modules)
+  for (const auto& [name, p] : model.named_parameters())
+    if (std::find(report.loaded.begin(), report.loaded.end(), name) == report.loaded.end()) kept.push_back(name);
+  std::fprintf(stderr, "pnp_train: initialised %zu tensors from %s (%zu parameters keep their initialisation: %s...)\n",
+               report.loaded.size(), path.c_str(), kept.size(), kept.empty() ? "none" : kept.front().c_str());
 }
 
 // One optimizer step on train.batch_clips clips: each clip's forward, the NaN check (naming the

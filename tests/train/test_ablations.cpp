@@ -178,6 +178,10 @@ TEST(Ablations, WithoutSotAnUnmatchedTrackWaitsForALaterMatchWithItsHistory) {
       ASSERT_EQ(t.waypoints.size(), 2u);
       EXPECT_EQ(t.waypoints[0].frame, 0);
       EXPECT_EQ(t.waypoints[1].frame, 2);
+      // Its velocity is over the 0.2 s between its two positions, not over one frame step.
+      const BevBox before = s.frames[2].to_world.inverse().apply(t.waypoints[0].box);
+      EXPECT_NEAR(b.vx_ego, (b.box_ego.x - before.x) / 0.2, 1e-9);
+      EXPECT_NEAR(b.vy_ego, (b.box_ego.y - before.y) / 0.2, 1e-9);
     }
 }
 
