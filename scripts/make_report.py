@@ -252,7 +252,8 @@ def claims(runs):
     k = metric(runs, "heldout", "eval_kf", ["nusc_tracking", "car", "amota"])
     out.append("- On the held-out world PnPNet beats the KF tracker on AMOTA: " +
                ("not measured yet" if a is None or k is None else "%s (%.1f%% against %.1f%%)" % ("holds" if a > k else "does not hold", 100 * a, 100 * k)))
-    detectors = {runs[n].get("init_from_sha256", "") for n in ("full", "no_motion_feature", "no_sot", "no_rescore", "no_refinement", "T01", "T02", "T04", "T08") if n in runs}
+    detectors = {runs[n].get("init_from_sha256") for n in ("full", "no_motion_feature", "no_sot", "no_rescore", "no_refinement", "T01", "T02", "T04", "T08")
+                 if n in runs and runs[n].get("init_from_sha256")}  # records from before the key have none
     if len(detectors) > 1:
         out.append("- **Warning**: the ablation and T-sweep runs started from different detector checkpoints (their records' init_from_sha256).")
     return out
@@ -282,6 +283,11 @@ def main():
     lines = ["# PnPNet on the synthetic world: the paper's evaluation reproduced", ""]
     if a.quick:
         lines += ["**`scripts/reproduce.sh --quick`: a 3-scene world and tiny step counts; these numbers mean nothing.**", ""]
+    expected = ["pnpnet_seed0", "pnpnet_seed1", "wo_track_seed0", "wo_track_seed1", "full", "no_motion_feature", "no_sot", "no_rescore",
+                "no_refinement", "T01", "T02", "T04", "T08", "heldout"]
+    missing = [n for n in expected if n not in runs]
+    if missing:
+        lines += ["**Partial: not recorded yet: %s.**" % ", ".join(missing), ""]
     lines += ["Written by `scripts/make_report.py` from the run records in `%s/runs/` (%s); every number below is read from" % (a.results, datetime.date.today()),
               "them. `scripts/reproduce.sh` makes them; main rows are the mean ± half the range of two seeds.", "",
               "Machine: " + machine() + ".", ""]
