@@ -161,17 +161,20 @@ Var<T> OnlineTracker<T>::trajectory_features(const std::vector<OnlineTrack<T>>& 
   const int64_t M = int64_t(tracks.size()), length = config_.track_length;
   std::vector<Var<T>> features;                         // per memory frame: [K_tau, F]
   std::vector<int64_t> row_of(size_t(M * length), -1);  // (track, step) -> row of the joined features
-  IndexTensor lengths = IndexTensor::zeros({M});
+  IndexTensor lengths = IndexTensor::zeros({M});        // [M] each track's last waypoints still in the memory, at most T
+  for (int64_t m = 0; m < M; ++m) {                     // a track that waited for a match (Note [Ablation switches]) may hold older ones
+    const auto& w = tracks[size_t(m)].waypoints;
+    int64_t n = 0;
+    while (n < std::min<int64_t>(length, int64_t(w.size())) && w[w.size() - 1 - size_t(n)].frame >= memory_.front().frame) ++n;
+    lengths.data()[m] = n;
+  }
   int64_t rows = 0;
   for (const MemoryFrame<T>& mem : memory_) {
     std::vector<Var<T>> xy, motion;
     const Pose2 to_ego = mem.info.to_world.inverse();
     for (int64_t m = 0; m < M; ++m) {
       const auto& w = tracks[size_t(m)].waypoints;
-      int64_t in_memory = 0;  // a track that waited for a match (Note [Ablation switches]) may hold older waypoints
-      while (in_memory < int64_t(w.size()) && w[w.size() - 1 - size_t(in_memory)].frame >= memory_.front().frame) ++in_memory;
-      const int64_t n = std::min<int64_t>(length, in_memory);
-      lengths.data()[m] = n;
+      const int64_t n = lengths.data()[m];
       for (int64_t s = 0; s < n; ++s) {
         const size_t k = w.size() - size_t(n - s);
         if (w[k].frame != mem.frame) continue;
