@@ -8,7 +8,7 @@
 set -euo pipefail
 
 packages=(cmake g++ make python3 libeigen3-dev libhdf5-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev
-          libcli11-dev libstb-dev libgif-dev clang-format)
+          libcli11-dev libstb-dev libgif-dev clang-format libopenmpi-dev openmpi-bin)
 if [[ "${1:-}" == "--with-torch" ]]; then
   # OpenBLAS built on OpenMP: PyTorch then shares one thread pool (libgomp) instead of two.
   packages+=(python3-torch python3-numpy python3-scipy libopenblas0-openmp)

@@ -85,9 +85,10 @@ struct TrainConfig {
   std::string init_from;                  // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
   std::vector<std::string> init_modules;  // with init_from: only these modules load (e.g. ["backbone", "header"]; empty: all that match)
   int64_t detector_steps = 0;             // without init_from: detection-only steps (clips of 1 frame) run first in the same run
-  int64_t batch_clips = 1;                // clips a step; their gradients add in clip order (decision: the paper's 8 does not fit 2 cores)
-  int64_t memory_frames = 0;              // frames opening a clip run without gradient or loss, only to fill the memories
-  int64_t tape_frames = -1;               // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
+  int64_t batch_clips = 1;  // clips a step, summed in one fixed tree (Note [Fixed-order gradient sum]; the paper's 8 does not fit 2 cores)
+  int64_t memory_frames = 0;          // frames opening a clip run without gradient or loss, only to fill the memories
+  int64_t tape_frames = -1;           // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
+  double collective_timeout_s = 600;  // under mpirun: how long a rank waits for the others at a step's exchange before stopping the job
 };
 
 struct RunConfig {

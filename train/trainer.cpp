@@ -2,13 +2,16 @@
 #include "train/trainer.h"
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <set>
+#include <thread>
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
@@ -19,6 +22,7 @@
 #include "layers/checkpoint.h"
 #include "layers/optim.h"
 #include "train/clip_steps.h"
+#include "train/distributed.h"
 #include "train/plot.h"
 
 namespace pnp {
@@ -46,8 +50,9 @@ std::string newest_checkpoint(const fs::path& dir) {
 
 // Every loss term a run logs, as it logs them (not the rates, counts and diagnostics beside them).
 void plot_run(const fs::path& metrics, const fs::path& png) {
-  static const std::set<std::string> not_losses = {"step",      "lr",     "grad_norm",           "steps_per_s",     "loader_wait_s",
-                                                   "positives", "tracks", "regression_position", "regression_size", "regression_heading"};
+  static const std::set<std::string> not_losses = {
+      "step",      "lr",     "grad_norm",           "steps_per_s",     "loader_wait_s",     "exchange_s",
+      "positives", "tracks", "regression_position", "regression_size", "regression_heading"};
   static const Rgb colours[] = {{20, 20, 20},   {40, 110, 220}, {220, 90, 40},  {20, 150, 60},  {150, 60, 180},
                                 {230, 170, 20}, {120, 80, 40},  {200, 40, 120}, {40, 190, 200}, {120, 120, 120}};
   std::vector<PlotSeries> series;
@@ -112,6 +117,7 @@ int64_t resume_run(const fs::path& checkpoints, const fs::path& metrics_path, De
   CheckpointMeta meta;
   load_checkpoint(latest, model, &adam, &meta, true);
   result.last_checkpoint = latest;
+  if (!Distributed::world().is_root()) return meta.step;  // rank 0 alone writes the log
   // Keep the log lines up to the checkpoint, so the continued log reads as one run.
   std::string kept;
   std::ifstream in(metrics_path);
@@ -131,7 +137,7 @@ int64_t start_or_resume(const TrainOptions& options, const fs::path& run, Detect
   }
   PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(),
             " already holds checkpoints of another run: continue it with --resume, or give another --out (nothing is deleted)");
-  write_file_atomic(metrics_path.string(), "");
+  if (Distributed::world().is_root()) write_file_atomic(metrics_path.string(), "");
   return 0;
 }
 
@@ -194,29 +200,79 @@ void initialise_from(const std::string& path, const std::vector<std::string>& mo
                report.loaded.size(), path.c_str(), kept.size(), kept.empty() ? "none" : kept.front().c_str());
 }
 
-// One optimizer step on train.batch_clips clips: each clip's forward, the NaN check (naming the
-// step, counted from 1, and the clip) and backward (gradients add in clip order), then clipping
-// and Adam. Returns the clips' mean loss terms and sets grad_norm.
-std::vector<std::pair<std::string, double>> train_step(Detector<float>& model, Adam<float>& adam, const std::vector<Clip>& clips,
-                                                       const RunConfig& rc, bool detection_only, const DatasetIndex& index, int64_t step,
-                                                       const std::string& last_checkpoint, double& grad_norm) {
-  NamedSums terms;
-  for (const Clip& clip : clips) {
+// A clip's loss terms in a string that keeps every bit (a NaN too): [[name, the double's bits], ...] per clip.
+using Terms = std::vector<std::pair<std::string, double>>;
+std::string encode_terms(const std::vector<Terms>& clips) {
+  Json out = Json::array();
+  for (const Terms& terms : clips) {
+    Json clip = Json::array();
+    for (const auto& [name, value] : terms) clip.push_back({name, std::bit_cast<uint64_t>(value)});
+    out.push_back(clip);
+  }
+  return out.dump();
+}
+
+std::vector<Terms> decode_terms(const std::string& text) {
+  std::vector<Terms> out;
+  for (const Json& clip : Json::parse(text)) {
+    Terms& terms = out.emplace_back();
+    for (const Json& term : clip) terms.emplace_back(term[0].get<std::string>(), std::bit_cast<double>(term[1].get<uint64_t>()));
+  }
+  return out;
+}
+
+// Every clip's loss terms of the step, in clip order: this rank's and, under mpirun, the others'.
+std::vector<Terms> all_clip_terms(std::vector<Terms> mine, const Distributed& world, double timeout_s) {
+  if (world.size() == 1) return mine;
+  std::vector<Terms> all;
+  for (const std::string& rank_terms : world.allgather(encode_terms(mine), timeout_s))
+    for (Terms& terms : decode_terms(rank_terms)) all.push_back(std::move(terms));
+  return all;
+}
+
+// One optimizer step on the step's train.batch_clips clips, this rank's share of them here: each
+// clip's forward and backward (of its loss over B, as one process taking all B clips would), its
+// gradient set aside; every clip's loss checked (a NaN or infinity stops the run naming the step,
+// counted from 1, and the clip); the gradients summed over all clips in the fixed tree of Note
+// [Fixed-order gradient sum]; then clipping and Adam, the same on every rank. Returns the clips'
+// mean loss terms and sets grad_norm and exchange_s (the seconds from the rendezvous to the summed
+// gradient: waiting for the slowest rank, gathering the terms, the tree and the exchange).
+Terms train_step(Detector<float>& model, Adam<float>& adam, ClipGradients& gradients, const std::vector<Clip>& clips, const RunConfig& rc,
+                 bool detection_only, const std::function<std::string(int64_t)>& describe, int64_t step, const std::string& last_checkpoint,
+                 double& grad_norm, double& exchange_s) {
+  const Distributed& world = Distributed::world();
+  const double timeout_s = rc.train.collective_timeout_s;
+  std::vector<Terms> mine;
+  for (size_t i = 0; i < clips.size(); ++i) {
+    const Clip& clip = clips[i];
     const ClipLoss loss = detection_only                ? detection_clip_loss(model, clip, rc)
                           : rc.model.kind == "wo_track" ? wo_track_clip_loss(static_cast<WoTrackNet<float>&>(model), clip, rc)
                                                         : pnpnet_clip_loss(static_cast<PnPNet<float>&>(model), clip, rc);
-    const double loss_value = loss.term("loss");
-    PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe_clip(index, clip.spec),
+    (loss.total / double(rc.train.batch_clips)).backward();
+    gradients.take(gradients.share().lo + int64_t(i));
+    mine.push_back(loss.terms);
+  }
+  const auto exchange_start = std::chrono::steady_clock::now();
+  world.rendezvous("the gradient exchange", step + 1, timeout_s);
+  NamedSums terms;
+  const std::vector<Terms> all = all_clip_terms(std::move(mine), world, timeout_s);
+  for (size_t k = 0; k < all.size(); ++k) {
+    double loss_value = 0;
+    for (const auto& [name, value] : all[k]) {
+      if (name == "loss") loss_value = value;
+      terms.add(name, value);
+    }
+    terms.end_step();
+    PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe(int64_t(k)),
               "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
               ". Lower train.lr or raise train.warmup_steps, or check that scene's data.");
-    (loss.total / double(clips.size())).backward();
-    for (const auto& [name, value] : loss.terms) terms.add(name, value);
-    terms.end_step();
   }
+  gradients.reduce(step + 1, timeout_s);
+  exchange_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - exchange_start).count();
   grad_norm = clip_grad_norm(model.parameters(), rc.train.grad_clip);
-  PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1,
-            " (clip: ", describe_clip(index, clips[0].spec), "); stopping before the weights are touched. The last good checkpoint is ",
-            last_good(last_checkpoint), ". Lower train.lr or raise train.warmup_steps.");
+  PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1, " (clip: ", describe(0),
+            "); stopping before the weights are touched. The last good checkpoint is ", last_good(last_checkpoint),
+            ". Lower train.lr or raise train.warmup_steps.");
   adam.step();
   return terms.means();
 }
@@ -263,6 +319,13 @@ void write_log_line(std::ofstream& metrics, int64_t step, NamedSums& window, dou
   window.reset();
 }
 
+// The fault tests' --inject-fault: this rank hangs (sleeps until the job is stopped) or dies.
+void inject_fault(const std::string& fault, const Distributed& world) {
+  std::fprintf(stderr, "pnp_train (%s): injected fault '%s'\n", world.who().c_str(), fault.c_str());
+  if (fault == "exit") std::_Exit(3);
+  for (;;) std::this_thread::sleep_for(std::chrono::seconds(1));
+}
+
 }  // namespace
 
 TrainResult run_training(const TrainOptions& options) {
@@ -278,7 +341,18 @@ TrainResult run_training(const TrainOptions& options) {
   const std::unique_ptr<Detector<float>> model = make_model(rc, options);  // before any data work: a wrong init_from is named first
   fs::create_directories(checkpoints);
 
-  ensure_dataset(rc, options.quiet);
+  const Distributed& world = Distributed::world();
+  int64_t parameters = 0;
+  for (const Var<float>* p : model->parameters()) parameters += p->numel();
+  if (world.is_root() && !options.quiet)
+    std::fprintf(stderr, "pnp_train: model.kind \"%s\", %lld parameters (a step's gradient: %.1f MB)\n", rc.model.kind.c_str(),
+                 (long long)parameters, double(parameters) * 4e-6);
+  PNP_CHECK(tc.batch_clips % world.size() == 0, options.config_path, ": 'train.batch_clips' (", tc.batch_clips,
+            ") must be a multiple of the number of processes (", world.size(),
+            " under mpirun): each takes the same number of a step's clips");
+  if (world.is_root()) ensure_dataset(rc, options.quiet);  // rank 0 writes a missing synthetic world; the others wait for it
+  world.barrier();
+  if (!world.is_root()) ensure_dataset(rc, true);
   const NuScenes ns(rc.data.dataroot, rc.data.version);
   const DatasetIndex index(ns, split_scenes(ns, rc.data.train_split), rc.frames());
   const FrameLoader loader(ns, index, rc.loader());
@@ -302,25 +376,34 @@ TrainResult run_training(const TrainOptions& options) {
     result.already_complete = true;
     return result;
   }
-  write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
-  std::ofstream metrics(metrics_path, std::ios::app);
+  std::ofstream metrics;  // rank 0 alone writes the run folder
+  if (world.is_root()) {
+    write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
+    metrics.open(metrics_path, std::ios::app);
+  }
   const int64_t end = options.stop_after >= 0 ? std::min(phases.total, options.stop_after) : phases.total;
-  ProgressBar progress("pnp_train", phases.total, "steps", options.quiet);
+  ClipGradients gradients(model->parameters(), tc.batch_clips, world);
+  const ClipRange share = gradients.share();
+  if (world.size() > 1 && world.is_root())
+    std::fprintf(stderr,
+                 "pnp_train: %d processes, %lld of each step's %lld clips on each; a step's gradient exchange sends %.1f MB a rank\n",
+                 world.size(), (long long)(share.hi - share.lo), (long long)tc.batch_clips, double(gradients.bytes_sent_per_step()) / 1e6);
+  ProgressBar progress("pnp_train", phases.total, "steps", options.quiet || !world.is_root());
   progress.tick(step);
   NamedSums window;  // over the logging window
   auto window_start = std::chrono::steady_clock::now();
-  const int64_t first_step = step, batch = tc.batch_clips;  // by value: the worker must not see `step` move
-  // Clip k of step s is clip s * batch + k of its phase's sampler: a function of (seed, step), never of where a run resumed.
+  const int64_t first_step = step, batch = tc.batch_clips, local = share.hi - share.lo;  // by value: the worker must not see `step` move
+  // Clip k of step s is clip s * batch + k of its phase's sampler: a function of (seed, step), never of where a run resumed nor
+  // of the number of processes; this rank loads the clips of its share.
+  const auto spec_of = [&sampler, &detector_sampler, phases, batch](int64_t s, int64_t k) {
+    return phases.detection_only(s) ? detector_sampler.spec(s * batch + k) : sampler.spec((s - phases.detector_steps) * batch + k);
+  };
   BackgroundLoader background(
-      loader,
-      [&sampler, &detector_sampler, phases, first_step, batch](int64_t i) {
-        const int64_t s = first_step + i / batch, k = i % batch;
-        return phases.detection_only(s) ? detector_sampler.spec(s * batch + k) : sampler.spec((s - phases.detector_steps) * batch + k);
-      },
-      (end - step) * batch, 3);
+      loader, [spec_of, first_step, local, share](int64_t i) { return spec_of(first_step + i / local, share.lo + i % local); },
+      (end - step) * local, 3);
   while (step < end) {
     std::vector<Clip> clips;
-    for (int64_t k = 0; k < batch; ++k) {
+    for (int64_t k = 0; k < local; ++k) {
       std::optional<Clip> clip = background.next();
       PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
       clips.push_back(std::move(*clip));
@@ -329,30 +412,36 @@ TrainResult run_training(const TrainOptions& options) {
     adam.zero_grad();
     if (step + 1 == options.nan_weight_at_step)
       model->parameters().back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();
-    double grad_norm = 0;
-    const auto terms = train_step(*model, adam, clips, rc, phases.detection_only(step), index, step, result.last_checkpoint, grad_norm);
+    if (step + 1 == options.fault_at_step && world.rank() == options.fault_rank) inject_fault(options.fault, world);
+    double grad_norm = 0, exchange_s = 0;
+    const auto describe = [&, at = step](int64_t k) { return describe_clip(index, spec_of(at, k)); };
+    const auto terms = train_step(*model, adam, gradients, clips, rc, phases.detection_only(step), describe, step, result.last_checkpoint,
+                                  grad_norm, exchange_s);
     ++step;
     for (const auto& [name, value] : terms) window.add(name, value);
     window.add("grad_norm", grad_norm);
+    window.add("exchange_s", exchange_s);
     window.end_step();
     progress.tick(1, progress_status(terms, phases.detection_only(step - 1) && phases.pnpnet));
     // A logging window ends at the switch from the detector phase too, so its means never mix phases.
     if (step % tc.log_every == 0 || step == end || step == phases.detector_steps) {
       const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
-      write_log_line(metrics, step, window, lr_at(step - 1), seconds, background.wait_seconds());
+      if (world.is_root()) write_log_line(metrics, step, window, lr_at(step - 1), seconds, background.wait_seconds());
       window_start = std::chrono::steady_clock::now();
     }
     result.final_loss = term_or(terms, "loss", 0);
     if (step % tc.checkpoint_every == 0 || step == phases.total || step == phases.detector_steps) {
       const std::string path = (checkpoints / checkpoint_name(step)).string();
-      save_checkpoint(path, *model, &adam, CheckpointMeta{step, {}, config.dump()});
+      if (world.is_root()) {
+        save_checkpoint(path, *model, &adam, CheckpointMeta{step, {}, config.dump()});
+        plot_run(metrics_path, run / "loss.png");
+      }
       result.last_checkpoint = path;
-      plot_run(metrics_path, run / "loss.png");
     }
   }
   progress.finish();
   metrics.close();
-  plot_run(metrics_path, run / "loss.png");
+  if (world.is_root()) plot_run(metrics_path, run / "loss.png");
   result.last_step = step;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return result;

@@ -3,13 +3,17 @@
 // detector, Adam with the step-decay schedule, and the run folder:
 //   RUN_DIR/config.json          the merged config
 //   RUN_DIR/metrics.jsonl        one JSON line per logging step: the window's mean of every loss
-//                                term (a named map: a new term is one line), lr, grad norm, rates
+//                                term (a named map: a new term is one line), lr, grad norm, rates, exchange_s (the
+//                                gradient sum's seconds a step: train/distributed.h)
 //   RUN_DIR/checkpoints/step_N.h5 every checkpoint_every steps and at the end (atomic)
 //   RUN_DIR/loss.png             the loss curves
 // A NaN or infinite loss or gradient norm stops the run with a message naming the step (counted
 // from 1, as metrics.jsonl and the checkpoints count) and the clip; the last good checkpoint stays. --resume continues from the newest
 // checkpoint: clip i depends only on (seed, i) and the model, optimizer and step come from the checkpoint, so the losses are those of an
 // uninterrupted run. Resuming a finished run says so and does nothing.
+// Under mpirun (train/distributed.h) each rank takes its share of every step's clips, the
+// gradients are summed in one fixed order (the result is that of one process, bit for bit), and
+// rank 0 alone writes the run folder; every rank resumes from its checkpoints, at any rank count.
 #pragma once
 
 #include <string>
@@ -26,6 +30,9 @@ struct TrainOptions {
   int64_t steps_override = -1;
   bool quiet = false;
   int64_t nan_weight_at_step = -1;  // tests: a weight becomes NaN before step N (1-based, as logged), as in a diverged run
+  std::string fault;                // tests (--inject-fault): "hang" or "exit" on rank fault_rank before step fault_at_step
+  int fault_rank = -1;
+  int64_t fault_at_step = -1;
 };
 
 struct TrainResult {

@@ -202,7 +202,7 @@ TEST(Trainer, TwoRunsWithOneSeedAreBitIdenticalAndTheWoTrackBaselineSharesTheDet
     std::ifstream in(o.out_dir + "/metrics.jsonl");
     for (std::string line; std::getline(in, line);) {
       Json j = Json::parse(line);
-      j.erase("steps_per_s"), j.erase("loader_wait_s");  // timings
+      j.erase("steps_per_s"), j.erase("loader_wait_s"), j.erase("exchange_s");  // timings
       lines.push_back(j);
     }
     return lines;
