@@ -64,7 +64,8 @@ pnp_add_test(NAME test_config SOURCES ${T}/test_config.cpp LIBS pnp_train LABELS
 pnp_add_test(NAME test_trainer SOURCES ${T}/test_trainer.cpp LIBS pnp_train LABELS slow)
 pnp_add_test(NAME test_clip_tree SOURCES ${T}/test_clip_tree.cpp LIBS pnp_train LABELS unit)
 # pnp_train under mpirun (skipped, saying why, without MPI): needs the built tool. Not in the
-# sanitizer build: OpenMPI's own allocations at MPI_Init trip LeakSanitizer in every rank.
+# sanitizer build: OpenMPI's own allocations trip LeakSanitizer in every rank (a program of
+# MPI_Init and MPI_Finalize alone, built with -fsanitize=address, leaks ~120 kB a rank in OpenMPI 4.1).
 if(NOT PNP_SANITIZE)
   pnp_add_test(NAME test_distributed SOURCES ${T}/test_distributed.cpp LIBS pnp_train LABELS slow)
   target_compile_definitions(test_distributed PRIVATE PNP_BIN_DIR="${CMAKE_BINARY_DIR}/bin")

@@ -89,6 +89,7 @@ struct TrainConfig {
   int64_t memory_frames = 0;          // frames opening a clip run without gradient or loss, only to fill the memories
   int64_t tape_frames = -1;           // the clip's most recent frames whose backbone pass keeps its tape (-1: all)
   double collective_timeout_s = 600;  // under mpirun: how long a rank waits for the others at a step's exchange before stopping the job
+  int64_t exchange_bucket_floats = 1 << 20;  // under mpirun: the gradient goes through the exchange in buckets of this many floats
 };
 
 struct RunConfig {

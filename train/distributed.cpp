@@ -31,15 +31,20 @@ int launcher_world_size() {
 
 #ifdef PNP_HAVE_MPI
 // Polls the requests until all are done (true) or the deadline passes (false; they stay pending).
-bool wait_until_done(std::vector<MPI_Request>& requests, double timeout_s) {
+// Spins for the first thousand polls (an exchange usually ends within them), then sleeps between.
+bool wait_until_done(MPI_Request* requests, int count, double timeout_s) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  for (int polls = 0;; ++polls) {
+  for (int polls = 0;; polls = std::min(polls + 1, 1000)) {
     int done = 0;
-    MPI_Testall(int(requests.size()), requests.data(), &done, MPI_STATUSES_IGNORE);
+    MPI_Testall(count, requests, &done, MPI_STATUSES_IGNORE);
     if (done) return true;
     if (std::chrono::steady_clock::now() > deadline) return false;
-    if (polls > 1000) std::this_thread::sleep_for(std::chrono::microseconds(50));
+    if (polls == 1000) std::this_thread::sleep_for(std::chrono::microseconds(50));
   }
+}
+
+bool wait_until_done(std::vector<MPI_Request>& requests, double timeout_s) {
+  return wait_until_done(requests.data(), int(requests.size()), timeout_s);
 }
 
 // The ranks (of 1..size-1, request r-1 from rank r) whose request is still pending, e.g. "1, 3".
@@ -65,6 +70,9 @@ Distributed::Distributed(int& argc, char**& argv) {
     MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
     MPI_Comm_size(MPI_COMM_WORLD, &size_);
     joined_mpi_ = true;
+    if (provided < MPI_THREAD_FUNNELED)
+      fail(
+          "this MPI gives no thread support (MPI_THREAD_FUNNELED): pnp_train's loader and OpenMP threads need it; use OpenMPI from Debian");
   }
 #else
   (void)argc, (void)argv;
@@ -143,7 +151,7 @@ void Distributed::rendezvous(const std::string& what, int64_t step, double timeo
 #endif
 }
 
-std::vector<std::string> Distributed::allgather(const std::string& mine, double timeout_s) const {
+std::vector<std::string> Distributed::allgather(const std::string& mine, const std::string& what, double timeout_s) const {
   if (size_ == 1) return {mine};
   std::vector<std::string> out;
 #ifdef PNP_HAVE_MPI
@@ -151,15 +159,15 @@ std::vector<std::string> Distributed::allgather(const std::string& mine, double 
   std::vector<int> lengths(static_cast<size_t>(size_)), displs(static_cast<size_t>(size_));
   std::vector<MPI_Request> request(1);
   MPI_Iallgather(&length, 1, MPI_INT, lengths.data(), 1, MPI_INT, MPI_COMM_WORLD, &request[0]);
-  if (!wait_until_done(request, timeout_s)) fail("another rank did not answer the gather of the loss terms (it hangs or died)");
+  if (!wait_until_done(request, timeout_s)) fail(detail::concat("another rank did not answer the gather of ", what, " (it hangs or died)"));
   int total = 0;
   for (int r = 0; r < size_; ++r) displs[size_t(r)] = total, total += lengths[size_t(r)];
   std::string all(size_t(total), '\0');
   MPI_Iallgatherv(mine.data(), length, MPI_CHAR, all.data(), lengths.data(), displs.data(), MPI_CHAR, MPI_COMM_WORLD, &request[0]);
-  if (!wait_until_done(request, timeout_s)) fail("another rank did not answer the gather of the loss terms (it hangs or died)");
+  if (!wait_until_done(request, timeout_s)) fail(detail::concat("another rank did not answer the gather of ", what, " (it hangs or died)"));
   for (int r = 0; r < size_; ++r) out.push_back(all.substr(size_t(displs[size_t(r)]), size_t(lengths[size_t(r)])));
 #else
-  (void)timeout_s;
+  (void)what, (void)timeout_s;
 #endif
   return out;
 }
@@ -170,6 +178,7 @@ ClipGradients::ClipGradients(std::vector<Var<float>*> params, int64_t batch_clip
             world.size(), "): each takes the same number of a step's clips");
   for (const Var<float>* p : params_) offsets_.push_back(total_), total_ += p->numel();
   leaves_.resize(size_t(batch_ / world.size()));
+  taken_.assign(leaves_.size(), 0);
   touched_.assign(params_.size(), 0);
 }
 
@@ -182,8 +191,10 @@ void ClipGradients::take(int64_t clip) {
   const ClipRange mine = share();
   PNP_CHECK(clip >= mine.lo && clip < mine.hi, "ClipGradients::take: clip ", clip, " is not in this rank's share [", mine.lo, ", ", mine.hi,
             ")");
+  taken_[size_t(clip - mine.lo)] = 1;
+  if (batch_ == 1 && world_.size() == 1) return;  // the one clip's gradient is the sum: it stays where backward left it
   std::vector<float>& leaf = leaves_[size_t(clip - mine.lo)];
-  leaf.assign(size_t(total_), 0.0f);
+  leaf.assign(size_t(total_), 0.0f);  // the buffer of the last step, reused (fresh pages cost ~10 us each)
   for (size_t i = 0; i < params_.size(); ++i) {
     Var<float>& p = *params_[i];
     if (!p.has_grad()) continue;
@@ -205,6 +216,53 @@ namespace {
 // Shard s of K of the bucket [lo, hi): elements [lo + (hi - lo) s / K, lo + (hi - lo) (s + 1) / K).
 int64_t shard_start(int64_t lo, int64_t hi, int s, int k) { return lo + (hi - lo) * s / k; }
 
+#ifdef PNP_HAVE_MPI
+// One bucket [lo, hi) of the flat gradient in the exchange of ClipGradients::reduce.
+struct Bucket {
+  int64_t lo = 0, hi = 0;
+  std::vector<int> send_counts, send_displs;    // per destination rank
+  std::vector<int> recv_counts, recv_displs;    // per source rank
+  std::vector<int> shard_counts, shard_displs;  // per rank: its shard of [lo, hi), from lo
+  std::vector<float> send;                      // [destination rank q][this rank's frontier nodes][shard q]
+  std::vector<float> recv;                      // [source rank q][q's frontier nodes][this rank's shard]
+  std::vector<float> shard;                     // [this rank's shard]: the tree's sum over all clips
+};
+
+// Packs this rank's frontier sums for every shard of the bucket and posts its alltoall.
+void post_exchange(Bucket& bucket, const std::vector<std::vector<float>>& node_sums, const std::vector<std::vector<ClipRange>>& frontiers,
+                   int rank, MPI_Request* request) {
+  const int ranks = int(frontiers.size());
+  const int64_t own = shard_start(bucket.lo, bucket.hi, rank + 1, ranks) - shard_start(bucket.lo, bucket.hi, rank, ranks);
+  for (int q = 0; q < ranks; ++q) {
+    const int64_t first = shard_start(bucket.lo, bucket.hi, q, ranks), last = shard_start(bucket.lo, bucket.hi, q + 1, ranks);
+    bucket.send_displs.push_back(int(bucket.send.size()));
+    for (const std::vector<float>& node : node_sums) bucket.send.insert(bucket.send.end(), node.begin() + first, node.begin() + last);
+    bucket.send_counts.push_back(int(bucket.send.size()) - bucket.send_displs.back());
+    bucket.recv_displs.push_back(q == 0 ? 0 : bucket.recv_displs.back() + bucket.recv_counts.back());
+    bucket.recv_counts.push_back(int(int64_t(frontiers[size_t(q)].size()) * own));
+    bucket.shard_counts.push_back(int(last - first)), bucket.shard_displs.push_back(int(first - bucket.lo));
+  }
+  bucket.recv.resize(size_t(bucket.recv_displs.back() + bucket.recv_counts.back()));
+  MPI_Ialltoallv(bucket.send.data(), bucket.send_counts.data(), bucket.send_displs.data(), MPI_FLOAT, bucket.recv.data(),
+                 bucket.recv_counts.data(), bucket.recv_displs.data(), MPI_FLOAT, MPI_COMM_WORLD, request);
+}
+
+// The top of the tree over all `clips` for this rank's shard of the bucket, from every rank's
+// frontier sums received.
+void sum_shard(Bucket& bucket, const std::vector<std::vector<ClipRange>>& frontiers, int64_t clips, int rank) {
+  const int64_t own = bucket.shard_counts[size_t(rank)];
+  bucket.shard.resize(size_t(own));
+  if (own == 0) return;  // a bucket of fewer floats than ranks
+  const auto received = [&](ClipRange node) -> const float* {
+    for (size_t q = 0; q < frontiers.size(); ++q)
+      for (size_t j = 0; j < frontiers[q].size(); ++j)
+        if (frontiers[q][j] == node) return bucket.recv.data() + bucket.recv_displs[q] + int64_t(j) * own;
+    return nullptr;
+  };
+  tree_sum({0, clips}, received, own, bucket.shard.data());
+}
+#endif
+
 }  // namespace
 
 int64_t ClipGradients::bytes_sent_per_step() const {
@@ -222,74 +280,56 @@ int64_t ClipGradients::bytes_sent_per_step() const {
 
 void ClipGradients::reduce(int64_t step, double timeout_s) {
   const ClipRange mine = share();
+  for (int64_t clip = mine.lo; clip < mine.hi; ++clip)
+    PNP_CHECK(taken_[size_t(clip - mine.lo)], "ClipGradients::reduce: clip ", clip, "'s gradient was not taken this step");
+  if (batch_ == 1 && world_.size() == 1) {
+    taken_[0] = 0;
+    return;
+  }
   const auto leaf = [&](ClipRange r) -> const float* {
     return r.hi - r.lo == 1 && r.lo >= mine.lo && r.lo < mine.hi ? leaves_[size_t(r.lo - mine.lo)].data() : nullptr;
   };
   const std::vector<ClipRange> frontier = tree_frontier(batch_, mine);
-  std::vector<std::vector<float>> node_sums(frontier.size(), std::vector<float>(size_t(total_)));  // [frontier nodes][total_]
-  for (size_t f = 0; f < frontier.size(); ++f) tree_sum(frontier[f], leaf, total_, node_sums[f].data());
+  std::vector<std::vector<float>>& node_sums = node_sums_;  // [frontier nodes][total_], reused from step to step
+  node_sums.resize(frontier.size());
+  for (size_t f = 0; f < frontier.size(); ++f) {
+    node_sums[f].resize(size_t(total_));
+    tree_sum(frontier[f], leaf, total_, node_sums[f].data());
+  }
+  taken_.assign(taken_.size(), 0);
   if (world_.size() == 1) {  // the share is the whole tree: its one frontier node is the root
     write_back(node_sums[0]);
     return;
   }
 #ifdef PNP_HAVE_MPI
-  const int k = world_.size(), me = world_.rank();
   const auto stop = [&](const char* what) {
     world_.fail(detail::concat("another rank stopped answering during ", what, " of step ", step, " (waited ", timeout_s,
                                " s, train.collective_timeout_s): it hangs or died"));
   };
-  std::vector<MPI_Request> request(1);
-  std::vector<uint8_t> any(touched_.size());  // parameters some clip of some rank reached
-  MPI_Iallreduce(touched_.data(), any.data(), int(any.size()), MPI_UNSIGNED_CHAR, MPI_BOR, MPI_COMM_WORLD, &request[0]);
-  if (!wait_until_done(request, timeout_s)) stop("the exchange of which parameters have gradients");
-  touched_ = any;
+  MPI_Request request;
+  std::vector<uint8_t> touched_anywhere(touched_.size());  // [parameters]: some clip of some rank reached it
+  MPI_Iallreduce(touched_.data(), touched_anywhere.data(), int(touched_.size()), MPI_UNSIGNED_CHAR, MPI_BOR, MPI_COMM_WORLD, &request);
+  if (!wait_until_done(&request, 1, timeout_s)) stop("the exchange of which parameters have gradients");
+  touched_ = touched_anywhere;
 
-  std::vector<std::vector<ClipRange>> frontiers;  // every rank's frontier, as that rank computes it
-  for (int q = 0; q < k; ++q) frontiers.push_back(tree_frontier(batch_, share_of(q)));
-  struct Bucket {
-    int64_t lo = 0, hi = 0;
-    std::vector<int> send_counts, send_displs, recv_counts, recv_displs, shard_counts, shard_displs;
-    std::vector<float> send, recv, shard;
-  };
+  std::vector<std::vector<ClipRange>> frontiers;  // [ranks][their frontier nodes], as each rank computes its own
+  for (int q = 0; q < world_.size(); ++q) frontiers.push_back(tree_frontier(batch_, share_of(q)));
   const size_t bucket_count = size_t((total_ + bucket_floats_ - 1) / bucket_floats_);
-  std::vector<Bucket> buckets;  // reserved: MPI holds pointers into each bucket's buffers until its requests finish
-  std::vector<MPI_Request> exchanges, gathers;
-  buckets.reserve(bucket_count), exchanges.reserve(bucket_count), gathers.reserve(bucket_count);
-  for (int64_t lo = 0; lo < total_; lo += bucket_floats_) {  // every bucket's exchange in flight at once
-    Bucket& b = buckets.emplace_back();
-    b.lo = lo, b.hi = std::min(total_, lo + bucket_floats_);
-    const int64_t own = shard_start(b.lo, b.hi, me + 1, k) - shard_start(b.lo, b.hi, me, k);
-    for (int q = 0; q < k; ++q) {
-      const int64_t s0 = shard_start(b.lo, b.hi, q, k), s1 = shard_start(b.lo, b.hi, q + 1, k);
-      b.send_displs.push_back(int(b.send.size()));
-      for (const std::vector<float>& node : node_sums) b.send.insert(b.send.end(), node.begin() + s0, node.begin() + s1);
-      b.send_counts.push_back(int(b.send.size()) - b.send_displs.back());
-      b.recv_displs.push_back(q == 0 ? 0 : b.recv_displs.back() + b.recv_counts.back());
-      b.recv_counts.push_back(int(int64_t(frontiers[size_t(q)].size()) * own));
-      b.shard_counts.push_back(int(s1 - s0)), b.shard_displs.push_back(int(s0 - b.lo));
-    }
-    b.recv.resize(size_t(b.recv_displs.back() + b.recv_counts.back()));
-    MPI_Ialltoallv(b.send.data(), b.send_counts.data(), b.send_displs.data(), MPI_FLOAT, b.recv.data(), b.recv_counts.data(),
-                   b.recv_displs.data(), MPI_FLOAT, MPI_COMM_WORLD, &exchanges.emplace_back());
+  std::vector<Bucket> buckets(bucket_count);  // never resized: MPI holds pointers into their buffers until the requests finish
+  std::vector<MPI_Request> exchanges(bucket_count), gathers(bucket_count);
+  for (size_t i = 0; i < bucket_count; ++i) {  // every bucket's exchange in flight at once
+    buckets[i].lo = int64_t(i) * bucket_floats_, buckets[i].hi = std::min(total_, buckets[i].lo + bucket_floats_);
+    post_exchange(buckets[i], node_sums, frontiers, world_.rank(), &exchanges[i]);
   }
-  std::vector<float> sum(static_cast<size_t>(total_));
-  for (size_t i = 0; i < buckets.size(); ++i) {  // the top of the tree for this rank's shard, bucket by bucket
-    Bucket& b = buckets[i];
-    std::vector<MPI_Request> one{exchanges[i]};
-    if (!wait_until_done(one, timeout_s)) stop("the gradient exchange");
-    const int64_t own = b.shard_counts[size_t(me)];
-    const auto received = [&](ClipRange r) -> const float* {
-      for (int q = 0; q < k; ++q)
-        for (size_t j = 0; j < frontiers[size_t(q)].size(); ++j)
-          if (frontiers[size_t(q)][j] == r) return b.recv.data() + b.recv_displs[size_t(q)] + int64_t(j) * own;
-      return nullptr;
-    };
-    b.shard.resize(size_t(own));
-    tree_sum({0, batch_}, received, own, b.shard.data());
-    MPI_Iallgatherv(b.shard.data(), int(own), MPI_FLOAT, sum.data() + b.lo, b.shard_counts.data(), b.shard_displs.data(), MPI_FLOAT,
-                    MPI_COMM_WORLD, &gathers.emplace_back());
+  std::vector<float> sum(static_cast<size_t>(total_));  // [total_]: the gradient summed over every clip
+  for (size_t i = 0; i < bucket_count; ++i) {           // each bucket's shard as soon as its exchange is in, then its gather
+    Bucket& bucket = buckets[i];
+    if (!wait_until_done(&exchanges[i], 1, timeout_s)) stop("the gradient exchange");
+    sum_shard(bucket, frontiers, batch_, world_.rank());
+    MPI_Iallgatherv(bucket.shard.data(), int(bucket.shard.size()), MPI_FLOAT, sum.data() + bucket.lo, bucket.shard_counts.data(),
+                    bucket.shard_displs.data(), MPI_FLOAT, MPI_COMM_WORLD, &gathers[i]);
   }
-  if (!wait_until_done(gathers, timeout_s)) stop("the gather of the summed gradient");
+  if (!wait_until_done(gathers.data(), int(gathers.size()), timeout_s)) stop("the gather of the summed gradient");
   write_back(sum);
 #else
   (void)step, (void)timeout_s;

@@ -46,7 +46,7 @@ class Distributed {
   // a message naming the ranks that did not arrive within timeout_s.
   void rendezvous(const std::string& what, int64_t step, double timeout_s) const;
   // Every rank's string, in rank order (within timeout_s).
-  std::vector<std::string> allgather(const std::string& mine, double timeout_s) const;
+  std::vector<std::string> allgather(const std::string& mine, const std::string& what, double timeout_s) const;
   // Waits without a deadline (rank 0 writing the dataset).
   void barrier() const;
   // Prints the message with the rank and stops every process of the job (in a world of one: exits 1).
@@ -61,7 +61,7 @@ class Distributed {
 // The gradients of a step's clips on this rank, and their sum over the world.
 class ClipGradients {
  public:
-  ClipGradients(std::vector<Var<float>*> params, int64_t batch_clips, const Distributed& world, int64_t bucket_floats = 1 << 20);
+  ClipGradients(std::vector<Var<float>*> params, int64_t batch_clips, const Distributed& world, int64_t bucket_floats);
   ClipRange share() const { return share_of(world_.rank()); }
   ClipRange share_of(int rank) const;
   // Moves the parameters' gradients (of clip `clip`, inside this rank's share) into its buffer; the
@@ -70,7 +70,6 @@ class ClipGradients {
   // On every rank: each parameter's gradient becomes the sum over all clips in the fixed tree
   // (a parameter no clip reached keeps none). Stops the job when another rank does not answer.
   void reduce(int64_t step, double timeout_s);
-  int64_t floats() const { return total_; }
   int64_t bytes_sent_per_step() const;  // by this rank in reduce: its frontier shards and its own shard to every other rank
 
  private:
@@ -79,8 +78,10 @@ class ClipGradients {
   std::vector<int64_t> offsets_;  // each parameter's start in the flat gradient
   int64_t total_ = 0, batch_ = 1, bucket_floats_;
   const Distributed& world_;
-  std::vector<std::vector<float>> leaves_;  // [share clips][total_]
-  std::vector<uint8_t> touched_;            // per parameter: some clip of this rank gave it a gradient
+  std::vector<std::vector<float>> leaves_;     // [share clips][total_]: each clip's flat gradient
+  std::vector<uint8_t> taken_;                 // [share clips]: taken since the last reduce
+  std::vector<std::vector<float>> node_sums_;  // [frontier nodes][total_]: this rank's sums of its frontier nodes
+  std::vector<uint8_t> touched_;               // [parameters]: some clip of this rank gave it a gradient
 };
 
 }  // namespace pnp

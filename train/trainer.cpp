@@ -132,7 +132,8 @@ int64_t start_or_resume(const TrainOptions& options, const fs::path& run, Detect
   const fs::path checkpoints = run / "checkpoints", metrics_path = run / "metrics.jsonl";
   if (options.resume) {
     const int64_t step = resume_run(checkpoints, metrics_path, model, adam, result);
-    std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", result.last_checkpoint.c_str(), (long long)step);
+    if (Distributed::world().is_root())
+      std::fprintf(stderr, "pnp_train: resumed from %s at step %lld\n", result.last_checkpoint.c_str(), (long long)step);
     return step;
   }
   PNP_CHECK(newest_checkpoint(checkpoints).empty(), run.string(),
@@ -225,7 +226,7 @@ std::vector<Terms> decode_terms(const std::string& text) {
 std::vector<Terms> all_clip_terms(std::vector<Terms> mine, const Distributed& world, double timeout_s) {
   if (world.size() == 1) return mine;
   std::vector<Terms> all;
-  for (const std::string& rank_terms : world.allgather(encode_terms(mine), timeout_s))
+  for (const std::string& rank_terms : world.allgather(encode_terms(mine), "the loss terms", timeout_s))
     for (Terms& terms : decode_terms(rank_terms)) all.push_back(std::move(terms));
   return all;
 }
@@ -257,11 +258,9 @@ Terms train_step(Detector<float>& model, Adam<float>& adam, ClipGradients& gradi
   NamedSums terms;
   const std::vector<Terms> all = all_clip_terms(std::move(mine), world, timeout_s);
   for (size_t k = 0; k < all.size(); ++k) {
-    double loss_value = 0;
-    for (const auto& [name, value] : all[k]) {
-      if (name == "loss") loss_value = value;
-      terms.add(name, value);
-    }
+    PNP_CHECK(!all[k].empty() && all[k][0].first == "loss", "train_step: clip ", k, "'s loss terms do not open with 'loss'");
+    const double loss_value = all[k][0].second;
+    for (const auto& [name, value] : all[k]) terms.add(name, value);
     terms.end_step();
     PNP_CHECK(std::isfinite(loss_value), "the loss is ", loss_value, " at step ", step + 1, " (clip: ", describe(int64_t(k)),
               "); stopping. The last good checkpoint is ", last_good(last_checkpoint),
@@ -352,7 +351,9 @@ TrainResult run_training(const TrainOptions& options) {
             " under mpirun): each takes the same number of a step's clips");
   if (world.is_root()) ensure_dataset(rc, options.quiet);  // rank 0 writes a missing synthetic world; the others wait for it
   world.barrier();
-  if (!world.is_root()) ensure_dataset(rc, true);
+  PNP_CHECK(world.is_root() || fs::exists(fs::path(rc.data.dataroot) / rc.data.version), "(", world.who(), ") data.dataroot ",
+            rc.data.dataroot, "/", rc.data.version, " is not there on this machine: across machines, the dataset and the run folder ",
+            "must be on a shared filesystem at the same path on every node");
   const NuScenes ns(rc.data.dataroot, rc.data.version);
   const DatasetIndex index(ns, split_scenes(ns, rc.data.train_split), rc.frames());
   const FrameLoader loader(ns, index, rc.loader());
@@ -371,8 +372,9 @@ TrainResult run_training(const TrainOptions& options) {
   int64_t step = start_or_resume(options, run, *model, adam, result);
   result.first_step = result.last_step = step;
   if (step >= phases.total) {
-    std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
-                 (long long)step, (long long)phases.total);
+    if (world.is_root())
+      std::fprintf(stderr, "pnp_train: %s is already complete at step %lld (train.steps = %lld): nothing to do\n", result.run_dir.c_str(),
+                   (long long)step, (long long)phases.total);
     result.already_complete = true;
     return result;
   }
@@ -382,7 +384,7 @@ TrainResult run_training(const TrainOptions& options) {
     metrics.open(metrics_path, std::ios::app);
   }
   const int64_t end = options.stop_after >= 0 ? std::min(phases.total, options.stop_after) : phases.total;
-  ClipGradients gradients(model->parameters(), tc.batch_clips, world);
+  ClipGradients gradients(model->parameters(), tc.batch_clips, world, tc.exchange_bucket_floats);
   const ClipRange share = gradients.share();
   if (world.size() > 1 && world.is_root())
     std::fprintf(stderr,
@@ -426,7 +428,10 @@ TrainResult run_training(const TrainOptions& options) {
     // A logging window ends at the switch from the detector phase too, so its means never mix phases.
     if (step % tc.log_every == 0 || step == end || step == phases.detector_steps) {
       const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
-      if (world.is_root()) write_log_line(metrics, step, window, lr_at(step - 1), seconds, background.wait_seconds());
+      if (world.is_root())
+        write_log_line(metrics, step, window, lr_at(step - 1), seconds, background.wait_seconds());
+      else
+        window.reset();
       window_start = std::chrono::steady_clock::now();
     }
     result.final_loss = term_or(terms, "loss", 0);
@@ -442,6 +447,7 @@ TrainResult run_training(const TrainOptions& options) {
   progress.finish();
   metrics.close();
   if (world.is_root()) plot_run(metrics_path, run / "loss.png");
+  world.rendezvous("the end of training", step, tc.collective_timeout_s);  // rank 0's last writes are done before any rank leaves
   result.last_step = step;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return result;

@@ -111,7 +111,7 @@ TEST(ClipTree, ClipGradientsInOneProcessSumTheClipsInTheTree) {
   Var<float> reached = Var<float>::parameter(Tensor<float>::zeros({5}));
   Var<float> never = Var<float>::parameter(Tensor<float>::zeros({2}));
   const auto leaves = random_leaves(3, 5, 9);
-  ClipGradients gradients({&reached, &never}, 3, Distributed::world());
+  ClipGradients gradients({&reached, &never}, 3, Distributed::world(), 4);
   EXPECT_EQ(gradients.share(), (ClipRange{0, 3}));
   EXPECT_EQ(gradients.bytes_sent_per_step(), 0);
   for (int64_t clip = 0; clip < 3; ++clip) {
@@ -127,5 +127,6 @@ TEST(ClipTree, ClipGradientsInOneProcessSumTheClipsInTheTree) {
     EXPECT_EQ(reached.grad().data()[i], want[size_t(i)]);
     EXPECT_EQ(want[size_t(i)], leaves[0][size_t(i)] + (leaves[1][size_t(i)] + leaves[2][size_t(i)]));
   }
-  EXPECT_THROW(ClipGradients({&reached}, 3, Distributed::world()).take(3), Error);
+  EXPECT_THROW(ClipGradients({&reached}, 3, Distributed::world(), 4).take(3), Error);
+  EXPECT_THROW(gradients.reduce(2, 1.0), Error) << "a step whose clips were not all taken";
 }

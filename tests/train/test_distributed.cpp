@@ -1,5 +1,7 @@
-// pnp_train under mpirun (train/distributed.h): two processes give the parameters and the logged
-// losses of one process bit for bit (PnPNet's detector phase and its clips, B = 4 clips a step);
+// pnp_train under mpirun (train/distributed.h): two and four processes give the parameters and the
+// logged losses of one process bit for bit (PnPNet's detector phase and its clips, B = 4 clips a
+// step; buckets of every size down to one float; B = 6 on three ranks, whose shares are not all
+// nodes of the tree);
 // a rank that hangs stops the job within the timeout with a message naming it, the checkpoint
 // before stays good and a resume, at another process count, ends on the weights of the
 // uninterrupted run; a rank that dies stops the job, and the run resumes. Runs the built pnp_train through
@@ -13,6 +15,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "data/synth/dataset_writer.h"
@@ -69,8 +72,8 @@ std::string missing() {
 #endif
 }
 
-// A tiny PnPNet (its detector phase, then clips through the online loop), 4 clips a step.
-std::string write_config(const std::string& name, double timeout_s = 600) {
+// A tiny PnPNet (its detector phase, then clips through the online loop), `batch` clips a step.
+std::string write_config(const std::string& name, double timeout_s = 600, int64_t batch = 4, int64_t bucket_floats = 1 << 20) {
   static const bool world_written = [] {
     fs::create_directories(root);
     synth::SynthOptions o;
@@ -91,7 +94,7 @@ std::string write_config(const std::string& name, double timeout_s = 600) {
               "checkpoint_every": 2, "warmup_steps": 2}
   })");
   c["data"]["dataroot"] = root + "/data";
-  c["train"]["collective_timeout_s"] = timeout_s;
+  c["train"]["collective_timeout_s"] = timeout_s, c["train"]["batch_clips"] = batch, c["train"]["exchange_bucket_floats"] = bucket_floats;
   const std::string path = root + "/" + name + ".json";
   std::ofstream(path) << c.dump(2);
   return path;
@@ -126,32 +129,52 @@ std::vector<std::pair<std::string, std::vector<uint32_t>>> weights_of(const std:
 
 const std::string final_checkpoint = "/checkpoints/step_00000006.h5";
 
-// The one-process run every other is compared with.
-const std::string& reference_run() {
-  static const std::string run = [] {
-    const std::string out = root + "/one";
-    const Command r = shell(pnp_train + " --quiet --config " + write_config("c") + " --out " + out);
+int64_t parameter_count(const std::string& config) {
+  const RunConfig rc = run_config(load_config(config), config);
+  Rng rng(11);
+  int64_t count = 0;
+  for (const auto& [name, p] : PnPNet<float>(rc.backbone(), rc.header(), rc.tracker_config(), rng).named_parameters()) count += p->numel();
+  return count;
+}
+
+// The one-process run of `batch` clips a step every other is compared with.
+const std::string& reference_run(int64_t batch = 4) {
+  static std::map<int64_t, std::string> runs;
+  if (!runs.count(batch)) {
+    const std::string clips = std::to_string(batch), out = root + "/one_b" + clips;
+    const std::string config = write_config(std::string("c").append(clips), 600, batch);
+    const Command r = shell(pnp_train + " --quiet --config " + config + " --out " + out);
     EXPECT_EQ(r.exit_code, 0) << r.output;
-    return out;
-  }();
-  return run;
+    runs[batch] = out;
+  }
+  return runs[batch];
+}
+
+// Trains `config` on `processes` ranks and expects the log and the weights of the one-process run.
+void expect_same_as_one_process(const std::string& config, int processes, int64_t batch, const std::string& what) {
+  const std::string out = root + "/" + what;
+  const Command r = shell(mpirun(processes) + pnp_train + " --quiet --config " + config + " --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find(std::to_string(processes) + " processes"), std::string::npos) << r.output;
+  EXPECT_EQ(log_of(out), log_of(reference_run(batch))) << what;
+  EXPECT_EQ(weights_of(config, out + final_checkpoint), weights_of(config, reference_run(batch) + final_checkpoint)) << what;
 }
 
 }  // namespace
 
 TEST(Distributed, TwoAndFourProcessesGiveTheWeightsAndLossesOfOneBitForBit) {
   if (const std::string why = missing(); !why.empty()) GTEST_SKIP() << why;
-  const std::string config = write_config("c");
-  const std::vector<Json> one = log_of(reference_run());
-  ASSERT_EQ(one.size(), 6u);
-  for (int processes : {2, 4}) {
-    const std::string out = root + "/np" + std::to_string(processes);
-    const Command r = shell(mpirun(processes) + pnp_train + " --quiet --config " + config + " --out " + out);
-    ASSERT_EQ(r.exit_code, 0) << r.output;
-    EXPECT_NE(r.output.find(std::to_string(processes) + " processes"), std::string::npos) << r.output;
-    EXPECT_EQ(log_of(out), one) << processes << " processes";
-    EXPECT_EQ(weights_of(config, out + final_checkpoint), weights_of(config, reference_run() + final_checkpoint)) << processes;
-  }
+  const std::string config = write_config("c4");
+  ASSERT_EQ(log_of(reference_run(4)).size(), 6u);
+  for (int processes : {2, 4}) expect_same_as_one_process(config, processes, 4, "np" + std::to_string(processes));
+  // Buckets: the last one a single float (so some ranks' shard of it is empty), and many small ones.
+  const int64_t floats = parameter_count(config);
+  for (int processes : {2, 4})
+    expect_same_as_one_process(write_config("last_bucket_1", 600, 4, floats - 1), processes, 4,
+                               "last_bucket_1_np" + std::to_string(processes));
+  expect_same_as_one_process(write_config("small_buckets", 600, 4, 4099), 2, 4, "small_buckets");
+  // Six clips on three ranks: shares [0, 2), [2, 4), [4, 6) are not all nodes of the tree (two frontier nodes on two ranks).
+  expect_same_as_one_process(write_config("b6_small_buckets", 600, 6, 4099), 3, 6, "b6_np3");
   const Command three = shell(mpirun(3) + pnp_train + " --quiet --config " + config + " --out " + root + "/np3");
   EXPECT_NE(three.exit_code, 0);
   EXPECT_NE(three.output.find("'train.batch_clips' (4) must be a multiple of the number of processes (3"), std::string::npos)
@@ -176,11 +199,14 @@ TEST(Distributed, AHungRankIsNamedAndTheJobStopsAndAResumeAtAnotherCountEndsOnTh
 TEST(Distributed, ARankThatDiesStopsTheJobAndTheRunResumes) {
   if (const std::string why = missing(); !why.empty()) GTEST_SKIP() << why;
   const std::string config = write_config("dies", 10), out = root + "/dies";
-  const Command died = shell(mpirun(2) + pnp_train + " --quiet --config " + config + " --out " + out + " --inject-fault exit:1:3");
+  // Step 4: rank 0 has finished step 2's checkpoint before rank 1 can pass step 3.
+  const Command died = shell(mpirun(2) + pnp_train + " --quiet --config " + config + " --out " + out + " --inject-fault exit:1:4");
   EXPECT_NE(died.exit_code, 0);
   EXPECT_LT(died.seconds, 90);
   EXPECT_NE(died.output.find("rank 1 of 2): injected fault 'exit'"), std::string::npos) << died.output;
-  EXPECT_NE(died.output.find(",1],1]"), std::string::npos) << "mpirun names the process that died (rank 1): " << died.output;
+  if (died.output.find("Process name:") != std::string::npos) {  // OpenMPI 4's mpirun names the process that died: [[job,1],rank]
+    EXPECT_NE(died.output.find(",1],1]"), std::string::npos) << died.output;
+  }
   ASSERT_TRUE(fs::exists(out + "/checkpoints/step_00000002.h5"));
   const Command resumed = shell(mpirun(2) + pnp_train + " --quiet --config " + config + " --out " + out + " --resume");
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
