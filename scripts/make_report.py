@@ -327,8 +327,11 @@ def main():
     lines += ["", "Commands: `scripts/reproduce.sh%s` (this report; the configs it derived are in the records);" % (" --quick" if a.quick else ""),
               "each run is `build/bin/pnp_train --config RUNS/configs/NAME.json --out RUNS/NAME` and `build/bin/pnp_eval --config ... --checkpoint ...`",
               "(`--tracker kf` for the KF rows, `--dataroot datasets/synth_heldout --version v1.0-synth` for the held-out world)."]
+    total = sum(r["train_seconds"] for r in runs.values())
+    lines.append("The runs' training took %d h %d min in all (the sum of the records; each evaluation adds 1 to 2 min)." % (total // 3600, total % 3600 // 60))
     if a.seconds:
-        lines.append("This invocation of reproduce.sh took %d min %d s." % (a.seconds // 60, a.seconds % 60))
+        lines.append("This invocation of reproduce.sh took %d min %d s (finished runs are skipped, so a resumed report counts only what it ran)." %
+                     (a.seconds // 60, a.seconds % 60))
     tmp = a.out + ".tmp"
     open(tmp, "w").write("\n".join(lines) + "\n")
     os.replace(tmp, a.out)
