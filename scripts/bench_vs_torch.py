@@ -6,7 +6,8 @@
 Each round times every case once in PyTorch (in this process, torch.set_num_threads(2)) and
 once in ours (build/bin/pnp_bench, a Google Benchmark binary, one case per call); the figures
 are medians over the rounds, so both sides see the same machine state. ratio = torch_ms /
-ours_ms: above 1 means we are faster. GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
+ours_ms: above 1 means we are faster; for the convolution and backbone cases PyTorch runs in
+both memory formats (NCHW and channels_last) and torch_ms is the faster. GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
 three GEMM-sized products (forward, dX, dW).
 
 OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are removed from the environment of this command (they
@@ -38,12 +39,13 @@ def gemm_case(m, k, n):
     return (lambda: torch.mm(a, b)), 2.0 * m * n * k
 
 
-def conv_case(cin, cout, hw, stride):
-    x = torch.randn(1, cin, hw, hw, requires_grad=True)
-    w = (0.05 * torch.randn(cout, cin, 3, 3)).requires_grad_()
+def conv_case(cin, cout, hw, stride, channels_last=False):
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    x = torch.randn(1, cin, hw, hw).to(memory_format=fmt).requires_grad_()
+    w = (0.05 * torch.randn(cout, cin, 3, 3)).to(memory_format=fmt).requires_grad_()
     b = torch.zeros(cout, requires_grad=True)
     ho = (hw + 2 - 3) // stride + 1
-    gy = torch.randn(1, cout, ho, ho)
+    gy = torch.randn(1, cout, ho, ho).to(memory_format=fmt)
 
     def run():
         x.grad = w.grad = b.grad = None
@@ -168,13 +170,16 @@ class _Backbone(torch.nn.Module):
         return self.fpn_out(p)
 
 
-def backbone_case(which, backward):
+def backbone_case(which, backward, channels_last=False):
     side, cin, cells = (320, 160, 116000) if which == 0 else (640, 320, 130000)
     stem, scales, out = ((32, 32), (64, 64, 64), 64) if which == 0 else ((32, 64), (128, 128, 128), 128)
     net = _Backbone(cin, stem, scales, out)
     x = torch.zeros(1 * cin * side * side)
     x[torch.randint(0, cin * side * side, (cells,))] = 1.0
     x = x.view(1, cin, side, side)
+    if channels_last:
+        net = net.to(memory_format=torch.channels_last)
+        x = x.contiguous(memory_format=torch.channels_last)
 
     def run():
         if backward:
@@ -201,23 +206,33 @@ def norm_case(group):
     return run, 0.0  # memory-bound: no GFLOP/s
 
 
-# (case name, Google Benchmark name of ours, PyTorch builder)
+# (case name, Google Benchmark name of ours, PyTorch builder[, PyTorch builder in channels_last]):
+# where a case has both memory formats, ours is compared with the faster (oneDNN's blocked NHWC
+# kernels are PyTorch's fastest CPU path for convolutions).
 CASES = [
     ("gemm 1024x1024x1024", "BM_GemmOurs/1024/1024/1024/real_time", lambda: gemm_case(1024, 1024, 1024)),
     ("gemm M=128 K=1152 N=25600", "BM_GemmOurs/128/1152/25600/real_time", lambda: gemm_case(128, 1152, 25600)),
-    ("conv3x3 64->128 160^2 s2 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/2/real_time", lambda: conv_case(64, 128, 160, 2)),
-    ("conv3x3 128->128 80^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/80/1/real_time", lambda: conv_case(128, 128, 80, 1)),
-    ("conv3x3 64->128 160^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/1/real_time", lambda: conv_case(64, 128, 160, 1)),
-    ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1)),
+    ("conv3x3 64->128 160^2 s2 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/2/real_time", lambda: conv_case(64, 128, 160, 2),
+     lambda: conv_case(64, 128, 160, 2, channels_last=True)),
+    ("conv3x3 128->128 80^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/80/1/real_time", lambda: conv_case(128, 128, 80, 1),
+     lambda: conv_case(128, 128, 80, 1, channels_last=True)),
+    ("conv3x3 64->128 160^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/1/real_time", lambda: conv_case(64, 128, 160, 1),
+     lambda: conv_case(64, 128, 160, 1, channels_last=True)),
+    ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1),
+     lambda: conv_case(128, 128, 40, 1, channels_last=True)),
     ("LSTM 128->128 T=16 B=50 fwd+bwd", "BM_LSTMForwardBackward/real_time", lstm_case),
     ("MLP 256-128-128-1 x2500 fwd+bwd", "BM_MLPForwardBackward/real_time", mlp_case),
     ("tracking heads, one frame (50 x 50, T=16) fwd+bwd", "BM_TrackHeadsFrame/real_time", track_heads_case),
     ("GroupNorm(32) [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/1/real_time", lambda: norm_case(True)),
     ("BatchNorm2d [1,128,160,160] fwd+bwd", "BM_NormForwardBackward/0/real_time", lambda: norm_case(False)),
-    ("backbone synthetic config fwd", "BM_BackboneForward/0/real_time", lambda: backbone_case(0, False)),
-    ("backbone synthetic config fwd+bwd", "BM_BackboneForwardBackward/0/real_time", lambda: backbone_case(0, True)),
-    ("backbone nuScenes config fwd", "BM_BackboneForward/1/real_time", lambda: backbone_case(1, False)),
-    ("backbone nuScenes config fwd+bwd", "BM_BackboneForwardBackward/1/real_time", lambda: backbone_case(1, True)),
+    ("backbone synthetic config fwd", "BM_BackboneForward/0/real_time", lambda: backbone_case(0, False),
+     lambda: backbone_case(0, False, channels_last=True)),
+    ("backbone synthetic config fwd+bwd", "BM_BackboneForwardBackward/0/real_time", lambda: backbone_case(0, True),
+     lambda: backbone_case(0, True, channels_last=True)),
+    ("backbone nuScenes config fwd", "BM_BackboneForward/1/real_time", lambda: backbone_case(1, False),
+     lambda: backbone_case(1, False, channels_last=True)),
+    ("backbone nuScenes config fwd+bwd", "BM_BackboneForwardBackward/1/real_time", lambda: backbone_case(1, True),
+     lambda: backbone_case(1, True, channels_last=True)),
 ]
 
 
@@ -258,24 +273,36 @@ def main():
     torch.set_num_threads(THREADS)
     torch.manual_seed(0)
     cases = [c for c in CASES if args.filter in c[0]]
-    built = {name: builder() for name, _, builder in cases}
+    built = {c[0]: c[2]() for c in cases}
+    built_nhwc = {c[0]: c[3]() for c in cases if len(c) > 3}
     print(json.dumps({"machine": {"cpus": os.cpu_count(), "threads": THREADS, "torch": torch.__version__,
                                   "torch_threads": torch.get_num_threads(),
                                   "ours_threads": THREADS,
                                   "removed_env": ["OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"],
                                   "rounds": args.rounds}}), file=sys.stderr)
-    ours = {name: [] for name, _, _ in cases}
-    theirs = {name: [] for name, _, _ in cases}
+    ours = {c[0]: [] for c in cases}
+    theirs = {c[0]: [] for c in cases}
+    theirs_nhwc = {name: [] for name in built_nhwc}
     for _ in range(args.rounds):
-        for name, bench_name, _ in cases:
+        for c in cases:
+            name, bench_name = c[0], c[1]
             theirs[name].append(time_torch(built[name][0]))
+            if name in built_nhwc:
+                theirs_nhwc[name].append(time_torch(built_nhwc[name][0]))
             time.sleep(0.05)  # let PyTorch's OpenMP threads stop spinning
             ours[name].append(time_ours(args.bench, bench_name))
     rows = []
-    for name, _, _ in cases:
+    for c in cases:
+        name = c[0]
         flops = built[name][1]
         o, t = statistics.median(ours[name]), statistics.median(theirs[name])
-        row = {"case": name, "ours_ms": round(o, 3), "torch_ms": round(t, 3), "ratio": round(t / o, 3)}
+        row = {"case": name, "ours_ms": round(o, 3)}
+        if name in built_nhwc:  # compared with PyTorch's faster memory format
+            t_nhwc = statistics.median(theirs_nhwc[name])
+            row.update({"torch_nchw_ms": round(t, 3), "torch_channels_last_ms": round(t_nhwc, 3),
+                        "torch_format": "channels_last" if t_nhwc < t else "nchw"})
+            t = min(t, t_nhwc)
+        row.update({"torch_ms": round(t, 3), "ratio": round(t / o, 3)})
         if flops:
             row.update({"ours_gflops": round(flops / o * 1e-6, 1), "torch_gflops": round(flops / t * 1e-6, 1)})
         rows.append(row)
