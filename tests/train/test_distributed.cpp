@@ -63,17 +63,22 @@ std::string mpirun(int processes) {
 }
 
 // Why these tests cannot run here, or "".
+std::string write_config(const std::string& name, double timeout_s = 600, int64_t batch = 4, int64_t bucket_floats = 1 << 20);
+
 std::string missing() {
 #ifndef PNP_HAVE_MPI
   return "this build has no MPI (install libopenmpi-dev and configure with -DPNP_MPI=ON)";
 #else
   if (std::system("command -v mpirun >/dev/null 2>&1") != 0) return "mpirun is not on PATH (apt-get install openmpi-bin)";
+  // This machine's MPI must start two processes of pnp_train (each joins the world and leaves it).
+  static const Command probe = shell(mpirun(2) + pnp_train + " --print-config --config " + write_config("probe"));
+  if (probe.exit_code != 0) return "mpirun cannot start 2 processes of pnp_train on this machine: " + probe.output;
   return "";
 #endif
 }
 
 // A tiny PnPNet (its detector phase, then clips through the online loop), `batch` clips a step.
-std::string write_config(const std::string& name, double timeout_s = 600, int64_t batch = 4, int64_t bucket_floats = 1 << 20) {
+std::string write_config(const std::string& name, double timeout_s, int64_t batch, int64_t bucket_floats) {
   static const bool world_written = [] {
     fs::create_directories(root);
     synth::SynthOptions o;
