@@ -3,7 +3,8 @@
 //   Arg 1: configs/nuscenes_det.json   (640 x 640 grid, 320 channels, widths 32/64/128 and 128)
 // on random occupancy with the cell count of a real frame (116k cells in a synthetic frame at the
 // default grid; ~130k in a 10-sweep nuScenes frame). scripts/bench_vs_torch.py runs the same
-// network in PyTorch on the dense grid.
+// network in PyTorch on the dense grid. BM_BackboneAfterFirst*: the same network without its first
+// (sparse input) layer, from a dense input of that layer's output shape.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -60,8 +61,30 @@ void run(benchmark::State& state, bool backward) {
   state.counters["cells"] = double(s.voxels.cells.numel());
 }
 
+// The network after its first layer (the sparse input convolution), on a random dense input of
+// that layer's output shape: what the sparse layer's advantage leaves.
+void run_after_first(benchmark::State& state, bool backward) {
+  const Setup& s = setup(int(state.range(0)));
+  Rng rng(1);
+  Backbone<float> net(s.config, rng);
+  const Var<float> first(Tensor<float>::normal({1, s.config.stem_channels[0], s.voxels.rows / 2, s.voxels.columns / 2}, rng));
+  for (auto _ : state) {
+    if (backward) {
+      sum(net.after_first(first)).backward();
+      for (auto* p : net.parameters()) p->zero_grad();
+    } else {
+      NoGradGuard no_grad;
+      benchmark::DoNotOptimize(net.after_first(first).value().data());
+    }
+  }
+}
+
 }  // namespace
 
+static void BM_BackboneAfterFirstForward(benchmark::State& s) { run_after_first(s, false); }
+static void BM_BackboneAfterFirstForwardBackward(benchmark::State& s) { run_after_first(s, true); }
+BENCHMARK(BM_BackboneAfterFirstForward)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_BackboneAfterFirstForwardBackward)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 static void BM_BackboneForward(benchmark::State& s) { run(s, false); }
 static void BM_BackboneForwardBackward(benchmark::State& s) { run(s, true); }
 BENCHMARK(BM_BackboneForward)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -80,9 +80,12 @@ class Backbone : public Module<T> {
   // The same network on a dense [1, C, H, W] input (tests compare the two).
   Var<T> forward_dense(const Var<T>& occupancy);
   const BackboneConfig& config() const { return config_; }
+  // Everything after the first convolution: its output [1, stem_channels[0], H/2, W/2] (before
+  // its norm) -> [1, output_channels, H/4, W/4] (benchmarks time the network without the sparse
+  // input layer with it).
+  Var<T> after_first(const Var<T>& first);
 
  private:
-  Var<T> after_first(const Var<T>& first);  // everything after the first convolution
   BackboneConfig config_;
   std::shared_ptr<SparseInputConv<T>> first_;
   std::shared_ptr<GroupNorm<T>> first_norm_;

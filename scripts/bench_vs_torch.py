@@ -149,7 +149,11 @@ class _Backbone(torch.nn.Module):
         self.fpn_out = _Block(out, out, 3, 1, True)
 
     def forward(self, x):
-        x = self.stem2(F.relu(self.stem1_norm(self.stem1(x))))
+        return self.after_first(self.stem1(x))
+
+    def after_first(self, x):
+        """Everything after the first convolution, as Backbone::after_first."""
+        x = self.stem2(F.relu(self.stem1_norm(x)))
         s = [self.stem3(x)]
         s.append(self.down1(s[0]))
         s.append(self.down2(s[1]))
@@ -170,13 +174,16 @@ class _Backbone(torch.nn.Module):
         return self.fpn_out(p)
 
 
-def backbone_case(which, backward, channels_last=False):
+def backbone_case(which, backward, channels_last=False, after_first=False):
     side, cin, cells = (320, 160, 116000) if which == 0 else (640, 320, 130000)
     stem, scales, out = ((32, 32), (64, 64, 64), 64) if which == 0 else ((32, 64), (128, 128, 128), 128)
     net = _Backbone(cin, stem, scales, out)
     x = torch.zeros(1 * cin * side * side)
     x[torch.randint(0, cin * side * side, (cells,))] = 1.0
     x = x.view(1, cin, side, side)
+    forward = net
+    if after_first:  # the first layer's output shape, random
+        x, forward = torch.randn(1, stem[0], side // 2, side // 2), net.after_first
     if channels_last:
         net = net.to(memory_format=torch.channels_last)
         x = x.contiguous(memory_format=torch.channels_last)
@@ -185,10 +192,10 @@ def backbone_case(which, backward, channels_last=False):
         if backward:
             for p in net.parameters():
                 p.grad = None
-            net(x).sum().backward()
+            forward(x).sum().backward()
         else:
             with torch.no_grad():
-                net(x)
+                forward(x)
 
     return run, 0.0
 
@@ -233,6 +240,14 @@ CASES = [
      lambda: backbone_case(1, False, channels_last=True)),
     ("backbone nuScenes config fwd+bwd", "BM_BackboneForwardBackward/1/real_time", lambda: backbone_case(1, True),
      lambda: backbone_case(1, True, channels_last=True)),
+    ("backbone synthetic config after the first layer fwd", "BM_BackboneAfterFirstForward/0/real_time",
+     lambda: backbone_case(0, False, after_first=True), lambda: backbone_case(0, False, True, True)),
+    ("backbone synthetic config after the first layer fwd+bwd", "BM_BackboneAfterFirstForwardBackward/0/real_time",
+     lambda: backbone_case(0, True, after_first=True), lambda: backbone_case(0, True, True, True)),
+    ("backbone nuScenes config after the first layer fwd", "BM_BackboneAfterFirstForward/1/real_time",
+     lambda: backbone_case(1, False, after_first=True), lambda: backbone_case(1, False, True, True)),
+    ("backbone nuScenes config after the first layer fwd+bwd", "BM_BackboneAfterFirstForwardBackward/1/real_time",
+     lambda: backbone_case(1, True, after_first=True), lambda: backbone_case(1, True, True, True)),
 ]
 
 
