@@ -38,9 +38,14 @@ void tree_sum(ClipRange node, const std::function<const float*(ClipRange)>& know
   PNP_CHECK(node.hi - node.lo > 1, "tree_sum: the gradient of clip ", node.lo, " is not at hand");
   const int64_t mid = node.lo + (node.hi - node.lo) / 2;
   tree_sum({node.lo, mid}, known, count, out);
-  std::vector<float> right(static_cast<size_t>(count));
-  tree_sum({mid, node.hi}, known, count, right.data());
-  for (int64_t i = 0; i < count; ++i) out[i] += right[size_t(i)];
+  const float* right = known({mid, node.hi});  // a known right child (a leaf, a received node) adds in place
+  std::vector<float> right_sum;
+  if (!right) {
+    right_sum.resize(size_t(count));
+    tree_sum({mid, node.hi}, known, count, right_sum.data());
+    right = right_sum.data();
+  }
+  for (int64_t i = 0; i < count; ++i) out[i] += right[i];
 }
 
 }  // namespace pnp
