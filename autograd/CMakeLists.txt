@@ -5,6 +5,7 @@ add_library(pnp_autograd
   atomic_file.cpp
   gemm_kernel.cpp
   gradcheck.cpp
+  profiler.cpp
   progress.cpp
   rng.cpp
   runtime.cpp

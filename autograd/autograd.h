@@ -14,6 +14,7 @@
 #include "autograd/ops/reduce.h"
 #include "autograd/ops/sample.h"
 #include "autograd/ops/shape_ops.h"
+#include "autograd/profiler.h"
 #include "autograd/rng.h"
 #include "autograd/runtime.h"
 #include "autograd/tape.h"

@@ -4,6 +4,7 @@
 #include <atomic>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -42,7 +43,10 @@ void Tape::run_backward(int64_t from) {
   try {
     for (int64_t i = from; i >= 0; --i) {
       Node& node = nodes_[size_t(i)];
-      if (node.backward) node.backward();
+      if (node.backward) {
+        const ProfileScope scope(node.op, ProfilePhase::kBackward);
+        node.backward();
+      }
       node.backward = nullptr;  // frees the closure and every tensor it saved
     }
   } catch (...) {

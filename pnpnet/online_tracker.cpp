@@ -11,6 +11,7 @@
 #include "autograd/ops/index_ops.h"
 #include "autograd/ops/reduce.h"
 #include "autograd/ops/shape_ops.h"
+#include "autograd/profiler.h"
 #include "pnpnet/assignment.h"
 #include "pnpnet/online_tracker_detail.h"
 #include "pnpnet/tracks.h"
@@ -44,6 +45,7 @@ void OnlineTracker<T>::reset() {
 
 template <class T>
 std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, const TrackerFrame& frame, DecisionLog* log_in) {
+  PNP_PROFILE_REGION("online tracker step");  // its self time: decoding, matching, NMS, bookkeeping (the ops are theirs)
   DecisionLog free_log;
   DecisionLog& log = log_in ? *log_in : free_log;
   PNP_CHECK(out.header.dim() == 4 && out.header.size(1) % (kBoxParams + 1) == 0, "OnlineTracker: header ", shape_str(out.header.shape()),

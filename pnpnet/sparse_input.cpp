@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 #include "layers/init.h"
 
 namespace pnp {
@@ -45,6 +46,7 @@ void for_each_tap(const OccupiedVoxels& in, const Geometry& g, int64_t begin, in
 
 template <class T>
 Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& o) {
+  PNP_PROFILE_OP("sparse_conv2d");
   PNP_CHECK(weight.dim() == 4, "sparse_conv2d: weight must be [F, C, KH, KW], got ", shape_str(weight.shape()));
   PNP_CHECK(o.groups == 1 && o.dilation[0] == 1 && o.dilation[1] == 1, "sparse_conv2d: groups and dilation must be 1");
   PNP_CHECK(weight.size(1) == input.channels, "sparse_conv2d: weight has ", weight.size(1), " input channels, the voxels ", input.channels);

@@ -7,7 +7,8 @@ Each round times every case once in PyTorch (in this process, torch.set_num_thre
 once in ours (build/bin/pnp_bench, a Google Benchmark binary, one case per call); the figures
 are medians over the rounds, so both sides see the same machine state. ratio = torch_ms /
 ours_ms: above 1 means we are faster; for the convolution and backbone cases PyTorch runs in
-both memory formats (NCHW and channels_last) and torch_ms is the faster. GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
+both memory formats (NCHW and channels_last) and torch_ms is the faster; the online-frame cases
+have no PyTorch counterpart (ours alone). GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
 three GEMM-sized products (forward, dX, dW).
 
 OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are removed from the environment of this command (they
@@ -175,7 +176,8 @@ class _Backbone(torch.nn.Module):
 
 
 def backbone_case(which, backward, channels_last=False, after_first=False):
-    side, cin, cells = (320, 160, 116000) if which == 0 else (640, 320, 130000)
+    # The grids and cell counts of bench/bench_configs.h: configs/synthetic_pnpnet.json, configs/nuscenes_det.json.
+    side, cin, cells = (400, 160, 77000) if which == 0 else (640, 320, 130000)
     stem, scales, out = ((32, 32), (64, 64, 64), 64) if which == 0 else ((32, 64), (128, 128, 128), 128)
     net = _Backbone(cin, stem, scales, out)
     x = torch.zeros(1 * cin * side * side)
@@ -248,6 +250,9 @@ CASES = [
      lambda: backbone_case(1, False, after_first=True), lambda: backbone_case(1, False, True, True)),
     ("backbone nuScenes config after the first layer fwd+bwd", "BM_BackboneAfterFirstForwardBackward/1/real_time",
      lambda: backbone_case(1, True, after_first=True), lambda: backbone_case(1, True, True, True)),
+    # A whole online frame (detect + track + forecast, bench/bench_online_frame.cpp): ours alone.
+    ("online frame synthetic config (ours alone)", "BM_OnlineFrame/0/real_time", None),
+    ("online frame nuScenes config (ours alone)", "BM_OnlineFrame/1/real_time", None),
 ]
 
 
@@ -288,7 +293,7 @@ def main():
     torch.set_num_threads(THREADS)
     torch.manual_seed(0)
     cases = [c for c in CASES if args.filter in c[0]]
-    built = {c[0]: c[2]() for c in cases}
+    built = {c[0]: c[2]() if c[2] else None for c in cases}  # None: ours alone (no PyTorch counterpart)
     built_nhwc = {c[0]: c[3]() for c in cases if len(c) > 3}
     print(json.dumps({"machine": {"cpus": os.cpu_count(), "threads": THREADS, "torch": torch.__version__,
                                   "torch_threads": torch.get_num_threads(),
@@ -301,7 +306,8 @@ def main():
     for _ in range(args.rounds):
         for c in cases:
             name, bench_name = c[0], c[1]
-            theirs[name].append(time_torch(built[name][0]))
+            if built[name]:
+                theirs[name].append(time_torch(built[name][0]))
             if name in built_nhwc:
                 theirs_nhwc[name].append(time_torch(built_nhwc[name][0]))
             time.sleep(0.05)  # let PyTorch's OpenMP threads stop spinning
@@ -309,9 +315,13 @@ def main():
     rows = []
     for c in cases:
         name = c[0]
-        flops = built[name][1]
-        o, t = statistics.median(ours[name]), statistics.median(theirs[name])
+        o = statistics.median(ours[name])
         row = {"case": name, "ours_ms": round(o, 3)}
+        if not built[name]:
+            rows.append(row)
+            continue
+        flops = built[name][1]
+        t = statistics.median(theirs[name])
         if name in built_nhwc:  # compared with PyTorch's faster memory format
             t_nhwc = statistics.median(theirs_nhwc[name])
             row.update({"torch_nchw_ms": round(t, 3), "torch_channels_last_ms": round(t_nhwc, 3),
@@ -327,6 +337,9 @@ def main():
     else:
         print(f"{'case':36s} {'ours ms':>9s} {'torch ms':>9s} {'ratio':>6s} {'ours GF/s':>10s} {'torch GF/s':>10s}")
         for r in rows:
+            if "torch_ms" not in r:
+                print(f"{r['case']:36s} {r['ours_ms']:9.2f}")
+                continue
             print(f"{r['case']:36s} {r['ours_ms']:9.2f} {r['torch_ms']:9.2f} {r['ratio']:6.2f} "
                   f"{r.get('ours_gflops', float('nan')):10.1f} {r.get('torch_gflops', float('nan')):10.1f}")
 

@@ -12,11 +12,13 @@
 #include "autograd/ops/loss.h"
 #include "autograd/ops/reduce.h"
 #include "autograd/ops/shape_ops.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
 DetectionTargets make_detection_targets(const std::vector<BoxLabel>& labels, const DetectionGrid& grid, int64_t classes,
                                         const TargetConfig& config) {
+  PNP_PROFILE_REGION("detection targets");
   DetectionTargets t;
   t.classes = classes, t.rows = grid.rows, t.columns = grid.columns;
   const int64_t pixels = grid.rows * grid.columns;

@@ -7,6 +7,7 @@
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 #include "autograd/progress.h"
 #include "autograd/tape.h"
 #include "data/splits.h"
@@ -259,7 +260,10 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
       online =
           std::make_unique<OnlinePnPNet<float>>(static_cast<PnPNet<float>&>(*model), rc.detection_grid(), rc.decode, rc.predict.step_s);
     for (int32_t f = 0; f < int32_t(index.scenes[size_t(s)].frames.size()); ++f, ++out.frames) {
-      const ClipFrame frame = loader.load(s, f, Augmentation{});
+      const ClipFrame frame = [&] {
+        PNP_PROFILE_REGION("load frame");
+        return loader.load(s, f, Augmentation{});
+      }();
       const std::string token = frame.frame.is_keyframe ? ns.token("sample", frame.frame.sample) : "";
       std::vector<Detection> detections;
       std::vector<std::vector<std::array<double, 2>>> forecasts;  // the w/o-track baseline's, per detection
@@ -291,6 +295,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   eval.classes = rc.model.classes;
   const VoxelGridConfig& g = loader_config.voxels;
   eval.bev_range_m = std::min({std::abs(g.x_min), g.x_max, std::abs(g.y_min), g.y_max});
+  PNP_PROFILE_REGION("scoring (metrics)");
   Json metrics = evaluate_detection_results(ns, split, scenes, out.detections, eval);
   if (!tracker_name.empty()) {
     write_tracking_results(options.out_dir + "/results_nusc_track.json", out.tracks);

@@ -10,12 +10,14 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <set>
 #include <thread>
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
 #include "autograd/ops/elementwise.h"
+#include "autograd/profiler.h"
 #include "autograd/progress.h"
 #include "data/splits.h"
 #include "data/synth/dataset_writer.h"
@@ -254,6 +256,7 @@ Terms train_step(Detector<float>& model, Adam<float>& adam, ClipGradients& gradi
     mine.push_back(loss.terms);
   }
   const auto exchange_start = std::chrono::steady_clock::now();
+  std::optional<ProfileScope> exchange_region(std::in_place, "gradient exchange", ProfilePhase::kRegion);
   world.rendezvous("the gradient exchange", step + 1, timeout_s);
   NamedSums terms;
   const std::vector<Terms> all = all_clip_terms(std::move(mine), world, timeout_s);
@@ -268,6 +271,8 @@ Terms train_step(Detector<float>& model, Adam<float>& adam, ClipGradients& gradi
   }
   gradients.reduce(step + 1, timeout_s);
   exchange_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - exchange_start).count();
+  exchange_region.reset();
+  PNP_PROFILE_REGION("optimizer step (clipping + Adam)");
   grad_norm = clip_grad_norm(model.parameters(), rc.train.grad_clip);
   PNP_CHECK(std::isfinite(grad_norm), "the gradient norm is ", grad_norm, " at step ", step + 1, " (clip: ", describe(0),
             "); stopping before the weights are touched. The last good checkpoint is ", last_good(last_checkpoint),
@@ -406,6 +411,7 @@ TrainResult run_training(const TrainOptions& options) {
   while (step < end) {
     std::vector<Clip> clips;
     for (int64_t k = 0; k < local; ++k) {
+      PNP_PROFILE_REGION("loader wait");
       std::optional<Clip> clip = background.next();
       PNP_CHECK(clip.has_value(), "pnp_train: the loader ended early at step ", step);
       clips.push_back(std::move(*clip));
@@ -438,6 +444,7 @@ TrainResult run_training(const TrainOptions& options) {
     if (step % tc.checkpoint_every == 0 || step == phases.total || step == phases.detector_steps) {
       const std::string path = (checkpoints / checkpoint_name(step)).string();
       if (world.is_root()) {
+        PNP_PROFILE_REGION("checkpoint + loss plot");
         save_checkpoint(path, *model, &adam, CheckpointMeta{step, {}, config.dump()});
         plot_run(metrics_path, run / "loss.png");
       }

@@ -8,6 +8,7 @@
 #include "autograd/error.h"
 #include "autograd/ops/conv_kernels.h"
 #include "autograd/ops/linalg.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -146,15 +147,20 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
 
 template <class T>
 Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
+  PNP_PROFILE_OP("conv2d");
   const ConvGeometry g = geometry(x.shape(), weight.shape(), options);
   if (bias.defined()) PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
+  // One GEMM-equivalent. The fast path reports it here; the plain path's gemm calls report theirs.
+  const double flops = 2.0 * double(g.n) * double(g.f) * double(g.k()) * double(g.p());
   Tensor<T> y = Tensor<T>::empty({g.n, g.f, g.ho, g.wo});
   const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
   if constexpr (std::is_same_v<T, float>) {
-    if (conv2d_f32_fast_available())
+    if (conv2d_f32_fast_available()) {
+      profile_add_flops(flops);
       conv2d_forward_f32(g, x.value().data(), weight.value().data(), bias_data, y.data());
-    else
+    } else {
       conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
+    }
   } else {
     conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
   }
@@ -163,7 +169,7 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
   Tensor<T> wv = x.requires_grad() ? weight.value() : Tensor<T>();
   const Shape x_shape = x.shape(), w_shape = weight.shape();
   return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
-                      [g, xv, wv, x_shape, w_shape](const Tensor<T>& gy, GradSink<T>& sink) {
+                      [g, xv, wv, x_shape, w_shape, flops](const Tensor<T>& gy, GradSink<T>& sink) {
                         Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(x_shape) : Tensor<T>();
                         Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(w_shape) : Tensor<T>();
                         Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
@@ -173,6 +179,7 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
                         bool fast = false;
                         if constexpr (std::is_same_v<T, float>) fast = conv2d_f32_fast_available();
                         if (fast) {
+                          profile_add_flops(flops * double(int(sink.needs(0)) + int(sink.needs(1))));
                           if constexpr (std::is_same_v<T, float>) conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
                         } else {
                           conv_backward<T>(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);

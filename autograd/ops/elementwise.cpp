@@ -5,11 +5,13 @@
 #include <cmath>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
 template <class T>
 Var<T> add(const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("add");
   const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "add");
   Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x + z; });
   return record_op<T>("add", std::move(y), {&a, &b}, [](const Tensor<T>& g, GradSink<T>& sink) {
@@ -20,6 +22,7 @@ Var<T> add(const Var<T>& a, const Var<T>& b) {
 
 template <class T>
 Var<T> sub(const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("sub");
   const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "sub");
   Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x - z; });
   return record_op<T>("sub", std::move(y), {&a, &b}, [](const Tensor<T>& g, GradSink<T>& sink) {
@@ -30,6 +33,7 @@ Var<T> sub(const Var<T>& a, const Var<T>& b) {
 
 template <class T>
 Var<T> mul(const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("mul");
   const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "mul");
   Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x * z; });
   const bool need_a = a.requires_grad(), need_b = b.requires_grad();
@@ -43,6 +47,7 @@ Var<T> mul(const Var<T>& a, const Var<T>& b) {
 
 template <class T>
 Var<T> div(const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("div");
   const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), "div");
   Tensor<T> y = broadcast_zip(a.value(), b.value(), out_shape, [](T x, T z) { return x / z; });
   Tensor<T> bv = b.value(), yv = b.requires_grad() ? y : Tensor<T>();
@@ -68,6 +73,7 @@ static void chain_rule(const T* __restrict g, const T* __restrict x, const T* __
 
 template <class T, class F, class D>
 static Var<T> unary_op(const char* op, const Var<T>& x, F f, D deriv, Saves saves) {
+  PNP_PROFILE_OP(op);
   Tensor<T> y = map_tensor(x.value(), f);
   if (!any_requires_grad<T>({&x})) return Var<T>(std::move(y));
   Tensor<T> xv = saves & kX ? x.value() : Tensor<T>(), yv = saves & kY ? y : Tensor<T>();
@@ -94,6 +100,7 @@ Var<T> neg(const Var<T>& x) {
 
 template <class T>
 Var<T> add_scalar(const Var<T>& x, double s) {
+  PNP_PROFILE_OP("add_scalar");
   const T c = T(s);
   return record_op<T>("add_scalar", map_tensor(x.value(), [c](T v) { return v + c; }), {&x},
                       [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, g); });
@@ -101,6 +108,7 @@ Var<T> add_scalar(const Var<T>& x, double s) {
 
 template <class T>
 Var<T> mul_scalar(const Var<T>& x, double s) {
+  PNP_PROFILE_OP("mul_scalar");
   const T c = T(s);
   return record_op<T>("mul_scalar", map_tensor(x.value(), [c](T v) { return v * c; }), {&x},
                       [c](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, map_tensor(g, [c](T v) { return v * c; })); });
@@ -162,7 +170,7 @@ Var<T> clamp(const Var<T>& x, double lo, double hi) {
 template <class T>
 Var<T> relu(const Var<T>& x) {
   return unary_op(
-      "relu", x, [](T v) { return v > T(0) ? v : T(0); }, [](T v, T) { return T(v > T(0)); }, kX);
+      "relu", x, [](T v) { return v > T(0) ? v : T(0); }, [](T, T y) { return T(y > T(0)); }, kY);
 }
 
 template <class T>

@@ -5,6 +5,7 @@
 
 #include "autograd/error.h"
 #include "autograd/ops/elementwise.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -60,6 +61,7 @@ void scatter_add_into(Tensor<T>& out, int64_t axis, const IndexTensor& index, co
 
 template <class T>
 Var<T> index_select(const Var<T>& x, int64_t axis, const IndexTensor& index) {
+  PNP_PROFILE_OP("index_select");
   PNP_CHECK(index.dim() == 1, "index_select: index must be 1-D, got ", shape_str(index.shape()));
   const int64_t a = normalize_axis(axis, x.dim(), "index_select");
   const int64_t extent = x.shape()[size_t(a)];
@@ -91,6 +93,7 @@ Var<T> index_select(const Var<T>& x, int64_t axis, const IndexTensor& index) {
 
 template <class T>
 Var<T> gather(const Var<T>& x, int64_t axis, const IndexTensor& index) {
+  PNP_PROFILE_OP("gather");
   Tensor<T> y = gather_tensor(x.value(), axis, index);
   Shape in_shape = x.shape();
   return record_op<T>("gather", std::move(y), {&x}, [in_shape, axis, index](const Tensor<T>& g, GradSink<T>& sink) {
@@ -102,6 +105,7 @@ Var<T> gather(const Var<T>& x, int64_t axis, const IndexTensor& index) {
 
 template <class T>
 Var<T> scatter_add(const Var<T>& base, int64_t axis, const IndexTensor& index, const Var<T>& src) {
+  PNP_PROFILE_OP("scatter_add");
   Tensor<T> y = base.value().clone();
   scatter_add_into(y, axis, index, src.value());
   return record_op<T>("scatter_add", std::move(y), {&base, &src}, [axis, index](const Tensor<T>& g, GradSink<T>& sink) {
@@ -112,6 +116,7 @@ Var<T> scatter_add(const Var<T>& base, int64_t axis, const IndexTensor& index, c
 
 template <class T>
 Var<T> where(const MaskTensor& mask, const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("where");
   const Shape out_shape = broadcast_shapes(broadcast_shapes(mask.shape(), a.shape(), "where"), b.shape(), "where");
   const MaskTensor m = expand_tensor(mask, out_shape);
   const Tensor<T> ea = expand_tensor(a.value(), out_shape);

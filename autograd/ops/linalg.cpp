@@ -5,6 +5,7 @@
 
 #include "autograd/error.h"
 #include "autograd/gemm_kernel.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -38,6 +39,7 @@ template <>
 void gemm<float>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
                  int64_t ldb, float beta, float* c, int64_t ldc) {
   if (m == 0 || n == 0) return;
+  profile_add_flops(2.0 * double(m) * double(n) * double(k));  // to the op that called (Note [Profiler])
   if (sgemm_kernel_available() && k > 0) {
     sgemm_packed(trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
     return;
@@ -49,11 +51,13 @@ template <>
 void gemm<double>(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, double alpha, const double* a, int64_t lda, const double* b,
                   int64_t ldb, double beta, double* c, int64_t ldc) {
   if (m == 0 || n == 0) return;
+  profile_add_flops(2.0 * double(m) * double(n) * double(k));
   eigen_gemm<double>(trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
 }
 
 template <class T>
 Var<T> matmul(const Var<T>& a, const Var<T>& b) {
+  PNP_PROFILE_OP("matmul");
   PNP_CHECK(a.dim() >= 2 && b.dim() >= 2, "matmul: inputs must have rank >= 2, got ", shape_str(a.shape()), " and ", shape_str(b.shape()));
   const int64_t m = a.size(-2), k = a.size(-1), n = b.size(-1);
   PNP_CHECK(b.size(-2) == k, "matmul: inner sizes differ: ", shape_str(a.shape()), " x ", shape_str(b.shape()));

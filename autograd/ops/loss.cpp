@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -35,6 +36,7 @@ Var<T> reduce_loss(const char* op, const Var<T>& input, Tensor<T> l, Tensor<T> d
 
 template <class T>
 Var<T> smooth_l1(const Var<T>& pred, const Tensor<T>& target, double beta, Reduction reduction) {
+  PNP_PROFILE_OP("smooth_l1");
   check_same_shape(pred.shape(), target.shape(), "smooth_l1", "prediction and target");
   PNP_CHECK(beta >= 0, "smooth_l1: beta must be >= 0, got ", beta);
   const int64_t n = pred.numel();
@@ -56,6 +58,7 @@ Var<T> smooth_l1(const Var<T>& pred, const Tensor<T>& target, double beta, Reduc
 template <class T>
 Var<T> bce_with_logits(const Var<T>& logits, const Tensor<T>& targets, const Tensor<T>& weights, const MaskTensor& mask,
                        Reduction reduction) {
+  PNP_PROFILE_OP("bce_with_logits");
   check_same_shape(logits.shape(), targets.shape(), "bce_with_logits", "logits and targets");
   if (weights.defined()) check_same_shape(logits.shape(), weights.shape(), "bce_with_logits", "logits and weights");
   if (mask.defined()) check_same_shape(logits.shape(), mask.shape(), "bce_with_logits", "logits and mask");
@@ -79,6 +82,7 @@ Var<T> bce_with_logits(const Var<T>& logits, const Tensor<T>& targets, const Ten
 
 template <class T>
 Var<T> softmax_cross_entropy(const Var<T>& logits, const IndexTensor& labels, int64_t ignore_index, Reduction reduction) {
+  PNP_PROFILE_OP("softmax_cross_entropy");
   PNP_CHECK(logits.dim() == 2, "softmax_cross_entropy: logits must be [N, C], got ", shape_str(logits.shape()));
   const int64_t n = logits.size(0), c = logits.size(1);
   PNP_CHECK(labels.shape() == Shape{n}, "softmax_cross_entropy: labels must be [", n, "], got ", shape_str(labels.shape()));
@@ -126,6 +130,7 @@ Var<T> softmax_cross_entropy(const Var<T>& logits, const IndexTensor& labels, in
 
 template <class T>
 Var<T> max_margin(const Var<T>& scores, const IndexTensor& pairs, double margin) {
+  PNP_PROFILE_OP("max_margin");
   PNP_CHECK(pairs.numel() == 0 || (pairs.dim() == 2 && pairs.size(1) == 2), "max_margin: pairs must be [P, 2], got ",
             shape_str(pairs.shape()));
   const int64_t p = pairs.numel() / 2, n = scores.numel();

@@ -8,11 +8,13 @@
 
 #include "autograd/error.h"
 #include "autograd/ops/linalg.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
 template <class T>
 Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias) {
+  PNP_PROFILE_OP("linear");
   PNP_CHECK(weight.dim() == 2, "linear: weight must be [out, in], got ", shape_str(weight.shape()));
   const int64_t out = weight.size(0), in = weight.size(1);
   PNP_CHECK(x.dim() >= 1 && x.size(-1) == in, "linear: input ", shape_str(x.shape()), " does not end in ", in, " features (weight ",
@@ -79,6 +81,7 @@ static T tanh_of(T v) {
 
 template <class T>
 std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const Var<T>& c_prev, const MaskTensor& valid) {
+  PNP_PROFILE_OP("lstm_cell");
   PNP_CHECK(gates.dim() == 2 && gates.size(1) % 4 == 0, "lstm_cell: gates must be [B, 4H], got ", shape_str(gates.shape()));
   const int64_t b = gates.size(0), hd = gates.size(1) / 4;
   check_same_shape(h_prev.shape(), Shape{b, hd}, "lstm_cell", "h_prev and [B, H]");
@@ -142,6 +145,7 @@ std::vector<Var<T>> lstm_cell(const Var<T>& gates, const Var<T>& h_prev, const V
 
 template <class T>
 std::vector<Var<T>> lstm_sequence(const Var<T>& xw, const Var<T>& w_hh, const Var<T>& b_hh, const IndexTensor& lengths) {
+  PNP_PROFILE_OP("lstm_sequence");
   PNP_CHECK(xw.dim() == 3 && xw.size(2) % 4 == 0, "lstm_sequence: input projections must be [B, T, 4H], got ", shape_str(xw.shape()));
   const int64_t b = xw.size(0), steps = xw.size(1), h4 = xw.size(2), hd = h4 / 4;
   check_same_shape(w_hh.shape(), Shape{h4, hd}, "lstm_sequence", "W_hh and [4H, H]");
@@ -287,6 +291,7 @@ static double block_dot(const T* a, const T* b, int64_t n) {
 template <class T>
 Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, Tensor<T>& running_mean, Tensor<T>& running_var,
                     bool training, double momentum, double eps) {
+  PNP_PROFILE_OP("batch_norm2d");
   PNP_CHECK(x.dim() == 4, "batch_norm2d: input must be [N, C, H, W], got ", shape_str(x.shape()));
   const int64_t n = x.size(0), c = x.size(1), hw = x.size(2) * x.size(3), count = n * hw;
   PNP_CHECK(running_mean.shape() == Shape{c} && running_var.shape() == Shape{c}, "batch_norm2d: running statistics must be [", c, "]");
@@ -358,6 +363,7 @@ Var<T> batch_norm2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, T
 
 template <class T>
 Var<T> group_norm(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps) {
+  PNP_PROFILE_OP("group_norm");
   PNP_CHECK(x.dim() >= 2, "group_norm: input must be [N, C, ...], got ", shape_str(x.shape()));
   const int64_t n = x.size(0), c = x.size(1), spatial = x.numel() / std::max<int64_t>(n * c, 1);
   PNP_CHECK(groups > 0 && c % groups == 0, "group_norm: ", c, " channels do not divide into ", groups, " groups");

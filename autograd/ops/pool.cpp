@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -14,6 +15,7 @@ void check_nchw(const Shape& s, const char* op) { PNP_CHECK(s.size() == 4, op, "
 
 template <class T>
 Var<T> max_pool2d(const Var<T>& x, int64_t kernel, int64_t stride, int64_t padding) {
+  PNP_PROFILE_OP("max_pool2d");
   check_nchw(x.shape(), "max_pool2d");
   if (stride <= 0) stride = kernel;
   PNP_CHECK(kernel > 0 && padding >= 0 && 2 * padding <= kernel, "max_pool2d: kernel ", kernel, " with padding ", padding,
@@ -57,6 +59,7 @@ Var<T> max_pool2d(const Var<T>& x, int64_t kernel, int64_t stride, int64_t paddi
 
 template <class T>
 Var<T> upsample_nearest(const Var<T>& x, int64_t factor) {
+  PNP_PROFILE_OP("upsample_nearest");
   check_nchw(x.shape(), "upsample_nearest");
   PNP_CHECK(factor >= 1, "upsample_nearest: factor must be >= 1, got ", factor);
   const int64_t planes = x.size(0) * x.size(1), h = x.size(2), w = x.size(3), ho = h * factor, wo = w * factor;
@@ -111,6 +114,7 @@ LerpTable lerp_table(int64_t in, int64_t out, bool align_corners) {
 
 template <class T>
 Var<T> upsample_bilinear(const Var<T>& x, int64_t factor, bool align_corners) {
+  PNP_PROFILE_OP("upsample_bilinear");
   check_nchw(x.shape(), "upsample_bilinear");
   PNP_CHECK(factor >= 1, "upsample_bilinear: factor must be >= 1, got ", factor);
   const int64_t planes = x.size(0) * x.size(1), h = x.size(2), w = x.size(3), ho = h * factor, wo = w * factor;

@@ -2,6 +2,7 @@
 #include "autograd/ops/reduce.h"
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -40,6 +41,7 @@ Tensor<T> spread(const Tensor<T>& g, const Shape& x_shape, const AxisView& v, T 
 
 template <class T>
 Var<T> sum_all(const char* op, const Var<T>& x, T scale) {
+  PNP_PROFILE_OP(op);
   const T total = x.value().array().sum() * scale;
   Shape shape = x.shape();
   return record_op<T>(op, Tensor<T>::scalar(total), {&x},
@@ -48,6 +50,7 @@ Var<T> sum_all(const char* op, const Var<T>& x, T scale) {
 
 template <class T>
 Var<T> sum_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim, bool average) {
+  PNP_PROFILE_OP(op);
   const AxisView v = axis_view(x.shape(), axis, keepdim, op);
   PNP_CHECK(!average || v.n > 0, op, ": averaging over an empty axis of ", shape_str(x.shape()));
   const T scale = average ? T(1) / T(v.n) : T(1);
@@ -65,6 +68,7 @@ Var<T> sum_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim, boo
 
 template <class T, bool IsMax>
 Var<T> extreme_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim) {
+  PNP_PROFILE_OP(op);
   const AxisView v = axis_view(x.shape(), axis, keepdim, op);
   PNP_CHECK(v.n > 0, op, ": reducing an empty axis of ", shape_str(x.shape()));
   Tensor<T> y = Tensor<T>::empty(v.out_shape);
@@ -92,6 +96,7 @@ Var<T> extreme_axis(const char* op, const Var<T>& x, int64_t axis, bool keepdim)
 
 template <class T, bool IsMax>
 Var<T> extreme_all(const char* op, const Var<T>& x) {
+  PNP_PROFILE_OP(op);
   PNP_CHECK(x.numel() > 0, op, ": reducing an empty tensor");
   const Tensor<T>& xv = x.value();
   int64_t best = 0;

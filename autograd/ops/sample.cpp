@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
@@ -15,6 +16,7 @@ static bool far_outside(T coordinate, int64_t extent) {
 
 template <class T>
 Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points) {
+  PNP_PROFILE_OP("bilinear_sample");
   PNP_CHECK(map.dim() == 3, "bilinear_sample: map must be [C, H, W], got ", shape_str(map.shape()));
   PNP_CHECK(points.dim() == 2 && points.size(1) == 2, "bilinear_sample: points must be [K, 2] (u, v), got ", shape_str(points.shape()));
   const int64_t c = map.size(0), h = map.size(1), w = map.size(2), k = points.size(0);

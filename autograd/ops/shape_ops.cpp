@@ -4,11 +4,13 @@
 #include <cstring>
 
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 
 namespace pnp {
 
 template <class T>
 Var<T> reshape(const Var<T>& x, const Shape& shape) {
+  PNP_PROFILE_OP("reshape");
   Shape in_shape = x.shape();
   return record_op<T>("reshape", x.value().reshape(shape), {&x},
                       [in_shape](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, g.reshape(in_shape)); });
@@ -72,6 +74,7 @@ Tensor<T> permute_tensor(const Tensor<T>& x, const std::vector<int64_t>& dims) {
 
 template <class T>
 Var<T> permute(const Var<T>& x, const std::vector<int64_t>& dims) {
+  PNP_PROFILE_OP("permute");
   Tensor<T> y = permute_tensor(x.value(), dims);
   std::vector<int64_t> inverse(dims.size());
   for (size_t i = 0; i < dims.size(); ++i) inverse[size_t(normalize_axis(dims[i], x.dim(), "permute"))] = int64_t(i);
@@ -90,6 +93,7 @@ Var<T> transpose(const Var<T>& x, int64_t axis_a, int64_t axis_b) {
 // Views each tensor as [outer, extent_k * inner] and copies the slabs side by side.
 template <class T>
 static Var<T> join(const char* op, const std::vector<Var<T>>& xs, int64_t axis, bool new_axis) {
+  PNP_PROFILE_OP(op);
   PNP_CHECK(!xs.empty(), op, ": no inputs");
   const Shape& first = xs[0].shape();
   const int64_t rank = int64_t(first.size());
@@ -152,6 +156,7 @@ Var<T> stack(const std::vector<Var<T>>& xs, int64_t axis) {
 
 template <class T>
 Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t step) {
+  PNP_PROFILE_OP("slice");
   const int64_t a = normalize_axis(axis, x.dim(), "slice");
   const int64_t extent = x.shape()[size_t(a)];
   PNP_CHECK(step > 0, "slice: step must be positive, got ", step);
@@ -183,6 +188,7 @@ Var<T> slice(const Var<T>& x, int64_t axis, int64_t start, int64_t end, int64_t 
 
 template <class T>
 std::vector<Var<T>> unstack(const Var<T>& x, int64_t axis) {
+  PNP_PROFILE_OP("unstack");
   const int64_t a = normalize_axis(axis, x.dim(), "unstack");
   const int64_t count = x.shape()[size_t(a)];
   int64_t outer = 1, inner = 1;

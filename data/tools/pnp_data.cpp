@@ -6,7 +6,7 @@
 //                                                  BEV of one 10 Hz frame: points by sweep age, GT boxes
 //   pnp_data prepare --dataroot D --version V --split S --out CACHE.h5
 //                                                  HDF5 cache of every frame's aggregated points
-//   pnp_data loader --dataroot D --version V --split S [--cache CACHE.h5] [--clips N] [--length L]
+//   pnp_data loader --dataroot D --version V --split S [--cache CACHE.h5] [--clips N] [--length L] [--voxel-size X Y Z]
 //                                                  frames/s of the clip loader (raw sweeps or cache)
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -167,12 +167,16 @@ int run_prepare(const std::string& dataroot, const std::string& version, const s
 }
 
 int run_loader(const std::string& dataroot, const std::string& version, const std::string& split, const std::string& cache, int clips,
-               int length, int sweeps) {
+               int length, int sweeps, const std::vector<double>& voxel_size) {
   const pnp::NuScenes ns(dataroot, version);
   const pnp::DatasetIndex index(ns, pnp::split_scenes(ns, split));
   pnp::LoaderConfig config;
   config.sweeps.sweeps = config.voxels.sweeps = sweeps;
   config.cache_path = cache;
+  if (!voxel_size.empty()) {
+    config.voxels.voxel_x = voxel_size[0], config.voxels.voxel_y = voxel_size[1], config.voxels.voxel_z = voxel_size[2];
+    config.voxels.validate();
+  }
   const pnp::FrameLoader loader(ns, index, config);
   const pnp::ClipSampler sampler(index, length, 0, pnp::AugmentConfig{});
   const auto t0 = std::chrono::steady_clock::now();
@@ -190,9 +194,10 @@ int run_loader(const std::string& dataroot, const std::string& version, const st
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::printf(
       "{\"source\": \"%s\", \"clips\": %d, \"frames\": %lld, \"seconds\": %.2f, \"frames_per_s\": %.1f, "
-      "\"points_per_frame\": %.0f, \"cells_per_frame\": %.0f}\n",
+      "\"points_per_frame\": %.0f, \"cells_per_frame\": %.0f, \"grid\": [%lld, %lld, %lld]}\n",
       cache.empty() ? "raw sweeps" : cache.c_str(), clips, (long long)frames, seconds, double(frames) / seconds,
-      double(points) / double(std::max<int64_t>(frames, 1)), double(cells) / double(std::max<int64_t>(frames, 1)));
+      double(points) / double(std::max<int64_t>(frames, 1)), double(cells) / double(std::max<int64_t>(frames, 1)),
+      (long long)config.voxels.rows(), (long long)config.voxels.columns(), (long long)config.voxels.channels());
   return 0;
 }
 
@@ -237,6 +242,9 @@ int main(int argc, char** argv) {
   loader->add_option("--clips", clips, "clips to load")->check(CLI::PositiveNumber);
   loader->add_option("--length", length, "frames per clip")->check(CLI::PositiveNumber);
   loader->add_option("--sweeps", sweeps, "sweeps per frame");
+  std::vector<double> voxel_size;
+  loader->add_option("--voxel-size", voxel_size, "voxel size in m, x y z (default 0.15625 0.15625 0.25; a config's voxels.size)")
+      ->expected(3);
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
   try {
@@ -245,7 +253,7 @@ int main(int argc, char** argv) {
     if (*cloud) return run_cloud(file);
     if (*render) return run_render(dataroot, version, scene, frame, out, range, pixels);
     if (*prepare) return run_prepare(dataroot, version, split, out, sweeps);
-    if (*loader) return run_loader(dataroot, version, split, file, clips, length, sweeps);
+    if (*loader) return run_loader(dataroot, version, split, file, clips, length, sweeps, voxel_size);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "pnp_data: %s\n", e.what());
     return 1;

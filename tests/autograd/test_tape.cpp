@@ -229,3 +229,23 @@ TEST(Tape, WrongGradientShapeNamesOpAndInput) {
                           [](const Tensor<double>&, GradSink<double>& sink) { sink.add(0, Tensor<double>::ones({4})); });
   expect_error_contains([&] { sum(y).backward(); }, "broken_op");
 }
+
+// Memory on the tape: relu's backward reads its output (y > 0 exactly where x > 0), so the input
+// of a relu, when nothing else keeps it, is freed at once instead of living until backward.
+TEST(Tape, ReluKeepsOnlyItsOutputForBackward) {
+  Rng rng(5);
+  const int64_t n = 1 << 20;
+  const Var<float> x = Var<float>::parameter(Tensor<float>::normal({n}, rng));  // [n]
+  CachingAllocator& allocator = CachingAllocator::instance();
+  const int64_t before = allocator.stats().bytes_in_use;
+  Var<float> y;
+  {
+    const Var<float> z = mul_scalar(x, 2.0);  // [n], an intermediate nothing but relu reads
+    y = relu(z);                              // [n]
+  }
+  const int64_t kept = allocator.stats().bytes_in_use - before;
+  EXPECT_LT(kept, int64_t(1.5 * double(n) * sizeof(float))) << "more than relu's output is alive";
+  sum(y).backward();
+  const Tensor<float> g = x.grad();
+  for (int64_t i = 0; i < n; i += 997) EXPECT_EQ(g[i], x.value()[i] > 0 ? 2.0f : 0.0f);
+}

@@ -4,6 +4,7 @@
 //       (default: the config's val_split) of the config's dataset or of another one (--dataroot,
 //       --version), with the KF tracker when asked, writes the results files and scores them (see
 //       train/detector_eval.h);
+//   pnp_eval --config C --checkpoint CK --out DIR --profile   the same, then the time of each op kind (autograd/profiler.h)
 //   pnp_eval --results FILE.json --dataroot D --version V --split S --out DIR [--classes car,pedestrian]
 //       scores a nuScenes results file from any method: a detection submission with the devkit's
 //       detection AP (train/nusc_eval.h), a tracking one (boxes with tracking_id) with its tracking
@@ -17,6 +18,7 @@
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 #include "autograd/runtime.h"
 #include "data/devkit_names.h"
 #include "data/splits.h"
@@ -126,6 +128,9 @@ int main(int argc, char** argv) {
   app.add_option("--tracker", m.tracker, "with --config: track the detections (kf: the Kalman-filter baseline)");
   app.add_flag("--oracle-detections", m.oracle_detections,
                "with --config: the ground-truth boxes with LiDAR points (score 1) instead of the detector");
+  bool profile = false;
+  app.add_flag("--profile", profile,
+               "with --config: after the run, print the time of each op kind with calls and GFLOP/s (also DIR/profile.txt)");
   results_opt->excludes(config_opt);
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
@@ -133,9 +138,16 @@ int main(int argc, char** argv) {
     if (!m.config_path.empty()) {
       PNP_CHECK(!m.checkpoint.empty() || m.oracle_detections, "--config needs --checkpoint (or --oracle-detections)");
       m.out_dir = r.out, m.split = r.split, m.dataroot = r.dataroot, m.version = r.version;
+      if (profile) pnp::Profiler::set_enabled(true);
       evaluate_model(m);
+      if (profile) {
+        const std::string table = pnp::Profiler::table();
+        pnp::write_file_atomic(r.out + "/profile.txt", table);
+        std::printf("%s(written to %s/profile.txt)\n", table.c_str(), r.out.c_str());
+      }
       return 0;
     }
+    PNP_CHECK(!profile, "--profile times a model's run: give it with --config and --checkpoint, not with --results");
     PNP_CHECK(!r.results_path.empty() && !r.dataroot.empty() && !r.version.empty() && !r.split.empty(),
               "give --config and --checkpoint, or --results with --dataroot, --version and --split");
     evaluate_results_file(r);

@@ -4,11 +4,14 @@
 //   pnp_train --config configs/synthetic_pnpnet.json [--out RUN_DIR] [--resume] [--steps N]
 //   pnp_train --config C --print-config      the merged config: every key, the file's values over the defaults
 //   mpirun -np K pnp_train --config C        data-parallel on K processes, the same result as one (train/distributed.h)
+//   pnp_train --config C --profile           after the run, time by op kind (autograd/profiler.h), also in RUN_DIR/profile.txt
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <string>
 
+#include "autograd/atomic_file.h"
 #include "autograd/error.h"
+#include "autograd/profiler.h"
 #include "autograd/runtime.h"
 #include "train/distributed.h"
 #include "train/trainer.h"
@@ -17,7 +20,7 @@ int main(int argc, char** argv) {
   const pnp::Distributed world(argc, argv);  // the MPI world under mpirun, else one process
   CLI::App app{"pnp_train: train PnPNet, its detector or the w/o-track baseline"};
   pnp::TrainOptions options;
-  bool print_config = false;
+  bool print_config = false, profile = false;
   app.add_option("--config", options.config_path,
                  "JSON config (configs/synthetic_pnpnet.json, synthetic_det.json, synthetic_wo_track.json)")
       ->required();
@@ -26,6 +29,8 @@ int main(int argc, char** argv) {
   app.add_option("--steps", options.steps_override, "override train.steps");
   app.add_flag("--quiet", options.quiet, "no progress bar");
   app.add_flag("--print-config", print_config, "print the merged config (the file over the defaults) and exit");
+  app.add_flag("--profile", profile,
+               "after the run, print the time of each op kind, forward and backward, with calls and GFLOP/s (also RUN_DIR/profile.txt)");
   std::string fault;
   app.add_option("--inject-fault", fault, "for the fault tests: KIND:RANK:STEP, KIND hang or exit, before that step (from 1)");
   CLI11_PARSE(app, argc, argv);
@@ -45,8 +50,14 @@ int main(int argc, char** argv) {
       std::printf("%s\n", merged.dump(2).c_str());
       return 0;
     }
+    if (profile) pnp::Profiler::set_enabled(true);
     const pnp::TrainResult r = pnp::run_training(options);
-    if (!world.is_root()) return 0;  // rank 0 reports the run
+    if (!world.is_root()) return 0;  // rank 0 reports the run (and its own profile)
+    if (profile) {
+      const std::string table = pnp::Profiler::table();
+      pnp::write_file_atomic(r.run_dir + "/profile.txt", table);
+      std::printf("%s(written to %s/profile.txt)\n", table.c_str(), r.run_dir.c_str());
+    }
     if (r.already_complete) {
       std::printf("{\"run_dir\": \"%s\", \"already_complete_at_step\": %lld, \"checkpoint\": \"%s\"}\n", r.run_dir.c_str(),
                   (long long)r.last_step, r.last_checkpoint.c_str());
