@@ -58,5 +58,8 @@ BENCHMARK(BM_Conv3x3Forward)
     ->Args({128, 128, 80, 1})
     ->Args({64, 128, 160, 1})
     ->Args({128, 128, 40, 1})
+    ->Args({64, 64, 100, 1})    // the synthetic config's 1/4 map (cross-scale t00, fpn_out, header)
+    ->Args({32, 32, 200, 1})    // its stem2
+    ->Args({128, 128, 160, 1})  // the nuScenes config's 1/4 map
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

@@ -34,5 +34,11 @@ static void run_gemm(benchmark::State& state, bool ours) {
 
 static void BM_GemmOurs(benchmark::State& state) { run_gemm(state, true); }
 static void BM_GemmEigen(benchmark::State& state) { run_gemm(state, false); }
-BENCHMARK(BM_GemmOurs)->Args({1024, 1024, 1024})->Args({128, 1152, 25600})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_GemmOurs)
+    ->Args({1024, 1024, 1024})
+    ->Args({128, 1152, 25600})
+    ->Args({64, 576, 10200})
+    ->Args({128, 1152, 6560})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_GemmEigen)->Args({1024, 1024, 1024})->Args({128, 1152, 25600})->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -2,6 +2,7 @@
 #include "autograd/ops/pool.h"
 
 #include <algorithm>
+#include <cstring>
 #include <limits>
 
 #include "autograd/error.h"
@@ -65,12 +66,16 @@ Var<T> upsample_nearest(const Var<T>& x, int64_t factor) {
   const int64_t planes = x.size(0) * x.size(1), h = x.size(2), w = x.size(3), ho = h * factor, wo = w * factor;
   Tensor<T> y = Tensor<T>::empty({x.size(0), x.size(1), ho, wo});
   const T* px = x.value().data();
+  // Each source row is widened once, then copied to the other factor - 1 output rows (no
+  // per-element division).
 #pragma omp parallel for if (planes * ho * wo > (1 << 15))
   for (int64_t pl = 0; pl < planes; ++pl)
-    for (int64_t i = 0; i < ho; ++i) {
-      const T* src = px + (pl * h + i / factor) * w;
-      T* dst = y.data() + (pl * ho + i) * wo;
-      for (int64_t j = 0; j < wo; ++j) dst[j] = src[j / factor];
+    for (int64_t r = 0; r < h; ++r) {
+      const T* src = px + (pl * h + r) * w;
+      T* first = y.data() + (pl * ho + r * factor) * wo;
+      for (int64_t k = 0; k < w; ++k)
+        for (int64_t t = 0; t < factor; ++t) first[k * factor + t] = src[k];
+      for (int64_t t = 1; t < factor; ++t) std::memcpy(first + t * wo, first, size_t(wo) * sizeof(T));
     }
   Shape in_shape = x.shape();
   return record_op<T>("upsample_nearest", std::move(y), {&x},
@@ -79,9 +84,14 @@ Var<T> upsample_nearest(const Var<T>& x, int64_t factor) {
 #pragma omp parallel for if (planes * ho * wo > (1 << 15))
                         for (int64_t pl = 0; pl < planes; ++pl)
                           for (int64_t i = 0; i < ho; ++i) {
+                            // The same additions in the same order as dst[j / factor] += src[j] over j.
                             const T* src = g.data() + (pl * ho + i) * wo;
                             T* dst = dx.data() + (pl * h + i / factor) * w;
-                            for (int64_t j = 0; j < wo; ++j) dst[j / factor] += src[j];
+                            for (int64_t k = 0; k < w; ++k) {
+                              T acc = dst[k];
+                              for (int64_t t = 0; t < factor; ++t) acc += src[k * factor + t];
+                              dst[k] = acc;
+                            }
                           }
                         sink.add(0, std::move(dx));
                       });
