@@ -2,6 +2,7 @@
 //
 // Blocking (per thread): the B block (KC x NC) stays in L2/L3, the A block (MC x KC) in L2, one
 // B micro-panel (KC x NR, 32 KiB) in L1 while every A micro-panel of the block streams past it.
+// An A operand read in place (GemmAInPlace) is not packed, and K is blocked by KC_IN_PLACE.
 #include "autograd/gemm_kernel.h"
 
 #include <immintrin.h>
@@ -19,6 +20,10 @@ namespace {
 
 constexpr int64_t MR = kGemmMR, NR = kGemmNR;
 constexpr int64_t KC = 256, MC = 128, NC = 3072;
+// With A read in place (convolutions), K is not cut below this: a C tile is written once instead
+// of once per KC block, and the B micro-panel streams from L2 (measured: the forward convolutions
+// of the backbones 4-10% faster than with KC).
+constexpr int64_t KC_IN_PLACE = 4096;
 
 // One thread's packing buffers, kept for the life of the thread (fresh pages are slow).
 struct PackBuffers {
@@ -35,23 +40,32 @@ struct PackBuffers {
 };
 thread_local PackBuffers pack_buffers;
 
-// C tile [MR x NR] (+)= alpha * Ap Bp over kc; only the first m_valid rows and n_valid
-// columns are written. beta == 0 never reads C.
-__attribute__((target("avx512f"))) void micro_kernel(int64_t kc, const float* __restrict ap, const float* __restrict bp, float* c,
-                                                     int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid) {
+// C tile [MR x NR] (+)= alpha * A Bp over kc; only the first m_valid rows and n_valid columns
+// are written. beta == 0 never reads C. A's element (r, p): a packed panel's (ap[p MR + r]), or
+// with kAInPlace read where it lies (ap[r a_stride + a_offsets[p]], GemmAInPlace): the same
+// products in the same order either way.
+template <bool kAInPlace>
+__attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* __restrict ap, int64_t a_stride,
+                                                       const int64_t* __restrict a_offsets, const float* __restrict bp, float* c,
+                                                       int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid) {
   __m512 acc[MR][2];
 #pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
+  // In place: one base pointer per row, so each broadcast is base_r + offset with no chain of
+  // address additions between them.
+  const float* rows[MR];
+#pragma GCC unroll 8
+  for (int r = 0; r < MR; ++r) rows[r] = ap + (kAInPlace ? r * a_stride : r);
   for (int64_t p = 0; p < kc; ++p) {
     const __m512 b0 = _mm512_load_ps(bp);
     const __m512 b1 = _mm512_load_ps(bp + 16);
+    const int64_t o = kAInPlace ? a_offsets[p] : p * MR;
 #pragma GCC unroll 8
     for (int r = 0; r < MR; ++r) {
-      const __m512 a = _mm512_set1_ps(ap[r]);
+      const __m512 a = _mm512_set1_ps(rows[r][o]);
       acc[r][0] = _mm512_fmadd_ps(a, b0, acc[r][0]);
       acc[r][1] = _mm512_fmadd_ps(a, b1, acc[r][1]);
     }
-    ap += MR;
     bp += NR;
   }
   const __m512 va = _mm512_set1_ps(alpha), vb = _mm512_set1_ps(beta);
@@ -69,33 +83,53 @@ __attribute__((target("avx512f"))) void micro_kernel(int64_t kc, const float* __
   }
 }
 
+void micro_kernel(int64_t kc, const float* ap, const float* bp, float* c, int64_t ldc, float alpha, float beta, int64_t m_valid,
+                  int64_t n_valid) {
+  micro_kernel_t<false>(kc, ap, 0, nullptr, bp, c, ldc, alpha, beta, m_valid, n_valid);
+}
+
+// The left operand: packed by `pack`, or read in place (in_place.base set).
+struct GemmA {
+  const GemmPackA* pack = nullptr;
+  GemmAInPlace in_place;
+};
+
 bool cpu_has_avx512() {
   __builtin_cpu_init();
   return __builtin_cpu_supports("avx512f");
 }
 
 // The whole blocked algorithm over rows [m_begin, m_end) and columns [n_begin, n_end).
-void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmPackA& pack_a,
+void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmA& a,
                   const GemmPackB& pack_b, float beta, float* c, int64_t ldc) {
   PackBuffers& buffers = pack_buffers;
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
     const int64_t nc_padded = (nc + NR - 1) / NR * NR;
-    for (int64_t pc = 0; pc < k; pc += KC) {
-      const int64_t kc = std::min(KC, k - pc);
+    const int64_t block_k = a.pack ? KC : KC_IN_PLACE;
+    for (int64_t pc = 0; pc < k; pc += block_k) {
+      const int64_t kc = std::min(block_k, k - pc);
       float* bp = buffers.b_data(size_t(kc * nc_padded));
       pack_b(pc, kc, jc, nc, bp);
       const float block_beta = pc == 0 ? beta : 1.0f;
       for (int64_t ic = m_begin; ic < m_end; ic += MC) {
         const int64_t mc = std::min(MC, m_end - ic);
         const int64_t mc_padded = (mc + MR - 1) / MR * MR;
-        float* ap = buffers.a_data(size_t(kc * mc_padded));
-        pack_a(ic, mc, pc, kc, ap);
+        float* ap = nullptr;
+        if (a.pack) {
+          ap = buffers.a_data(size_t(kc * mc_padded));
+          (*a.pack)(ic, mc, pc, kc, ap);
+        }
         for (int64_t jr = 0; jr < nc; jr += NR) {
           const float* b_panel = bp + (jr / NR) * kc * NR;
           for (int64_t ir = 0; ir < mc; ir += MR) {
-            micro_kernel(kc, ap + (ir / MR) * kc * MR, b_panel, c + (ic + ir) * ldc + jc + jr, ldc, alpha, block_beta,
-                         std::min(MR, mc - ir), std::min(NR, nc - jr));
+            float* c_tile = c + (ic + ir) * ldc + jc + jr;
+            const int64_t rows = std::min(MR, mc - ir), cols = std::min(NR, nc - jr);
+            if (a.pack)
+              micro_kernel(kc, ap + (ir / MR) * kc * MR, b_panel, c_tile, ldc, alpha, block_beta, rows, cols);
+            else
+              micro_kernel_t<true>(kc, a.in_place.base + (ic + ir) * a.in_place.stride, a.in_place.stride, a.in_place.offsets + pc, b_panel,
+                                   c_tile, ldc, alpha, block_beta, rows, cols);
           }
         }
       }
@@ -114,8 +148,10 @@ bool sgemm_kernel_available() {
   return available;
 }
 
-void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
-                  int64_t ldc) {
+namespace {
+
+void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_a, const GemmPackB& pack_b, float beta, float* c,
+                int64_t ldc) {
   if (m <= 0 || n <= 0) return;
   const double flops = 2.0 * double(m) * double(n) * double(k);
   const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
@@ -145,9 +181,19 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
   }
 }
 
-namespace {
-// dst[p * 8 + r] = rows[r][p] for p in [0, 8): an 8 x 8 transpose in registers.
-__attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld, float* dst) {
+}  // namespace
+
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
+                  int64_t ldc) {
+  run_driver(m, n, k, alpha, GemmA{&pack_a, {}}, pack_b, beta, c, ldc);
+}
+
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPlace& a, const GemmPackB& pack_b, float beta, float* c,
+                  int64_t ldc) {
+  run_driver(m, n, k, alpha, GemmA{nullptr, a}, pack_b, beta, c, ldc);
+}
+
+__attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld, float* dst, int64_t ld_dst, const float* add) {
   __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld), r2 = _mm256_loadu_ps(src + 2 * ld), r3 = _mm256_loadu_ps(src + 3 * ld),
          r4 = _mm256_loadu_ps(src + 4 * ld), r5 = _mm256_loadu_ps(src + 5 * ld), r6 = _mm256_loadu_ps(src + 6 * ld),
          r7 = _mm256_loadu_ps(src + 7 * ld);
@@ -157,16 +203,14 @@ __attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld,
   const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE), u2 = _mm256_shuffle_ps(t1, t3, 0x44),
                u3 = _mm256_shuffle_ps(t1, t3, 0xEE), u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
                u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
-  _mm256_storeu_ps(dst + 0, _mm256_permute2f128_ps(u0, u4, 0x20));
-  _mm256_storeu_ps(dst + 8, _mm256_permute2f128_ps(u1, u5, 0x20));
-  _mm256_storeu_ps(dst + 16, _mm256_permute2f128_ps(u2, u6, 0x20));
-  _mm256_storeu_ps(dst + 24, _mm256_permute2f128_ps(u3, u7, 0x20));
-  _mm256_storeu_ps(dst + 32, _mm256_permute2f128_ps(u0, u4, 0x31));
-  _mm256_storeu_ps(dst + 40, _mm256_permute2f128_ps(u1, u5, 0x31));
-  _mm256_storeu_ps(dst + 48, _mm256_permute2f128_ps(u2, u6, 0x31));
-  _mm256_storeu_ps(dst + 56, _mm256_permute2f128_ps(u3, u7, 0x31));
+  __m256 out[8] = {_mm256_permute2f128_ps(u0, u4, 0x20), _mm256_permute2f128_ps(u1, u5, 0x20), _mm256_permute2f128_ps(u2, u6, 0x20),
+                   _mm256_permute2f128_ps(u3, u7, 0x20), _mm256_permute2f128_ps(u0, u4, 0x31), _mm256_permute2f128_ps(u1, u5, 0x31),
+                   _mm256_permute2f128_ps(u2, u6, 0x31), _mm256_permute2f128_ps(u3, u7, 0x31)};
+  for (int j = 0; j < 8; ++j) {
+    if (add) out[j] = _mm256_add_ps(out[j], _mm256_set1_ps(add[j]));
+    _mm256_storeu_ps(dst + j * ld_dst, out[j]);
+  }
 }
-}  // namespace
 
 void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
   static_assert(MR == 8, "the transposing packer assumes 8-row micro-panels");
@@ -184,7 +228,7 @@ void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, i
       int64_t p = 0;
       if (rows == MR)  // full panels: 8 x 8 blocks transposed in registers
         for (; p + 8 <= kc; p += 8) {
-          transpose_8x8(a + (m0 + i) * lda + k0 + p, lda, dst);
+          transpose_8x8(a + (m0 + i) * lda + k0 + p, lda, dst, MR, nullptr);
           dst += 8 * MR;
         }
       for (; p < kc; ++p) {

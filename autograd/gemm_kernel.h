@@ -28,9 +28,26 @@ using GemmPackB = std::function<void(int64_t k0, int64_t kc, int64_t n0, int64_t
 void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
                   int64_t ldc);
 
+// A left operand read where it lies, without packing: A[i, p] = base[i * stride + offsets[p]]
+// (conv2d's NHWC operands, conv_f32.cpp: row i a pixel, p a (channel, tap) pair). Rows past m - 1,
+// up to the next multiple of kGemmMR, are read too (their products are never stored): the buffer
+// needs that slack. K is cut into blocks of 4096 here instead of 256 (gemm_kernel.cpp): the sums
+// differ from the packed driver's in their last bits.
+struct GemmAInPlace {
+  const float* base = nullptr;
+  int64_t stride = 0;
+  const int64_t* offsets = nullptr;  // [k]
+};
+void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPlace& a, const GemmPackB& pack_b, float beta, float* c,
+                  int64_t ldc);
+
 // The usual row-major GEMM through the driver: C = alpha op(A) op(B) + beta C.
 void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
                   int64_t ldb, float beta, float* c, int64_t ldc);
+
+// dst[j * ld_dst + i] = src[i * ld + j] (+ add[j] when add is given) for i, j in [0, 8): an
+// 8 x 8 transpose in AVX2 registers (needs AVX2; the SGEMM kernel's machines have it).
+void transpose_8x8(const float* src, int64_t ld, float* dst, int64_t ld_dst, const float* add);
 
 // Standard packers for a row-major matrix X (leading dimension ld), optionally transposed.
 void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst);

@@ -1,6 +1,20 @@
-// The float fast path of conv2d: implicit GEMMs through the packed SGEMM driver; see
-// conv_kernels.h. The double path (conv.cpp) is the plain im2col + GEMM one, and the tests
-// compare the two.
+// The float fast path of conv2d: implicit GEMMs over zero-padded NHWC copies of the operands,
+// through the SGEMM driver; see conv_kernels.h and Note [NHWC convolution]. The double path
+// (conv.cpp) is the plain im2col + GEMM one, and the tests compare the two.
+//
+// Note [NHWC convolution]
+//   Each operand (x for the forward and dW, dY for dX) is copied once into a zero-padded NHWC
+//   buffer, one plane per stride phase, in which a kernel tap is a constant shift: output pixel
+//   q = u wp + v of the padded grid (u, v; columns v >= wo are computed and discarded) reads
+//   buffer pixel q + pixel_offset(tap). So
+//     forward  Y^T[q, f]    = sum_r X[q + shift(r), c_r] W[f, r]         r = (c, a, b)
+//     dX^T     [q, c]       = sum_r dY[q + shift(r), f_r] W[f_r, c, a_r, b_r]   per stride phase, r = (f, a, b)
+//     dW       [f, (t, c)]  = sum_q dY[f, q] X[q + shift(t), c]          t = (a, b)
+//   The forward and dX read their left operand in place (GemmAInPlace: row q, column r at
+//   q C + offset(r)), so the 9x-inflated im2col matrix is never packed; only the small weight
+//   matrix is. The reduction indices come in the order the earlier NCHW kernels used (channel
+//   major, then taps) and in the same KC blocks, and a product is the same whichever operand is
+//   the broadcast one: every output is the same float as before, bit for bit.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -15,211 +29,208 @@ namespace pnp {
 
 namespace {
 
-constexpr int64_t NR = kGemmNR;
-
-struct KernelOffset {
-  int64_t c, a, b;
-};
-
-// A "shifted-plane" GEMM operand B[r, q]: row r reads plane rows[r].plane at
-// (u + rows[r].dy, v + rows[r].dx) for the grid position q = u * grid_w + v, and is 0 outside
-// the src_h x src_w plane. The forward convolution (rows = (c, a, b) over the stride-phase planes
-// of x, see phase_split) and each stride phase of the input gradient (rows = (f, a, b), planes of
-// dY) are both of this form.
-struct ShiftedRow {
-  int64_t plane, dy, dx;
-};
-struct ShiftedOperand {
-  const float* base;  // plane i starts at base + i * src_h * src_w
-  std::vector<ShiftedRow> rows;
-  int64_t planes;          // number of planes
-  int64_t src_h, src_w;    // the planes' extent
-  int64_t grid_h, grid_w;  // the grid (the GEMM's N = grid_h * grid_w)
-  int64_t grid_n() const { return grid_h * grid_w; }
-  const float* plane(int64_t i) const { return base + i * src_h * src_w; }
-};
-
-// Copies the planes of `op` into a zero-padded buffer in which every row of a stride-1 operand
-// reads one contiguous window: grid position (u, v) of row r sits at offset(r) + u * wp + v, so
-// packing B is a plain copy with no bounds logic (pack_windows). Columns v >= grid_w of the
-// padded grid are computed too and discarded.
-struct PaddedOperand {
-  Tensor<float> buffer;
-  std::vector<int64_t> offsets;
-  int64_t wp = 0;  // padded width = the padded grid's width
-};
-
-PaddedOperand pad_operand(const ShiftedOperand& op) {
-  int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
-  for (const ShiftedRow& r : op.rows) {
-    dy_min = std::min(dy_min, r.dy), dy_max = std::max(dy_max, r.dy);
-    dx_min = std::min(dx_min, r.dx), dx_max = std::max(dx_max, r.dx);
-  }
-  const int64_t top = -dy_min, left = -dx_min;
-  const int64_t hp = std::max(op.src_h, op.grid_h + dy_max) + top;
-  const int64_t wp = std::max(std::max(op.src_w, op.grid_w + dx_max) + left, op.grid_w);
-  PaddedOperand out;
-  out.wp = wp;
-  // Slack past the last plane: windows of the last rows run over the padded grid's right edge.
-  out.buffer = Tensor<float>::empty({op.planes * hp * wp + wp + 2 * NR});
-  float* dst = out.buffer.data();
-  std::memset(dst + op.planes * hp * wp, 0, size_t(wp + 2 * NR) * sizeof(float));
-#pragma omp parallel for if (op.planes * hp * wp > (1 << 15))
-  for (int64_t i = 0; i < op.planes; ++i) {
-    float* plane = dst + i * hp * wp;
-    const float* src = op.plane(i);
-    for (int64_t y = 0; y < hp; ++y) {
-      float* row = plane + y * wp;
-      const int64_t sy = y - top;
-      if (sy < 0 || sy >= op.src_h) {
-        std::memset(row, 0, size_t(wp) * sizeof(float));
-        continue;
-      }
-      std::memset(row, 0, size_t(left) * sizeof(float));
-      std::memcpy(row + left, src + sy * op.src_w, size_t(op.src_w) * sizeof(float));
-      std::memset(row + left + op.src_w, 0, size_t(wp - left - op.src_w) * sizeof(float));
-    }
-  }
-  out.offsets.reserve(op.rows.size());
-  for (const ShiftedRow& r : op.rows) out.offsets.push_back(r.plane * hp * wp + (r.dy + top) * wp + (r.dx + left));
-  return out;
-}
-
-// B panels from contiguous windows: row r, columns [n0, n0 + nc) are base[offsets[r] + n0 ...].
-// Whole NR-wide windows are copied (the buffer has slack; surplus columns are never stored).
-__attribute__((target("avx512f"))) void pack_windows(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0,
-                                                     int64_t nc, float* dst) {
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    float* panel = dst + (jj / NR) * kc * NR;
-    const float* col = base + n0 + jj;
-    for (int64_t p = 0; p < kc; ++p) {
-      const float* src = col + offsets[k0 + p];
-      _mm512_store_ps(panel + p * NR, _mm512_loadu_ps(src));
-      _mm512_store_ps(panel + p * NR + 16, _mm512_loadu_ps(src + 16));
-    }
-  }
-}
-
-// C[m, grid_h * grid_w] = A[m, k] B (+ bias[i] on row i), where B's k rows are the windows at
-// `offsets` of a padded buffer (A row-major with lda = k). The GEMM runs over the padded grid
-// (grid_h x wp) and the valid columns are copied out.
-void window_gemm(int64_t m, const float* a, const PaddedOperand& padded, const int64_t* offsets, int64_t k, int64_t grid_h, int64_t grid_w,
-                 float* c, const float* bias) {
-  const int64_t n = grid_h * grid_w, np = grid_h * padded.wp;
-  Tensor<float> wide = Tensor<float>::empty({m * np});  // [m, grid_h, wp]
-  sgemm_driver(
-      m, np, k, 1.0f,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, k, false, m0, mc, k0, kc, dst); },
-      [&padded, offsets](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-        pack_windows(padded.buffer.data(), offsets, k0, kc, n0, nc, dst);
-      },
-      0.0f, wide.data(), np);
-#pragma omp parallel for if (m * n > (1 << 15))
-  for (int64_t i = 0; i < m; ++i) {
-    const float add = bias ? bias[i] : 0.0f;
-    for (int64_t u = 0; u < grid_h; ++u) {
-      const float* src = wide.data() + i * np + u * padded.wp;
-      float* dst = c + i * n + u * grid_w;
-      for (int64_t v = 0; v < grid_w; ++v) dst[v] = src[v] + add;
-    }
-  }
-}
-
-void shifted_gemm(int64_t m, const float* a, const ShiftedOperand& b, float* c, const float* bias) {
-  const PaddedOperand padded = pad_operand(b);
-  window_gemm(m, a, padded, padded.offsets.data(), int64_t(b.rows.size()), b.grid_h, b.grid_w, c, bias);
-}
-
-// x [cg, h, w] split into its stride phases: plane (c, rh, rw) [hs, ws] holds
-// x[c, i sh + rh, j sw + rw] (0 past the edge). A strided convolution is a stride-1 one over
-// these planes: input row i sh - ph + a dh = sh (i + q) + rh with q = floor((a dh - ph) / sh).
-Tensor<float> phase_split(const ConvGeometry& g, const float* x, int64_t hs, int64_t ws) {
-  Tensor<float> out = Tensor<float>::empty({g.cg * g.sh * g.sw * hs * ws});
-#pragma omp parallel for collapse(2) if (g.cg * hs * ws * g.sh * g.sw > (1 << 15))
-  for (int64_t c = 0; c < g.cg; ++c)
-    for (int64_t rh = 0; rh < g.sh; ++rh)
-      for (int64_t rw = 0; rw < g.sw; ++rw) {
-        float* plane = out.data() + ((c * g.sh + rh) * g.sw + rw) * hs * ws;
-        for (int64_t i = 0; i < hs; ++i)
-          for (int64_t j = 0; j < ws; ++j) {
-            const int64_t y = i * g.sh + rh, xx = j * g.sw + rw;
-            plane[i * ws + j] = y < g.h && xx < g.w ? x[(c * g.h + y) * g.w + xx] : 0.0f;
-          }
-      }
-  return out;
-}
+constexpr int64_t MR = kGemmMR, NR = kGemmNR;
 
 int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
-// The forward operand of one image's group: rows (c, a, b). `storage` keeps the phase planes
-// alive for strided convolutions.
-ShiftedOperand forward_operand(const ConvGeometry& g, const float* x, Tensor<float>& storage) {
-  const bool strided = g.sh > 1 || g.sw > 1;
-  const int64_t hs = (g.h + g.sh - 1) / g.sh, ws = (g.w + g.sw - 1) / g.sw;
-  if (strided) storage = phase_split(g, x, hs, ws);
-  ShiftedOperand op{strided ? storage.data() : x, {}, g.cg * g.sh * g.sw, hs, ws, g.ho, g.wo};
-  op.rows.reserve(size_t(g.k()));
-  for (int64_t c = 0; c < g.cg; ++c)
-    for (int64_t a = 0; a < g.kh; ++a)
-      for (int64_t b = 0; b < g.kw; ++b) {
-        const int64_t ty = a * g.dh - g.ph, tx = b * g.dw - g.pw;
-        const int64_t qy = floor_div(ty, g.sh), qx = floor_div(tx, g.sw);
-        const int64_t rh = ty - qy * g.sh, rw = tx - qx * g.sw;
-        op.rows.push_back({(c * g.sh + rh) * g.sw + rw, qy, qx});
+// One tap of a shifted operand: output grid pixel (u, v) reads pixel (u + dy, v + dx) of stride
+// phase `phase`.
+struct TapShift {
+  int64_t phase, dy, dx;
+};
+
+// A zero-padded NHWC copy of `channels` NCHW planes, split into stride phases: phase
+// (rh, rw) = rh sw + rw is a plane of hp x wp pixels whose pixel (y, x) holds
+// src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the source) at
+// ((phase hp + y) wp + x) channels + c.
+struct NhwcOperand {
+  Tensor<float> buffer;
+  int64_t channels = 0, hp = 0, wp = 0, top = 0, left = 0;
+  int64_t pixel_offset(const TapShift& t) const { return t.phase * hp * wp + (t.dy + top) * wp + (t.dx + left); }
+  const float* data() const { return buffer.data(); }
+};
+
+// dst[i] = src[2 i] for i in [0, 8) (reads src[0, 15) only).
+__attribute__((target("avx2"))) void take_even_8(const float* src, float* dst) {
+  const __m256 lo = _mm256_loadu_ps(src);
+  const __m256 hi = _mm256_maskload_ps(src + 8, _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, -1, 0));
+  const __m256 mixed = _mm256_shuffle_ps(lo, hi, 0x88);  // lo0 lo2 hi0 hi2 | lo4 lo6 hi4 hi6
+  _mm256_store_ps(dst, _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(mixed), 0xD8)));
+}
+
+// The padded copy for taps read over a grid_h x grid_w output grid. Slack past the last plane
+// (zeros): the GEMM reads rows up to a multiple of MR past the grid, and discarded columns
+// may run past a plane's last row.
+NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
+                         const std::vector<TapShift>& taps, int64_t grid_h, int64_t grid_w) {
+  int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
+  for (const TapShift& t : taps) {
+    dy_min = std::min(dy_min, t.dy), dy_max = std::max(dy_max, t.dy);
+    dx_min = std::min(dx_min, t.dx), dx_max = std::max(dx_max, t.dx);
+  }
+  const int64_t hs = (src_h + sh - 1) / sh, ws = (src_w + sw - 1) / sw;  // a phase's extent
+  NhwcOperand op;
+  op.channels = channels, op.top = -dy_min, op.left = -dx_min;
+  op.hp = std::max(hs, grid_h + dy_max) + op.top;
+  op.wp = std::max(std::max(ws, grid_w + dx_max) + op.left, grid_w);
+  const int64_t phases = sh * sw, pixels = phases * op.hp * op.wp, slack = op.wp + 2 * MR;
+  op.buffer = Tensor<float>::empty({(pixels + slack) * channels});
+  float* dst = op.buffer.data();
+  std::memset(dst + pixels * channels, 0, size_t(slack * channels) * sizeof(float));
+  const int64_t rows = phases * op.hp;
+#pragma omp parallel for if (pixels * channels > (1 << 15))
+  for (int64_t row = 0; row < rows; ++row) {
+    const int64_t phase = row / op.hp, y = row % op.hp, rh = phase / sw, rw = phase % sw;
+    float* out = dst + row * op.wp * channels;
+    std::memset(out, 0, size_t(op.wp * channels) * sizeof(float));
+    const int64_t sy = (y - op.top) * sh + rh;
+    if (y < op.top || y - op.top >= hs || sy >= src_h) continue;
+    // Source columns (x - left) sw + rw for x in [x0, x1).
+    const int64_t x0 = op.left, x1 = std::min(op.wp, op.left + (src_w - rw + sw - 1) / sw);
+    const float* in = src + sy * src_w + rw - op.left * sw;  // in[c plane + x sw] = source of pixel x
+    const int64_t plane = src_h * src_w;
+    int64_t c_done = 0;
+    if (sw <= 2) {  // 8 channels x 8 pixels per register transpose
+      const int64_t c8 = channels / 8 * 8, x8 = x0 + (x1 - x0) / 8 * 8;
+      for (int64_t c0 = 0; c0 < c8; c0 += 8) {
+        for (int64_t x = x0; x < x8; x += 8) {
+          if (sw == 1) {
+            transpose_8x8(in + c0 * plane + x, plane, out + x * channels + c0, channels, nullptr);
+          } else {
+            alignas(32) float evens[8][8];  // every other value of 8 channels' source rows
+            for (int c = 0; c < 8; ++c) take_even_8(in + (c0 + c) * plane + 2 * x, evens[c]);
+            transpose_8x8(evens[0], 8, out + x * channels + c0, channels, nullptr);
+          }
+        }
+        for (int64_t x = x8; x < x1; ++x)
+          for (int64_t c = c0; c < c0 + 8; ++c) out[x * channels + c] = in[c * plane + x * sw];
       }
+      c_done = c8;
+    }
+    // The rest (and strided phases): 16 channels x 16 pixels at a time through a tile, rows
+    // read every sw-th value, columns written contiguously.
+    constexpr int64_t T = 16;
+    for (int64_t c0 = c_done; c0 < channels; c0 += T) {
+      const int64_t nc = std::min(T, channels - c0);
+      for (int64_t xb = x0; xb < x1; xb += T) {
+        const int64_t nx = std::min(T, x1 - xb);
+        float tile[T][T];  // [c][x]
+        for (int64_t c = 0; c < nc; ++c) {
+          const float* line = in + (c0 + c) * plane + xb * sw;
+          for (int64_t x = 0; x < nx; ++x) tile[c][x] = line[x * sw];
+        }
+        for (int64_t x = 0; x < nx; ++x) {
+          float* px = out + (xb + x) * channels + c0;
+          for (int64_t c = 0; c < nc; ++c) px[c] = tile[c][x];
+        }
+      }
+    }
+  }
   return op;
 }
 
-// dst[p * NR + t] = rows[t][p] for t, p in [0, 8): an 8 x 8 transpose in registers.
-__attribute__((target("avx2"))) void transpose_rows_8x8(const float* const* rows, int64_t p0, float* dst) {
-  __m256 r[8];
-  for (int t = 0; t < 8; ++t) r[t] = _mm256_loadu_ps(rows[t] + p0);
-  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]), t2 = _mm256_unpacklo_ps(r[2], r[3]),
-               t3 = _mm256_unpackhi_ps(r[2], r[3]), t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]),
-               t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
-  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE), u2 = _mm256_shuffle_ps(t1, t3, 0x44),
-               u3 = _mm256_shuffle_ps(t1, t3, 0xEE), u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE),
-               u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
-  _mm256_storeu_ps(dst + 0 * NR, _mm256_permute2f128_ps(u0, u4, 0x20));
-  _mm256_storeu_ps(dst + 1 * NR, _mm256_permute2f128_ps(u1, u5, 0x20));
-  _mm256_storeu_ps(dst + 2 * NR, _mm256_permute2f128_ps(u2, u6, 0x20));
-  _mm256_storeu_ps(dst + 3 * NR, _mm256_permute2f128_ps(u3, u7, 0x20));
-  _mm256_storeu_ps(dst + 4 * NR, _mm256_permute2f128_ps(u0, u4, 0x31));
-  _mm256_storeu_ps(dst + 5 * NR, _mm256_permute2f128_ps(u1, u5, 0x31));
-  _mm256_storeu_ps(dst + 6 * NR, _mm256_permute2f128_ps(u2, u6, 0x31));
-  _mm256_storeu_ps(dst + 7 * NR, _mm256_permute2f128_ps(u3, u7, 0x31));
+// The forward taps of geometry g (one per kernel position a kw + b) over its stride phases: input
+// row i sh - ph + a dh = sh (i + qy) + rh with qy = floor((a dh - ph) / sh).
+std::vector<TapShift> forward_taps(const ConvGeometry& g) {
+  std::vector<TapShift> taps;
+  for (int64_t a = 0; a < g.kh; ++a)
+    for (int64_t b = 0; b < g.kw; ++b) {
+      const int64_t ty = a * g.dh - g.ph, tx = b * g.dw - g.pw;
+      const int64_t qy = floor_div(ty, g.sh), qx = floor_div(tx, g.sw);
+      taps.push_back({(ty - qy * g.sh) * g.sw + (tx - qx * g.sw), qy, qx});
+    }
+  return taps;
 }
 
-// B panels of col^T for the weight gradient: reduction (padded-grid position) rows [k0, k0 + kc),
-// kernel-row columns [n0, n0 + nc), from the padded windows: B[q, r] = base[offsets[r] + q].
-void pack_windows_transposed(const float* base, const int64_t* offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    const int64_t cols = std::min(NR, nc - jj);
-    float* panel = dst + (jj / NR) * kc * NR;
-    int64_t t = 0;
-    for (; t + 8 <= cols; t += 8) {
-      const float* rows[8];
-      for (int u = 0; u < 8; ++u) rows[u] = base + offsets[n0 + jj + t + u] + k0;
-      int64_t p = 0;
-      for (; p + 8 <= kc; p += 8) transpose_rows_8x8(rows, p, panel + p * NR + t);
-      for (; p < kc; ++p)
-        for (int u = 0; u < 8; ++u) panel[p * NR + t + u] = rows[u][p];
+// B[k, n] = b[k * ldb + n] (a weight matrix laid out [K, N]).
+GemmPackB pack_rows(const float* b, int64_t ldb) {
+  return [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { gemm_pack_b_rowmajor(b, ldb, false, k0, kc, n0, nc, dst); };
+}
+
+// y[f, u, v] = out[(u wp + v) fg + f] + add_f (v < wo): the GEMM's NHWC padded-grid result back
+// to NCHW. `add` may be null (then + 0, as the earlier kernels added).
+void nhwc_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, int64_t wp, const float* add, float* y, int64_t y_ld_u,
+                  int64_t y_ld_v, int64_t y_plane) {
+  static const float zeros[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+#pragma omp parallel for if (fg * grid_h * grid_w > (1 << 15))
+  for (int64_t u = 0; u < grid_h; ++u) {
+    int64_t f_done = 0;
+    if (y_ld_v == 1) {  // 8 pixels x 8 channels per register transpose
+      const int64_t f8 = fg / 8 * 8, v8 = grid_w / 8 * 8;
+      for (int64_t f0 = 0; f0 < f8; f0 += 8)
+        for (int64_t v = 0; v < v8; v += 8)
+          transpose_8x8(out + (u * wp + v) * fg + f0, fg, y + f0 * y_plane + u * y_ld_u + v, y_plane, add ? add + f0 : zeros);
+      for (int64_t f = 0; f < f8; ++f) {
+        const float a = add ? add[f] : 0.0f;
+        for (int64_t v = v8; v < grid_w; ++v) y[f * y_plane + u * y_ld_u + v] = out[(u * wp + v) * fg + f] + a;
+      }
+      f_done = f8;
     }
-    for (; t < cols; ++t) {
-      const float* row = base + offsets[n0 + jj + t] + k0;
-      for (int64_t p = 0; p < kc; ++p) panel[p * NR + t] = row[p];
+    for (int64_t f = f_done; f < fg; ++f) {
+      const float a = add ? add[f] : 0.0f;
+      const float* src = out + u * wp * fg + f;
+      float* dst = y + f * y_plane + u * y_ld_u;
+      for (int64_t v = 0; v < grid_w; ++v) dst[v * y_ld_v] = src[v * fg] + a;
     }
-    for (; t < NR; ++t)
-      for (int64_t p = 0; p < kc; ++p) panel[p * NR + t] = 0.0f;
   }
 }
 
-// dW[fg, K] = beta dW + dY[fg, pixels] col^T, for one image's group. Over the padded grid of the
-// forward operand: dY is widened to the padded width with zeros, so the extra columns add nothing.
-void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw, Tensor<float>& phases) {
-  const ShiftedOperand op = forward_operand(g, x, phases);
-  const PaddedOperand padded = pad_operand(op);
-  const int64_t wp = padded.wp, np = g.ho * wp, K = g.k();
+// dst[j, i] = src[i, j] for src [rows, cols], in 16 x 16 tiles.
+void transpose(const float* src, int64_t rows, int64_t cols, float* dst) {
+  constexpr int64_t T = 16;
+#pragma omp parallel for if (rows * cols > (1 << 16))
+  for (int64_t j0 = 0; j0 < cols; j0 += T)
+    for (int64_t i0 = 0; i0 < rows; i0 += T)
+      for (int64_t j = j0; j < std::min(cols, j0 + T); ++j)
+        for (int64_t i = i0; i < std::min(rows, i0 + T); ++i) dst[j * rows + i] = src[i * cols + j];
+}
+
+void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
+  const std::vector<TapShift> taps = forward_taps(g);
+  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
+  const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * op.wp;
+  std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
+  for (int64_t c = 0; c < g.cg; ++c)
+    for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
+  Tensor<float> wt = Tensor<float>::empty({K * g.fg});  // [K, fg] = W^T
+  transpose(w, g.fg, K, wt.data());
+  Tensor<float> out = Tensor<float>::empty({m * g.fg});  // [ho wp, fg]
+  sgemm_driver(m, g.fg, K, 1.0f, GemmAInPlace{op.data(), g.cg, offsets.data()}, pack_rows(wt.data(), g.fg), 0.0f, out.data(), g.fg);
+  nhwc_to_nchw(out.data(), g.fg, g.ho, g.wo, op.wp, bias, y, g.wo, 1, g.ho * g.wo);
+}
+
+// B panels of the weight gradient's right operand, B[q, n] = X[q + shift(t_n), c_n] with column
+// n = t cg + c: a panel of columns of one tap is NR contiguous channels, copied row by row.
+void pack_dw_columns(const NhwcOperand& op, const std::vector<int64_t>& column_offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
+                     float* dst) {
+  const int64_t C = op.channels;
+  for (int64_t jj = 0; jj < nc; jj += NR) {
+    const int64_t cols = std::min(NR, nc - jj);
+    float* panel = dst + (jj / NR) * kc * NR;
+    const int64_t* col = column_offsets.data() + n0 + jj;
+    bool contiguous = cols == NR;
+    for (int64_t j = 1; j < cols && contiguous; ++j) contiguous = col[j] == col[0] + j;
+    if (contiguous) {
+      const float* src = op.data() + col[0] + k0 * C;
+      for (int64_t p = 0; p < kc; ++p) std::memcpy(panel + p * NR, src + p * C, NR * sizeof(float));
+      continue;
+    }
+    for (int64_t p = 0; p < kc; ++p) {
+      const float* row = op.data() + (k0 + p) * C;
+      int64_t j = 0;
+      for (; j < cols; ++j) panel[p * NR + j] = row[col[j]];
+      for (; j < NR; ++j) panel[p * NR + j] = 0.0f;
+    }
+  }
+}
+
+// dW[fg, (t, c)] = beta dW + dY[fg, pixels] X-windows^T, for one image's group, over the padded
+// grid of the forward operand: dY is widened to the padded width with zeros, so the extra
+// columns add nothing.
+void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_tc) {
+  const std::vector<TapShift> taps = forward_taps(g);
+  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
+  const int64_t wp = op.wp, np = g.ho * wp, K = g.k(), taps_n = g.kh * g.kw;
   Tensor<float> dy_wide = Tensor<float>::empty({g.fg * np});  // [fg, ho, wp]
 #pragma omp parallel for if (g.fg * np > (1 << 15))
   for (int64_t f = 0; f < g.fg; ++f)
@@ -228,14 +239,17 @@ void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, flo
       std::memcpy(row, dy + (f * g.ho + u) * g.wo, size_t(g.wo) * sizeof(float));
       std::memset(row + g.wo, 0, size_t(wp - g.wo) * sizeof(float));
     }
+  std::vector<int64_t> column_offsets(static_cast<size_t>(K));  // column n = t cg + c
+  for (int64_t t = 0; t < taps_n; ++t)
+    for (int64_t c = 0; c < g.cg; ++c) column_offsets[size_t(t * g.cg + c)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
   const float* a = dy_wide.data();
   sgemm_driver(
       g.fg, K, np, 1.0f,
       [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, np, false, m0, mc, k0, kc, dst); },
-      [&padded](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-        pack_windows_transposed(padded.buffer.data(), padded.offsets.data(), k0, kc, n0, nc, dst);
+      [&op, &column_offsets](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+        pack_dw_columns(op, column_offsets, k0, kc, n0, nc, dst);
       },
-      beta, dw, K);
+      beta, dw_tc, K);
 }
 
 // Kernel taps a that reach input coordinates ≡ phase (mod stride), with the output offset
@@ -253,17 +267,18 @@ std::vector<Tap> phase_taps(int64_t phase, int64_t stride, int64_t pad, int64_t 
 }
 
 // dx (one image's group, [cg, h, w]) = the transposed convolution of dy, one stride phase at a
-// time: input pixels (ph + sh u, pw + sw v) receive only the taps aligned with them, which makes
-// each phase a stride-1 shifted GEMM over dY with M = cg, K = fg x taps.
+// time: input pixels (rh + sh u, rw + sw v) receive only the taps aligned with them, which makes
+// each phase a stride-1 shifted GEMM over dY with M = the phase's pixels, K = fg x taps.
 void input_gradient(const ConvGeometry& g, const float* w, const float* dy, float* dx) {
   struct Phase {
     int64_t rh, rw, gu, gv, row_begin, k;
-    size_t a_begin;
+    size_t w_begin;
+    std::vector<int64_t> filter;  // f of each row
   };
-  // Every phase's rows go into one operand over dY, padded once for all of them.
-  ShiftedOperand all{dy, {}, g.fg, g.ho, g.wo, 0, 0};
+  std::vector<TapShift> shifts;  // every phase's rows (f, a, b), read from one padded copy of dY
   std::vector<Phase> phases;
-  std::vector<float> a_all;
+  std::vector<float> w_all;
+  int64_t grid_h = 0, grid_w = 0;
   for (int64_t rh = 0; rh < std::min(g.sh, g.h); ++rh)
     for (int64_t rw = 0; rw < std::min(g.sw, g.w); ++rw) {
       const std::vector<Tap> ta = phase_taps(rh, g.sh, g.ph, g.dh, g.kh), tb = phase_taps(rw, g.sw, g.pw, g.dw, g.kw);
@@ -272,48 +287,41 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
                rw,
                (g.h - rh + g.sh - 1) / g.sh,
                (g.w - rw + g.sw - 1) / g.sw,
-               int64_t(all.rows.size()),
+               int64_t(shifts.size()),
                g.fg * int64_t(ta.size() * tb.size()),
-               a_all.size()};
-      std::vector<KernelOffset> taps;  // (f, a, b) of each row
+               w_all.size(),
+               {}};
+      std::vector<std::pair<int64_t, int64_t>> kernel_positions;  // (a, b) of each row
       for (int64_t f = 0; f < g.fg; ++f)
         for (const Tap& ya : ta)
           for (const Tap& xb : tb) {
-            all.rows.push_back({f, ya.delta, xb.delta});
-            taps.push_back({f, ya.index, xb.index});
+            shifts.push_back({0, ya.delta, xb.delta});
+            ph.filter.push_back(f);
+            kernel_positions.push_back({ya.index, xb.index});
           }
-      a_all.resize(a_all.size() + size_t(g.cg * ph.k));
-      float* a = a_all.data() + ph.a_begin;  // [cg, k]: a[c, r] = W[f_r, c, a_r, b_r]
+      w_all.resize(w_all.size() + size_t(g.cg * ph.k));
+      float* wk = w_all.data() + ph.w_begin;  // [k, cg]: wk[r, c] = W[f_r, c, a_r, b_r]
 #pragma omp parallel for if (g.cg * ph.k > (1 << 14))
-      for (int64_t c = 0; c < g.cg; ++c)
-        for (int64_t r = 0; r < ph.k; ++r) {
-          const KernelOffset& t = taps[size_t(r)];
-          a[c * ph.k + r] = w[((t.c * g.cg + c) * g.kh + t.a) * g.kw + t.b];
-        }
-      all.grid_h = std::max(all.grid_h, ph.gu), all.grid_w = std::max(all.grid_w, ph.gv);
-      phases.push_back(ph);
+      for (int64_t r = 0; r < ph.k; ++r) {
+        const auto [a, b] = kernel_positions[size_t(r)];
+        for (int64_t c = 0; c < g.cg; ++c) wk[r * g.cg + c] = w[((ph.filter[size_t(r)] * g.cg + c) * g.kh + a) * g.kw + b];
+      }
+      grid_h = std::max(grid_h, ph.gu), grid_w = std::max(grid_w, ph.gv);
+      phases.push_back(std::move(ph));
     }
   const bool whole = phases.size() == 1 && phases[0].gu == g.h && phases[0].gv == g.w;
   if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
-  const PaddedOperand padded = pad_operand(all);
-  Tensor<float> phase_out;  // from the tensor cache: several MiB for a large strided layer
+  const NhwcOperand op = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);
+  Tensor<float> out;  // [gu wp, cg] of the largest phase, from the tensor cache
   for (const Phase& ph : phases) {
-    const float* a = a_all.data() + ph.a_begin;
-    const int64_t* offsets = padded.offsets.data() + ph.row_begin;
-    if (whole) {  // stride 1: the phase is the whole image
-      window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, dx, nullptr);
-      continue;
-    }
-    if (phase_out.numel() < g.cg * ph.gu * ph.gv) phase_out = Tensor<float>::empty({g.cg * ph.gu * ph.gv});
-    window_gemm(g.cg, a, padded, offsets, ph.k, ph.gu, ph.gv, phase_out.data(), nullptr);
-#pragma omp parallel for if (g.cg * ph.gu * ph.gv > (1 << 15))
-    for (int64_t c = 0; c < g.cg; ++c)
-      for (int64_t u = 0; u < ph.gu; ++u) {
-        const float* src = phase_out.data() + (c * ph.gu + u) * ph.gv;
-        float* row = dx + (c * g.h + ph.rh + u * g.sh) * g.w + ph.rw;
-        for (int64_t v = 0; v < ph.gv; ++v) row[v * g.sw] = src[v];
-      }
+    std::vector<int64_t> offsets(static_cast<size_t>(ph.k));
+    for (int64_t r = 0; r < ph.k; ++r) offsets[size_t(r)] = op.pixel_offset(shifts[size_t(ph.row_begin + r)]) * g.fg + ph.filter[size_t(r)];
+    const int64_t m = ph.gu * op.wp;
+    if (out.numel() < m * g.cg) out = Tensor<float>::empty({m * g.cg});
+    sgemm_driver(m, g.cg, ph.k, 1.0f, GemmAInPlace{op.data(), g.fg, offsets.data()}, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f,
+                 out.data(), g.cg);
+    nhwc_to_nchw(out.data(), g.cg, ph.gu, ph.gv, op.wp, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
   }
 }
 
@@ -325,23 +333,27 @@ void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, c
   const int64_t K = g.k(), P = g.p();
   ConvGeometry one = g;  // a single group's view: cg input planes, fg filters
   one.c = g.cg, one.f = g.fg, one.groups = 1;
-  Tensor<float> phases;
   for (int64_t n = 0; n < g.n; ++n)
     for (int64_t gr = 0; gr < g.groups; ++gr)
-      shifted_gemm(g.fg, w + gr * g.fg * K, forward_operand(one, x + (n * g.c + gr * g.cg) * g.h * g.w, phases),
-                   y + (n * g.f + gr * g.fg) * P, bias ? bias + gr * g.fg : nullptr);
+      forward_group(one, x + (n * g.c + gr * g.cg) * g.h * g.w, w + gr * g.fg * K, bias ? bias + gr * g.fg : nullptr,
+                    y + (n * g.f + gr * g.fg) * P);
 }
 
 void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw, float* dbias) {
-  const int64_t K = g.k(), P = g.p();
+  const int64_t K = g.k(), P = g.p(), taps_n = g.kh * g.kw;
   ConvGeometry one = g;
   one.c = g.cg, one.f = g.fg, one.groups = 1;
   if (dw) {
-    Tensor<float> phases;
-    for (int64_t gr = 0; gr < g.groups; ++gr)
+    Tensor<float> dw_tc = Tensor<float>::empty({g.fg * K});  // [fg, (t, c)] of one group
+    for (int64_t gr = 0; gr < g.groups; ++gr) {
       for (int64_t n = 0; n < g.n; ++n)
-        weight_gradient(one, x + (n * g.c + gr * g.cg) * g.h * g.w, dy + (n * g.f + gr * g.fg) * P, n == 0 ? 0.0f : 1.0f,
-                        dw + gr * g.fg * K, phases);
+        weight_gradient(one, x + (n * g.c + gr * g.cg) * g.h * g.w, dy + (n * g.f + gr * g.fg) * P, n == 0 ? 0.0f : 1.0f, dw_tc.data());
+      float* dwg = dw + gr * g.fg * K;  // [fg, cg, kh, kw]
+#pragma omp parallel for if (g.fg * K > (1 << 15))
+      for (int64_t f = 0; f < g.fg; ++f)
+        for (int64_t t = 0; t < taps_n; ++t)
+          for (int64_t c = 0; c < g.cg; ++c) dwg[f * K + c * taps_n + t] = dw_tc[f * K + t * g.cg + c];
+    }
   }
   if (dx) {
     for (int64_t n = 0; n < g.n; ++n)

@@ -1,13 +1,12 @@
-// Internal to conv2d: the geometry of one convolution and the float fast path, which runs
-// the convolution as implicit GEMMs through our packed SGEMM driver: the im2col panels are
-// packed straight from the image inside the GEMM, so no column matrix is ever written.
-//   forward:  Y[f, q] = sum_r W[f, r] col[r, q]            r = (c, a, b), q = output pixel
-//   dW:       dW[f, r] += sum_q dY[f, q] col[r, q]          col^T panels: 8 x 8 register transposes
-//                                                           of the padded windows of x
-//   dX:       one GEMM per stride phase (input pixels congruent mod the stride): each phase is
-//             a stride-1 correlation of dY with the taps that reach it, M = C, K = F x taps
-// Stride-1 operands are first copied into a zero-padded buffer so that each GEMM row is one
-// contiguous window (packing is a plain copy); strided ones are packed with masked gathers.
+// Internal to conv2d: the geometry of one convolution and the float fast path, which runs the
+// convolution as implicit GEMMs through our SGEMM driver over zero-padded NHWC copies of the
+// operands (Note [NHWC convolution] in conv_f32.cpp):
+//   forward:  Y^T[q, f] = sum_r X[q + shift(r), c_r] W[f, r]     r = (c, a, b), q = padded-grid pixel
+//   dX:       one GEMM per stride phase (input pixels congruent mod the stride), a stride-1
+//             correlation of dY with the taps that reach it: M = the phase's pixels, K = F x taps
+//   dW:       dW[f, (t, c)] += sum_q dY[f, q] X[q + shift(t), c]
+// The forward and dX read the shifted operand in place (no im2col matrix, packed or not); dW
+// packs its NHWC windows, NR channels of one tap per panel row.
 #pragma once
 
 #include <cstdint>

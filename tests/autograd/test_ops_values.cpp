@@ -137,6 +137,14 @@ TEST(OpsValues, FloatKernelsMatchDouble) {
   expect_float_matches_double("conv2d 3x3 s2 odd",
                               [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(1)); },
                               {r({1, 24, 33, 31}), r({40, 24, 3, 3}), r({40})});
+  // Channel and filter counts that are not multiples of 8 beside ones that are, rows wider than
+  // 8 pixels: the NHWC copies' register transposes and their scalar remainders (conv_f32.cpp).
+  expect_float_matches_double("conv2d 3x3 s2, 12 channels, 20 filters",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_stride(2).set_padding(1)); },
+                              {r({1, 12, 34, 37}), r({20, 12, 3, 3}), r({20})});
+  expect_float_matches_double("conv2d 3x3 s1, 12 channels, 20 filters",
+                              [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions().set_padding(1)); },
+                              {r({1, 12, 18, 27}), r({20, 12, 3, 3}), r({20})});
   expect_float_matches_double("conv2d 1x1", [](const auto& v) { return conv2d(v[0], v[1], v[2], Conv2dOptions()); },
                               {r({1, 64, 12, 12}), r({48, 64, 1, 1}), r({48})});
   expect_float_matches_double("conv2d groups",
