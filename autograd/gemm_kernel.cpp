@@ -42,10 +42,10 @@ thread_local PackBuffers pack_buffers;
 
 // C tile [MR x NR] (+)= alpha * A Bp over kc; only the first m_valid rows and n_valid columns
 // are written. beta == 0 never reads C. A's element (r, p): a packed panel's (ap[p MR + r]), or
-// with kAInPlace read where it lies (ap[r a_stride + a_offsets[p]], GemmAInPlace): the same
-// products in the same order either way.
+// with kAInPlace read where it lies (a_rows[r][a_offsets[p]], GemmAInPlace): the same products in
+// the same order either way.
 template <bool kAInPlace>
-__attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* __restrict ap, int64_t a_stride,
+__attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* __restrict ap, const float* const* a_rows,
                                                        const int64_t* __restrict a_offsets, const float* __restrict bp, float* c,
                                                        int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid) {
   __m512 acc[MR][2];
@@ -55,7 +55,7 @@ __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* 
   // address additions between them.
   const float* rows[MR];
 #pragma GCC unroll 8
-  for (int r = 0; r < MR; ++r) rows[r] = ap + (kAInPlace ? r * a_stride : r);
+  for (int r = 0; r < MR; ++r) rows[r] = kAInPlace ? a_rows[r] : ap + r;
   for (int64_t p = 0; p < kc; ++p) {
     const __m512 b0 = _mm512_load_ps(bp);
     const __m512 b1 = _mm512_load_ps(bp + 16);
@@ -85,7 +85,7 @@ __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* 
 
 void micro_kernel(int64_t kc, const float* ap, const float* bp, float* c, int64_t ldc, float alpha, float beta, int64_t m_valid,
                   int64_t n_valid) {
-  micro_kernel_t<false>(kc, ap, 0, nullptr, bp, c, ldc, alpha, beta, m_valid, n_valid);
+  micro_kernel_t<false>(kc, ap, nullptr, nullptr, bp, c, ldc, alpha, beta, m_valid, n_valid);
 }
 
 // The left operand: packed by `pack`, or read in place (in_place.base set).
@@ -99,9 +99,17 @@ bool cpu_has_avx512() {
   return __builtin_cpu_supports("avx512f");
 }
 
-// The whole blocked algorithm over rows [m_begin, m_end) and columns [n_begin, n_end).
-void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmA& a,
-                  const GemmPackB& pack_b, float beta, float* c, int64_t ldc) {
+// Where row i of an in-place A starts (rows past m - 1 read row m - 1: in bounds, never stored).
+const float* in_place_row(const GemmAInPlace& a, int64_t i, int64_t m) {
+  i = std::min(i, m - 1);
+  const int64_t at = a.row_length > 0 ? (i / a.row_length) * a.row_pitch + i % a.row_length : i;
+  return a.base + at * a.stride;
+}
+
+// The whole blocked algorithm over rows [m_begin, m_end) of m and columns [n_begin, n_end).
+// `packed_b`: B already packed whole (one block: n <= NC, k <= the block), or null.
+void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmA& a,
+                  const GemmPackB& pack_b, const float* packed_b, float beta, float* c, int64_t ldc) {
   PackBuffers& buffers = pack_buffers;
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
@@ -109,8 +117,12 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end
     const int64_t block_k = a.pack ? KC : KC_IN_PLACE;
     for (int64_t pc = 0; pc < k; pc += block_k) {
       const int64_t kc = std::min(block_k, k - pc);
-      float* bp = buffers.b_data(size_t(kc * nc_padded));
-      pack_b(pc, kc, jc, nc, bp);
+      const float* bp = packed_b;
+      if (!bp) {
+        float* own = buffers.b_data(size_t(kc * nc_padded));
+        pack_b(pc, kc, jc, nc, own);
+        bp = own;
+      }
       const float block_beta = pc == 0 ? beta : 1.0f;
       for (int64_t ic = m_begin; ic < m_end; ic += MC) {
         const int64_t mc = std::min(MC, m_end - ic);
@@ -125,11 +137,13 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t n_begin, int64_t n_end
           for (int64_t ir = 0; ir < mc; ir += MR) {
             float* c_tile = c + (ic + ir) * ldc + jc + jr;
             const int64_t rows = std::min(MR, mc - ir), cols = std::min(NR, nc - jr);
-            if (a.pack)
+            if (a.pack) {
               micro_kernel(kc, ap + (ir / MR) * kc * MR, b_panel, c_tile, ldc, alpha, block_beta, rows, cols);
-            else
-              micro_kernel_t<true>(kc, a.in_place.base + (ic + ir) * a.in_place.stride, a.in_place.stride, a.in_place.offsets + pc, b_panel,
-                                   c_tile, ldc, alpha, block_beta, rows, cols);
+            } else {
+              const float* a_rows[MR];
+              for (int64_t r = 0; r < MR; ++r) a_rows[r] = in_place_row(a.in_place, ic + ir + r, m);
+              micro_kernel_t<true>(kc, nullptr, a_rows, a.in_place.offsets + pc, b_panel, c_tile, ldc, alpha, block_beta, rows, cols);
+            }
           }
         }
       }
@@ -155,8 +169,20 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
   if (m <= 0 || n <= 0) return;
   const double flops = 2.0 * double(m) * double(n) * double(k);
   const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
+  // With A in place, a B that is one block (every convolution's weights) is packed once here for
+  // all chunks instead of once per chunk.
+  const float* packed_b = nullptr;
+  std::vector<float> shared_b;
+  if (!pack_a.pack && n <= NC && k <= KC_IN_PLACE && threads > 1) {
+    const int64_t panels = (n + NR - 1) / NR;
+    shared_b.resize(size_t(panels * k * NR + 16));
+    float* dst = PackBuffers::align(shared_b.data());
+#pragma omp parallel for num_threads(threads)
+    for (int64_t j = 0; j < panels; ++j) pack_b(0, k, j * NR, std::min(NR, n - j * NR), dst + j * k * NR);
+    packed_b = dst;
+  }
   if (threads <= 1) {
-    driver_range(0, m, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
+    driver_range(0, m, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc);
     return;
   }
   // Split the larger side into chunks of whole micro-tiles, handed out dynamically so a thread
@@ -175,9 +201,9 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
     const int64_t end = std::min(extent, tiles * (chunk + 1) / chunks * unit);
     if (begin >= end) continue;
     if (split_n)
-      driver_range(0, m, begin, end, k, alpha, pack_a, pack_b, beta, c, ldc);
+      driver_range(0, m, m, begin, end, k, alpha, pack_a, pack_b, packed_b ? packed_b + begin * k : nullptr, beta, c, ldc);
     else
-      driver_range(begin, end, 0, n, k, alpha, pack_a, pack_b, beta, c, ldc);
+      driver_range(begin, end, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc);
   }
 }
 

@@ -29,14 +29,15 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA&
                   int64_t ldc);
 
 // A left operand read where it lies, without packing: A[i, p] = base[i * stride + offsets[p]]
-// (conv2d's NHWC operands, conv_f32.cpp: row i a pixel, p a (channel, tap) pair). Rows past m - 1,
-// up to the next multiple of kGemmMR, are read too (their products are never stored): the buffer
-// needs that slack. K is cut into blocks of 4096 here instead of 256 (gemm_kernel.cpp): the sums
-// differ from the packed driver's in their last bits.
+// (conv2d's NHWC operands, conv_f32.cpp: row i a pixel, p a (channel, tap) pair). K is cut into blocks of 4096 here instead of 256
+// (gemm_kernel.cpp): the sums differ from the packed driver's in their last bits.
 struct GemmAInPlace {
   const float* base = nullptr;
   int64_t stride = 0;
   const int64_t* offsets = nullptr;  // [k]
+  // With row_length > 0, row i lies at (i / row_length) row_pitch + i % row_length instead of i
+  // (an image's pixels on a padded grid, the padding columns skipped).
+  int64_t row_length = 0, row_pitch = 0;
 };
 void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPlace& a, const GemmPackB& pack_b, float beta, float* c,
                   int64_t ldc);

@@ -59,8 +59,7 @@ __attribute__((target("avx2"))) void take_even_8(const float* src, float* dst) {
 }
 
 // The padded copy for taps read over a grid_h x grid_w output grid. Slack past the last plane
-// (zeros): the GEMM reads rows up to a multiple of MR past the grid, and discarded columns
-// may run past a plane's last row.
+// (zeros): the weight gradient's padding columns may run past a plane's last row.
 NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
                          const std::vector<TapShift>& taps, int64_t grid_h, int64_t grid_w) {
   int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
@@ -147,9 +146,9 @@ GemmPackB pack_rows(const float* b, int64_t ldb) {
   return [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { gemm_pack_b_rowmajor(b, ldb, false, k0, kc, n0, nc, dst); };
 }
 
-// y[f, u, v] = out[(u wp + v) fg + f] + add_f (v < wo): the GEMM's NHWC padded-grid result back
-// to NCHW. `add` may be null (then + 0, as the earlier kernels added).
-void nhwc_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, int64_t wp, const float* add, float* y, int64_t y_ld_u,
+// y[f, u, v] = out[(u pitch + v) fg + f] + add_f (v < grid_w): the GEMM's NHWC result back to
+// NCHW. `add` may be null (then + 0, as the earlier kernels added).
+void nhwc_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, int64_t pitch, const float* add, float* y, int64_t y_ld_u,
                   int64_t y_ld_v, int64_t y_plane) {
   static const float zeros[8] = {0, 0, 0, 0, 0, 0, 0, 0};
 #pragma omp parallel for if (fg * grid_h * grid_w > (1 << 15))
@@ -159,16 +158,16 @@ void nhwc_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, 
       const int64_t f8 = fg / 8 * 8, v8 = grid_w / 8 * 8;
       for (int64_t f0 = 0; f0 < f8; f0 += 8)
         for (int64_t v = 0; v < v8; v += 8)
-          transpose_8x8(out + (u * wp + v) * fg + f0, fg, y + f0 * y_plane + u * y_ld_u + v, y_plane, add ? add + f0 : zeros);
+          transpose_8x8(out + (u * pitch + v) * fg + f0, fg, y + f0 * y_plane + u * y_ld_u + v, y_plane, add ? add + f0 : zeros);
       for (int64_t f = 0; f < f8; ++f) {
         const float a = add ? add[f] : 0.0f;
-        for (int64_t v = v8; v < grid_w; ++v) y[f * y_plane + u * y_ld_u + v] = out[(u * wp + v) * fg + f] + a;
+        for (int64_t v = v8; v < grid_w; ++v) y[f * y_plane + u * y_ld_u + v] = out[(u * pitch + v) * fg + f] + a;
       }
       f_done = f8;
     }
     for (int64_t f = f_done; f < fg; ++f) {
       const float a = add ? add[f] : 0.0f;
-      const float* src = out + u * wp * fg + f;
+      const float* src = out + u * pitch * fg + f;
       float* dst = y + f * y_plane + u * y_ld_u;
       for (int64_t v = 0; v < grid_w; ++v) dst[v * y_ld_v] = src[v * fg] + a;
     }
@@ -188,15 +187,16 @@ void transpose(const float* src, int64_t rows, int64_t cols, float* dst) {
 void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
   const std::vector<TapShift> taps = forward_taps(g);
   const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
-  const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * op.wp;
+  const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * g.wo;
   std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
   for (int64_t c = 0; c < g.cg; ++c)
     for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
   Tensor<float> wt = Tensor<float>::empty({K * g.fg});  // [K, fg] = W^T
   transpose(w, g.fg, K, wt.data());
-  Tensor<float> out = Tensor<float>::empty({m * g.fg});  // [ho wp, fg]
-  sgemm_driver(m, g.fg, K, 1.0f, GemmAInPlace{op.data(), g.cg, offsets.data()}, pack_rows(wt.data(), g.fg), 0.0f, out.data(), g.fg);
-  nhwc_to_nchw(out.data(), g.fg, g.ho, g.wo, op.wp, bias, y, g.wo, 1, g.ho * g.wo);
+  Tensor<float> out = Tensor<float>::empty({m * g.fg});  // [ho wo, fg]
+  sgemm_driver(m, g.fg, K, 1.0f, GemmAInPlace{op.data(), g.cg, offsets.data(), g.wo, op.wp}, pack_rows(wt.data(), g.fg), 0.0f, out.data(),
+               g.fg);
+  nhwc_to_nchw(out.data(), g.fg, g.ho, g.wo, g.wo, bias, y, g.wo, 1, g.ho * g.wo);
 }
 
 // B panels of the weight gradient's right operand, B[q, n] = X[q + shift(t_n), c_n] with column
@@ -313,15 +313,15 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
   if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
   const NhwcOperand op = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);
-  Tensor<float> out;  // [gu wp, cg] of the largest phase, from the tensor cache
+  Tensor<float> out;  // [gu gv, cg] of the largest phase, from the tensor cache
   for (const Phase& ph : phases) {
     std::vector<int64_t> offsets(static_cast<size_t>(ph.k));
     for (int64_t r = 0; r < ph.k; ++r) offsets[size_t(r)] = op.pixel_offset(shifts[size_t(ph.row_begin + r)]) * g.fg + ph.filter[size_t(r)];
-    const int64_t m = ph.gu * op.wp;
+    const int64_t m = ph.gu * ph.gv;
     if (out.numel() < m * g.cg) out = Tensor<float>::empty({m * g.cg});
-    sgemm_driver(m, g.cg, ph.k, 1.0f, GemmAInPlace{op.data(), g.fg, offsets.data()}, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f,
-                 out.data(), g.cg);
-    nhwc_to_nchw(out.data(), g.cg, ph.gu, ph.gv, op.wp, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
+    sgemm_driver(m, g.cg, ph.k, 1.0f, GemmAInPlace{op.data(), g.fg, offsets.data(), ph.gv, op.wp},
+                 pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, out.data(), g.cg);
+    nhwc_to_nchw(out.data(), g.cg, ph.gu, ph.gv, ph.gv, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
   }
 }
 
