@@ -102,6 +102,7 @@ bool cpu_has_avx512() {
 // Where row i of an in-place A starts (rows past m - 1 read row m - 1: in bounds, never stored).
 const float* in_place_row(const GemmAInPlace& a, int64_t i, int64_t m) {
   i = std::min(i, m - 1);
+  if (a.row_offsets) return a.base + a.row_offsets[i];
   const int64_t at = a.row_length > 0 ? (i / a.row_length) * a.row_pitch + i % a.row_length : i;
   return a.base + at * a.stride;
 }
@@ -114,7 +115,7 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, in
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
     const int64_t nc_padded = (nc + NR - 1) / NR * NR;
-    const int64_t block_k = a.pack ? KC : KC_IN_PLACE;
+    const int64_t block_k = a.pack ? KC : a.in_place.block_k > 0 ? a.in_place.block_k : KC_IN_PLACE;
     for (int64_t pc = 0; pc < k; pc += block_k) {
       const int64_t kc = std::min(block_k, k - pc);
       const float* bp = packed_b;
@@ -173,7 +174,8 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
   // all chunks instead of once per chunk.
   const float* packed_b = nullptr;
   std::vector<float> shared_b;
-  if (!pack_a.pack && n <= NC && k <= KC_IN_PLACE && threads > 1) {
+  const int64_t block_k = pack_a.in_place.block_k > 0 ? pack_a.in_place.block_k : KC_IN_PLACE;
+  if (!pack_a.pack && n <= NC && k <= block_k && threads > 1) {
     const int64_t panels = (n + NR - 1) / NR;
     shared_b.resize(size_t(panels * k * NR + 16));
     float* dst = PackBuffers::align(shared_b.data());

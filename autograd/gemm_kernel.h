@@ -38,6 +38,11 @@ struct GemmAInPlace {
   // With row_length > 0, row i lies at (i / row_length) row_pitch + i % row_length instead of i
   // (an image's pixels on a padded grid, the padding columns skipped).
   int64_t row_length = 0, row_pitch = 0;
+  // Set: row i starts at base + row_offsets[i] instead (stride and row_length unused).
+  const int64_t* row_offsets = nullptr;  // [m]
+  // K is cut into blocks of this many (0: 4096, for a small K read in one block; a long K
+  // whose B micro-panel must stay in L1 wants 256, the packed driver's block).
+  int64_t block_k = 0;
 };
 void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPlace& a, const GemmPackB& pack_b, float beta, float* c,
                   int64_t ldc);

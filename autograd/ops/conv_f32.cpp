@@ -3,18 +3,19 @@
 // (conv.cpp) is the plain im2col + GEMM one, and the tests compare the two.
 //
 // Note [NHWC convolution]
-//   Each operand (x for the forward and dW, dY for dX) is copied once into a zero-padded NHWC
-//   buffer, one plane per stride phase, in which a kernel tap is a constant shift: output pixel
-//   q = u wp + v of the padded grid (u, v; columns v >= wo are computed and discarded) reads
-//   buffer pixel q + pixel_offset(tap). So
-//     forward  Y^T[q, f]    = sum_r X[q + shift(r), c_r] W[f, r]         r = (c, a, b)
-//     dX^T     [q, c]       = sum_r dY[q + shift(r), f_r] W[f_r, c, a_r, b_r]   per stride phase, r = (f, a, b)
-//     dW       [f, (t, c)]  = sum_q dY[f, q] X[q + shift(t), c]          t = (a, b)
-//   The forward and dX read their left operand in place (GemmAInPlace: row q, column r at
-//   q C + offset(r)), so the 9x-inflated im2col matrix is never packed; only the small weight
-//   matrix is. The reduction indices come in the order the earlier NCHW kernels used (channel
-//   major, then taps) and in the same KC blocks, and a product is the same whichever operand is
-//   the broadcast one: every output is the same float as before, bit for bit.
+//   Each operand (x for the forward and dW, dY for dX and dW) is copied once into a zero-padded
+//   NHWC buffer, one plane per stride phase, in which a kernel tap is a constant shift: output
+//   pixel (u, v), at q = u wp + v on the padded grid, reads buffer pixel q + pixel_offset(tap).
+//   Then every product is a GEMM whose left operand is read where it lies (GemmAInPlace), so no
+//   im2col matrix is ever formed or packed; only the right operand (weights, or dY's pixels for
+//   dW) is packed:
+//     forward  Y^T[p, f]      = sum_r X[q(p) + shift(r), c_r] W[f, r]          p = output pixel, r = (c, a, b)
+//     dX^T     [p, c]         = sum_r dY[q(p) + shift(r), f_r] W[f_r, c, a_r, b_r]   per stride phase, r = (f, a, b)
+//     dW^T     [(t, c), f]    = sum_q X[q + shift(t), c] dY[f, q]              t = (a, b), q over the padded grid
+//   The forward and dX sum r in one block (K <= 4096), so their last bits differ from the NCHW
+//   kernels this replaced (which summed in blocks of 256); dW sums q in blocks of 256 as they did,
+//   with the same products in the same order: the same bits. Results do not depend on the thread
+//   count (the split never cuts a reduction).
 #include <immintrin.h>
 
 #include <algorithm>
@@ -199,57 +200,23 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
   nhwc_to_nchw(out.data(), g.fg, g.ho, g.wo, g.wo, bias, y, g.wo, 1, g.ho * g.wo);
 }
 
-// B panels of the weight gradient's right operand, B[q, n] = X[q + shift(t_n), c_n] with column
-// n = t cg + c: a panel of columns of one tap is NR contiguous channels, copied row by row.
-void pack_dw_columns(const NhwcOperand& op, const std::vector<int64_t>& column_offsets, int64_t k0, int64_t kc, int64_t n0, int64_t nc,
-                     float* dst) {
-  const int64_t C = op.channels;
-  for (int64_t jj = 0; jj < nc; jj += NR) {
-    const int64_t cols = std::min(NR, nc - jj);
-    float* panel = dst + (jj / NR) * kc * NR;
-    const int64_t* col = column_offsets.data() + n0 + jj;
-    bool contiguous = cols == NR;
-    for (int64_t j = 1; j < cols && contiguous; ++j) contiguous = col[j] == col[0] + j;
-    if (contiguous) {
-      const float* src = op.data() + col[0] + k0 * C;
-      for (int64_t p = 0; p < kc; ++p) std::memcpy(panel + p * NR, src + p * C, NR * sizeof(float));
-      continue;
-    }
-    for (int64_t p = 0; p < kc; ++p) {
-      const float* row = op.data() + (k0 + p) * C;
-      int64_t j = 0;
-      for (; j < cols; ++j) panel[p * NR + j] = row[col[j]];
-      for (; j < NR; ++j) panel[p * NR + j] = 0.0f;
-    }
-  }
-}
-
-// dW[fg, (t, c)] = beta dW + dY[fg, pixels] X-windows^T, for one image's group, over the padded
-// grid of the forward operand: dY is widened to the padded width with zeros, so the extra
-// columns add nothing.
-void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_tc) {
+// dW^T[(t, c), fg] = beta dW^T + sum_q X[q + shift(t), c] dY[f, q], for one image's group, over
+// the padded grid q = u wp + v of the forward operand (dY is 0 on its padding columns, so they add
+// nothing). Both operands are NHWC: A, row (t, c) = X's channel c at tap t, is read in place;
+// B[q, f] = dY's pixel q.
+void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_t) {
   const std::vector<TapShift> taps = forward_taps(g);
   const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
-  const int64_t wp = op.wp, np = g.ho * wp, K = g.k(), taps_n = g.kh * g.kw;
-  Tensor<float> dy_wide = Tensor<float>::empty({g.fg * np});  // [fg, ho, wp]
-#pragma omp parallel for if (g.fg * np > (1 << 15))
-  for (int64_t f = 0; f < g.fg; ++f)
-    for (int64_t u = 0; u < g.ho; ++u) {
-      float* row = dy_wide.data() + f * np + u * wp;
-      std::memcpy(row, dy + (f * g.ho + u) * g.wo, size_t(g.wo) * sizeof(float));
-      std::memset(row + g.wo, 0, size_t(wp - g.wo) * sizeof(float));
-    }
-  std::vector<int64_t> column_offsets(static_cast<size_t>(K));  // column n = t cg + c
+  const NhwcOperand dy_n = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);  // [ho, wp, fg]
+  const int64_t np = g.ho * op.wp, K = g.k(), taps_n = g.kh * g.kw;
+  std::vector<int64_t> row_offsets(static_cast<size_t>(K)), pixel_offsets(static_cast<size_t>(np));  // A row (t, c); A column q
   for (int64_t t = 0; t < taps_n; ++t)
-    for (int64_t c = 0; c < g.cg; ++c) column_offsets[size_t(t * g.cg + c)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
-  const float* a = dy_wide.data();
-  sgemm_driver(
-      g.fg, K, np, 1.0f,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, np, false, m0, mc, k0, kc, dst); },
-      [&op, &column_offsets](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-        pack_dw_columns(op, column_offsets, k0, kc, n0, nc, dst);
-      },
-      beta, dw_tc, K);
+    for (int64_t c = 0; c < g.cg; ++c) row_offsets[size_t(t * g.cg + c)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
+  for (int64_t q = 0; q < np; ++q) pixel_offsets[size_t(q)] = q * g.cg;
+  GemmAInPlace a{op.data(), 0, pixel_offsets.data()};
+  a.row_offsets = row_offsets.data();
+  a.block_k = 256;  // the pixels in blocks of 256, as the packed driver sums them: the same dW bits as the NCHW kernels
+  sgemm_driver(K, g.fg, np, 1.0f, a, pack_rows(dy_n.data(), g.fg), beta, dw_t, g.fg);
 }
 
 // Kernel taps a that reach input coordinates ≡ phase (mod stride), with the output offset
@@ -344,15 +311,15 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
   ConvGeometry one = g;
   one.c = g.cg, one.f = g.fg, one.groups = 1;
   if (dw) {
-    Tensor<float> dw_tc = Tensor<float>::empty({g.fg * K});  // [fg, (t, c)] of one group
+    Tensor<float> dw_t = Tensor<float>::empty({K * g.fg});  // [(t, c), fg] of one group
     for (int64_t gr = 0; gr < g.groups; ++gr) {
       for (int64_t n = 0; n < g.n; ++n)
-        weight_gradient(one, x + (n * g.c + gr * g.cg) * g.h * g.w, dy + (n * g.f + gr * g.fg) * P, n == 0 ? 0.0f : 1.0f, dw_tc.data());
+        weight_gradient(one, x + (n * g.c + gr * g.cg) * g.h * g.w, dy + (n * g.f + gr * g.fg) * P, n == 0 ? 0.0f : 1.0f, dw_t.data());
       float* dwg = dw + gr * g.fg * K;  // [fg, cg, kh, kw]
 #pragma omp parallel for if (g.fg * K > (1 << 15))
       for (int64_t f = 0; f < g.fg; ++f)
         for (int64_t t = 0; t < taps_n; ++t)
-          for (int64_t c = 0; c < g.cg; ++c) dwg[f * K + c * taps_n + t] = dw_tc[f * K + t * g.cg + c];
+          for (int64_t c = 0; c < g.cg; ++c) dwg[f * K + c * taps_n + t] = dw_t[(t * g.cg + c) * g.fg + f];
     }
   }
   if (dx) {

@@ -4,9 +4,8 @@
 //   forward:  Y^T[q, f] = sum_r X[q + shift(r), c_r] W[f, r]     r = (c, a, b), q = padded-grid pixel
 //   dX:       one GEMM per stride phase (input pixels congruent mod the stride), a stride-1
 //             correlation of dY with the taps that reach it: M = the phase's pixels, K = F x taps
-//   dW:       dW[f, (t, c)] += sum_q dY[f, q] X[q + shift(t), c]
-// The forward and dX read the shifted operand in place (no im2col matrix, packed or not); dW
-// packs its NHWC windows, NR channels of one tap per panel row.
+//   dW:       dW^T[(t, c), f] += sum_q X[q + shift(t), c] dY[f, q]
+// Each reads its shifted operand in place (no im2col matrix, packed or not).
 #pragma once
 
 #include <cstdint>
