@@ -82,11 +82,15 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
   for (int64_t row = 0; row < rows; ++row) {
     const int64_t phase = row / op.hp, y = row % op.hp, rh = phase / sw, rw = phase % sw;
     float* out = dst + row * op.wp * channels;
-    std::memset(out, 0, size_t(op.wp * channels) * sizeof(float));
     const int64_t sy = (y - op.top) * sh + rh;
-    if (y < op.top || y - op.top >= hs || sy >= src_h) continue;
-    // Source columns (x - left) sw + rw for x in [x0, x1).
-    const int64_t x0 = op.left, x1 = std::min(op.wp, op.left + (src_w - rw + sw - 1) / sw);
+    if (y < op.top || y - op.top >= hs || sy >= src_h) {
+      std::memset(out, 0, size_t(op.wp * channels) * sizeof(float));
+      continue;
+    }
+    // Source columns (x - left) sw + rw for x in [x0, x1); zeros on either side.
+    const int64_t x0 = op.left, x1 = std::max(x0, std::min(op.wp, op.left + (src_w - rw + sw - 1) / sw));
+    std::memset(out, 0, size_t(x0 * channels) * sizeof(float));
+    std::memset(out + x1 * channels, 0, size_t((op.wp - x1) * channels) * sizeof(float));
     const float* in = src + sy * src_w + rw - op.left * sw;  // in[c plane + x sw] = source of pixel x
     const int64_t plane = src_h * src_w;
     int64_t c_done = 0;
@@ -330,12 +334,16 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
   if (dbias) {
 #pragma omp parallel for if (g.f * P > (1 << 16))
     for (int64_t f = 0; f < g.f; ++f) {
-      double acc = 0;
+      double acc = 0;  // vectorised float sums of 4096 values, added in double
       for (int64_t n = 0; n < g.n; ++n) {
         const float* row = dy + (n * g.f + f) * P;
-        float part = 0;
-        for (int64_t q = 0; q < P; ++q) part += row[q];
-        acc += part;
+        for (int64_t q0 = 0; q0 < P; q0 += 4096) {
+          const int64_t m = std::min<int64_t>(4096, P - q0);
+          float part = 0;
+#pragma omp simd reduction(+ : part)
+          for (int64_t q = 0; q < m; ++q) part += row[q0 + q];
+          acc += double(part);
+        }
       }
       dbias[f] = float(acc);
     }
