@@ -88,7 +88,7 @@ void micro_kernel(int64_t kc, const float* ap, const float* bp, float* c, int64_
   micro_kernel_t<false>(kc, ap, nullptr, nullptr, bp, c, ldc, alpha, beta, m_valid, n_valid);
 }
 
-// The left operand: packed by `pack`, or read in place (in_place.base set).
+// The left operand: packed by `pack`, or (pack null) read in place.
 struct GemmA {
   const GemmPackA* pack = nullptr;
   GemmAInPlace in_place;

@@ -28,9 +28,12 @@ using GemmPackB = std::function<void(int64_t k0, int64_t kc, int64_t n0, int64_t
 void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmPackA& pack_a, const GemmPackB& pack_b, float beta, float* c,
                   int64_t ldc);
 
-// A left operand read where it lies, without packing: A[i, p] = base[i * stride + offsets[p]]
-// (conv2d's NHWC operands, conv_f32.cpp: row i a pixel, p a (channel, tap) pair). K is cut into blocks of 4096 here instead of 256
-// (gemm_kernel.cpp): the sums differ from the packed driver's in their last bits.
+// A left operand read where it lies, without packing: A[i, p] = row(i)[offsets[p]], row(i) =
+// base + i * stride by default (conv2d's NHWC operands, conv_f32.cpp: for the forward and dX
+// row i an output pixel and p a (channel, tap) pair; for dW row i a (tap, channel) pair through
+// row_offsets and p a pixel). Rows past m - 1 read row m - 1 (never stored). K is cut into
+// blocks of block_k (below): with the default, 4096 instead of the packed driver's 256, the sums
+// differ from the packed driver's in their last bits.
 struct GemmAInPlace {
   const float* base = nullptr;
   int64_t stride = 0;

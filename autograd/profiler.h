@@ -10,8 +10,9 @@
 //   (ProfilePhase::kRegion: the loader wait, the optimizer step), never counts twice. An op that
 //   knows its arithmetic (conv2d, linear, matmul, the LSTM) reports it with profile_add_flops to
 //   the innermost open scope; GFLOP/s is that over the self time. Off (the default), a scope costs
-//   one relaxed atomic load; on, two clock reads and one locked map update. Counts and times are
-//   of the thread that ran the op (OpenMP work inside an op belongs to it).
+//   one relaxed atomic load; on, two clock reads, a string and one locked map update. Counts and
+//   times are of the thread that ran the op (OpenMP work inside an op belongs to it; FLOPs a GEMM
+//   reports from a worker thread, which has no open scope, are not counted).
 #pragma once
 
 #include <cstdint>

@@ -17,7 +17,7 @@ OccupiedVoxels random_occupancy(const VoxelGridConfig& grid, int64_t cells, uint
   idx.erase(std::unique(idx.begin(), idx.end()), idx.end());
   OccupiedVoxels v;
   v.channels = grid.channels(), v.rows = grid.rows(), v.columns = grid.columns();
-  v.cells = IndexTensor::from_data({int64_t(idx.size())}, idx);
+  v.cells = IndexTensor::from_data({int64_t(idx.size())}, idx);  // [K]
   return v;
 }
 

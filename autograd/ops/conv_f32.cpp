@@ -12,10 +12,11 @@
 //     forward  Y^T[p, f]      = sum_r X[q(p) + shift(r), c_r] W[f, r]          p = output pixel, r = (c, a, b)
 //     dX^T     [p, c]         = sum_r dY[q(p) + shift(r), f_r] W[f_r, c, a_r, b_r]   per stride phase, r = (f, a, b)
 //     dW^T     [(t, c), f]    = sum_q X[q + shift(t), c] dY[f, q]              t = (a, b), q over the padded grid
-//   The forward and dX sum r in one block (K <= 4096), so their last bits differ from the NCHW
-//   kernels this replaced (which summed in blocks of 256); dW sums q in blocks of 256 as they did,
-//   with the same products in the same order: the same bits. Results do not depend on the thread
-//   count (the split never cuts a reduction).
+//   The forward and dX sum r in one block (GemmAInPlace's default block_k, 4096), so their last
+//   bits differ from the NCHW kernels this replaced (which summed in blocks of 256); dW sums q in
+//   blocks of 256 as they did, with the same products in the same order: the same bits. The bias
+//   gradient is summed in vectorised blocks (other last bits too). Results do not depend on the
+//   thread count (the split never cuts a reduction).
 #include <immintrin.h>
 
 #include <algorithm>
@@ -30,7 +31,7 @@ namespace pnp {
 
 namespace {
 
-constexpr int64_t MR = kGemmMR, NR = kGemmNR;
+constexpr int64_t MR = kGemmMR;
 
 int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
@@ -45,8 +46,8 @@ struct TapShift {
 // src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the source) at
 // ((phase hp + y) wp + x) channels + c.
 struct NhwcOperand {
-  Tensor<float> buffer;
-  int64_t channels = 0, hp = 0, wp = 0, top = 0, left = 0;
+  Tensor<float> buffer;  // [phases hp wp + slack, channels]
+  int64_t hp = 0, wp = 0, top = 0, left = 0;
   int64_t pixel_offset(const TapShift& t) const { return t.phase * hp * wp + (t.dy + top) * wp + (t.dx + left); }
   const float* data() const { return buffer.data(); }
 };
@@ -70,7 +71,7 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
   }
   const int64_t hs = (src_h + sh - 1) / sh, ws = (src_w + sw - 1) / sw;  // a phase's extent
   NhwcOperand op;
-  op.channels = channels, op.top = -dy_min, op.left = -dx_min;
+  op.top = -dy_min, op.left = -dx_min;
   op.hp = std::max(hs, grid_h + dy_max) + op.top;
   op.wp = std::max(std::max(ws, grid_w + dx_max) + op.left, grid_w);
   const int64_t phases = sh * sw, pixels = phases * op.hp * op.wp, slack = op.wp + 2 * MR;
@@ -91,7 +92,7 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
     const int64_t x0 = op.left, x1 = std::max(x0, std::min(op.wp, op.left + (src_w - rw + sw - 1) / sw));
     std::memset(out, 0, size_t(x0 * channels) * sizeof(float));
     std::memset(out + x1 * channels, 0, size_t((op.wp - x1) * channels) * sizeof(float));
-    const float* in = src + sy * src_w + rw - op.left * sw;  // in[c plane + x sw] = source of pixel x
+    const float* in = src + sy * src_w + rw;  // in[c plane + (x - x0) sw] = the source of pixel x
     const int64_t plane = src_h * src_w;
     int64_t c_done = 0;
     if (sw <= 2) {  // 8 channels x 8 pixels per register transpose
@@ -99,15 +100,15 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
       for (int64_t c0 = 0; c0 < c8; c0 += 8) {
         for (int64_t x = x0; x < x8; x += 8) {
           if (sw == 1) {
-            transpose_8x8(in + c0 * plane + x, plane, out + x * channels + c0, channels, nullptr);
+            transpose_8x8(in + c0 * plane + (x - x0), plane, out + x * channels + c0, channels, nullptr);
           } else {
             alignas(32) float evens[8][8];  // every other value of 8 channels' source rows
-            for (int c = 0; c < 8; ++c) take_even_8(in + (c0 + c) * plane + 2 * x, evens[c]);
+            for (int c = 0; c < 8; ++c) take_even_8(in + (c0 + c) * plane + 2 * (x - x0), evens[c]);
             transpose_8x8(evens[0], 8, out + x * channels + c0, channels, nullptr);
           }
         }
         for (int64_t x = x8; x < x1; ++x)
-          for (int64_t c = c0; c < c0 + 8; ++c) out[x * channels + c] = in[c * plane + x * sw];
+          for (int64_t c = c0; c < c0 + 8; ++c) out[x * channels + c] = in[c * plane + (x - x0) * sw];
       }
       c_done = c8;
     }
@@ -120,7 +121,7 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
         const int64_t nx = std::min(T, x1 - xb);
         float tile[T][T];  // [c][x]
         for (int64_t c = 0; c < nc; ++c) {
-          const float* line = in + (c0 + c) * plane + xb * sw;
+          const float* line = in + (c0 + c) * plane + (xb - x0) * sw;
           for (int64_t x = 0; x < nx; ++x) tile[c][x] = line[x * sw];
         }
         for (int64_t x = 0; x < nx; ++x) {
@@ -191,7 +192,7 @@ void transpose(const float* src, int64_t rows, int64_t cols, float* dst) {
 
 void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
   const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
+  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
   const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * g.wo;
   std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
   for (int64_t c = 0; c < g.cg; ++c)
@@ -210,7 +211,7 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
 // B[q, f] = dY's pixel q.
 void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_t) {
   const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);
+  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);                 // [phases, hp, wp, cg]
   const NhwcOperand dy_n = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);  // [ho, wp, fg]
   const int64_t np = g.ho * op.wp, K = g.k(), taps_n = g.kh * g.kw;
   std::vector<int64_t> row_offsets(static_cast<size_t>(K)), pixel_offsets(static_cast<size_t>(np));  // A row (t, c); A column q
@@ -283,7 +284,7 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
   const bool whole = phases.size() == 1 && phases[0].gu == g.h && phases[0].gv == g.w;
   if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
-  const NhwcOperand op = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);
+  const NhwcOperand op = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);  // [hp, wp, fg]
   Tensor<float> out;  // [gu gv, cg] of the largest phase, from the tensor cache
   for (const Phase& ph : phases) {
     std::vector<int64_t> offsets(static_cast<size_t>(ph.k));

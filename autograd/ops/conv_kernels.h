@@ -1,7 +1,7 @@
 // Internal to conv2d: the geometry of one convolution and the float fast path, which runs the
 // convolution as implicit GEMMs through our SGEMM driver over zero-padded NHWC copies of the
 // operands (Note [NHWC convolution] in conv_f32.cpp):
-//   forward:  Y^T[q, f] = sum_r X[q + shift(r), c_r] W[f, r]     r = (c, a, b), q = padded-grid pixel
+//   forward:  Y^T[p, f] = sum_r X[q(p) + shift(r), c_r] W[f, r]  r = (c, a, b), p = output pixel, q(p) its padded-grid index
 //   dX:       one GEMM per stride phase (input pixels congruent mod the stride), a stride-1
 //             correlation of dY with the taps that reach it: M = the phase's pixels, K = F x taps
 //   dW:       dW^T[(t, c), f] += sum_q X[q + shift(t), c] dY[f, q]

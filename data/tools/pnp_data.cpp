@@ -243,8 +243,11 @@ int main(int argc, char** argv) {
   loader->add_option("--length", length, "frames per clip")->check(CLI::PositiveNumber);
   loader->add_option("--sweeps", sweeps, "sweeps per frame");
   std::vector<double> voxel_size;
-  loader->add_option("--voxel-size", voxel_size, "voxel size in m, x y z (default 0.15625 0.15625 0.25; a config's voxels.size)")
-      ->expected(3);
+  const pnp::VoxelGridConfig default_grid;
+  char voxel_help[160];
+  std::snprintf(voxel_help, sizeof voxel_help, "voxel size in m, x y z (default %g %g %g; a config's voxels.size)", default_grid.voxel_x,
+                default_grid.voxel_y, default_grid.voxel_z);
+  loader->add_option("--voxel-size", voxel_size, voxel_help)->expected(3);
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
   try {

@@ -76,7 +76,7 @@ TEST(Profiler, SelfTimeExcludesNestedScopes) {
 TEST(Profiler, RecordsNothingWhileOffAndRestartsEmpty) {
   ProfilerOff off;
   Rng rng(3);
-  const Var<float> x = Var<float>::parameter(Tensor<float>::normal({4, 4}, rng));
+  const Var<float> x = Var<float>::parameter(Tensor<float>::normal({4, 4}, rng));  // [4, 4]
   Profiler::set_enabled(true);
   (void)relu(x);
   Profiler::set_enabled(false);
