@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "autograd/error.h"
 #include "autograd/profiler.h"
@@ -18,12 +19,11 @@ struct Geometry {
   int64_t channels, rows, columns, filters, kh, kw, sh, sw, ph, pw, out_rows, out_columns;
 };
 
-// Calls visit(cell index, channel, output row, output column, ky, kx) for every (cell, kernel
-// tap) that lands inside the output, for cells in [begin, end) and output rows in [y0, y1).
+// Calls visit(channel, output row, output column, ky, kx) for every (cell, kernel tap) that
+// lands inside the output, for the cells cells[begin, end) and output rows in [y0, y1).
 template <class Visit>
-void for_each_tap(const OccupiedVoxels& in, const Geometry& g, int64_t begin, int64_t end, int64_t y0, int64_t y1, Visit visit) {
+void for_each_tap(const int64_t* cells, const Geometry& g, int64_t begin, int64_t end, int64_t y0, int64_t y1, Visit visit) {
   const int64_t plane = g.rows * g.columns;
-  const int64_t* cells = in.cells.data();
   for (int64_t k = begin; k < end; ++k) {
     const int64_t cell = cells[k], c = cell / plane, r = (cell / g.columns) % g.rows, q = cell % g.columns;
     for (int64_t a = 0; a < g.kh; ++a) {
@@ -40,6 +40,27 @@ void for_each_tap(const OccupiedVoxels& in, const Geometry& g, int64_t begin, in
       }
     }
   }
+}
+
+// The cells whose taps reach each band of output rows [band out_rows / bands, (band + 1)
+// out_rows / bands), in cell order (a cell reaches one band or two), so that each band visits only
+// its own cells and every output pixel still adds its contributions in the order of a scan of all.
+std::vector<std::vector<int64_t>> cells_by_band(const OccupiedVoxels& in, const Geometry& g, int64_t bands) {
+  std::vector<int64_t> band_of_row(static_cast<size_t>(g.out_rows));
+  for (int64_t b = 0; b < bands; ++b)
+    for (int64_t y = b * g.out_rows / bands; y < (b + 1) * g.out_rows / bands; ++y) band_of_row[size_t(y)] = b;
+  std::vector<std::vector<int64_t>> out(static_cast<size_t>(bands));
+  const int64_t* cells = in.cells.data();
+  for (int64_t k = 0; k < in.cells.numel(); ++k) {
+    const int64_t r = (cells[k] / g.columns) % g.rows;
+    // Output rows y = (r + ph - a) / sh for the taps a in [0, kh) that divide evenly.
+    const int64_t lo = r + g.ph - (g.kh - 1), hi = r + g.ph;
+    const int64_t y_min = std::max<int64_t>(0, lo <= 0 ? 0 : (lo + g.sh - 1) / g.sh);
+    const int64_t y_max = std::min<int64_t>(g.out_rows - 1, hi < 0 ? -1 : hi / g.sh);
+    if (y_min > y_max) continue;
+    for (int64_t b = band_of_row[size_t(y_min)]; b <= band_of_row[size_t(y_max)]; ++b) out[size_t(b)].push_back(cells[k]);
+  }
+  return out;
 }
 
 }  // namespace
@@ -84,10 +105,12 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
     T* out = hwc.data();
     const T* w = wt.data();
     const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(g.out_rows, 4 * omp_get_max_threads()));
+    const std::vector<std::vector<int64_t>> band_cells = cells_by_band(input, g, bands);
 #pragma omp parallel for schedule(dynamic, 1)
     for (int64_t band = 0; band < bands; ++band) {
       const int64_t y0 = band * g.out_rows / bands, y1 = (band + 1) * g.out_rows / bands;
-      for_each_tap(input, g, 0, n_cells, y0, y1, [&](int64_t c, int64_t y, int64_t x, int64_t a, int64_t b) {
+      const std::vector<int64_t>& mine = band_cells[size_t(band)];
+      for_each_tap(mine.data(), g, 0, int64_t(mine.size()), y0, y1, [&](int64_t c, int64_t y, int64_t x, int64_t a, int64_t b) {
         T* dst = out + (y * g.out_columns + x) * F;
         const T* src = w + (c * taps + a * g.kw + b) * F;
 #pragma omp simd
@@ -139,7 +162,7 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
                         T* dw = dwt.data();
 #pragma omp parallel for schedule(dynamic, 1)
                         for (int64_t c = 0; c < g.channels; ++c)
-                          for_each_tap(cells, g, start[size_t(c)], start[size_t(c + 1)], 0, g.out_rows,
+                          for_each_tap(cells.cells.data(), g, start[size_t(c)], start[size_t(c + 1)], 0, g.out_rows,
                                        [&](int64_t cc, int64_t oy, int64_t ox, int64_t a, int64_t b) {
                                          T* dst = dw + (cc * ntaps + a * g.kw + b) * nf;
                                          const T* src = gh + (oy * g.out_columns + ox) * nf;
