@@ -99,6 +99,12 @@ bool cpu_has_avx512() {
   return __builtin_cpu_supports("avx512f");
 }
 
+// K's block for an operand: KC packed, GemmAInPlace::block_k (default KC_IN_PLACE) in place.
+int64_t block_k_of(const GemmA& a) {
+  if (a.pack) return KC;
+  return a.in_place.block_k > 0 ? a.in_place.block_k : KC_IN_PLACE;
+}
+
 // Where row i of an in-place A starts (rows past m - 1 read row m - 1: in bounds, never stored).
 const float* in_place_row(const GemmAInPlace& a, int64_t i, int64_t m) {
   i = std::min(i, m - 1);
@@ -115,7 +121,7 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, in
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
     const int64_t nc_padded = (nc + NR - 1) / NR * NR;
-    const int64_t block_k = a.pack ? KC : a.in_place.block_k > 0 ? a.in_place.block_k : KC_IN_PLACE;
+    const int64_t block_k = block_k_of(a);
     for (int64_t pc = 0; pc < k; pc += block_k) {
       const int64_t kc = std::min(block_k, k - pc);
       const float* bp = packed_b;
@@ -172,12 +178,12 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
   const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
   // With A in place, a B that is one block (every convolution's weights) is packed once here for
   // all chunks instead of once per chunk.
+  // The buffer is the calling thread's and kept (fresh pages are slow); the chunks only read it.
   const float* packed_b = nullptr;
-  std::vector<float> shared_b;
-  const int64_t block_k = pack_a.in_place.block_k > 0 ? pack_a.in_place.block_k : KC_IN_PLACE;
-  if (!pack_a.pack && n <= NC && k <= block_k && threads > 1) {
+  if (!pack_a.pack && n <= NC && k <= block_k_of(pack_a) && threads > 1) {
+    thread_local std::vector<float> shared_b;
     const int64_t panels = (n + NR - 1) / NR;
-    shared_b.resize(size_t(panels * k * NR + 16));
+    if (shared_b.size() < size_t(panels * k * NR + 16)) shared_b.resize(size_t(panels * k * NR + 16));
     float* dst = PackBuffers::align(shared_b.data());
 #pragma omp parallel for num_threads(threads)
     for (int64_t j = 0; j < panels; ++j) pack_b(0, k, j * NR, std::min(NR, n - j * NR), dst + j * k * NR);

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "autograd/gemm_kernel.h"
+#include "autograd/ops/block_sums.h"
 #include "autograd/ops/conv_kernels.h"
 #include "autograd/tensor.h"
 
@@ -335,17 +336,8 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
   if (dbias) {
 #pragma omp parallel for if (g.f * P > (1 << 16))
     for (int64_t f = 0; f < g.f; ++f) {
-      double acc = 0;  // vectorised float sums of 4096 values, added in double
-      for (int64_t n = 0; n < g.n; ++n) {
-        const float* row = dy + (n * g.f + f) * P;
-        for (int64_t q0 = 0; q0 < P; q0 += 4096) {
-          const int64_t m = std::min<int64_t>(4096, P - q0);
-          float part = 0;
-#pragma omp simd reduction(+ : part)
-          for (int64_t q = 0; q < m; ++q) part += row[q0 + q];
-          acc += double(part);
-        }
-      }
+      double acc = 0;
+      for (int64_t n = 0; n < g.n; ++n) acc += block_sum(dy + (n * g.f + f) * P, P);
       dbias[f] = float(acc);
     }
   }

@@ -7,6 +7,7 @@
 #include <type_traits>
 
 #include "autograd/error.h"
+#include "autograd/ops/block_sums.h"
 #include "autograd/ops/linalg.h"
 #include "autograd/profiler.h"
 
@@ -246,46 +247,6 @@ std::vector<Var<T>> lstm_sequence(const Var<T>& xw, const Var<T>& w_hh, const Va
                                 sink.add(2, std::move(db));
                               }
                             });
-}
-
-// Sums for the norms: vectorised float lanes over blocks of 4096, the blocks added in double.
-template <class T>
-static double block_sum(const T* p, int64_t n) {
-  double total = 0;
-  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
-    const int64_t m = std::min<int64_t>(4096, n - i0);
-    T acc = 0;
-#pragma omp simd reduction(+ : acc)
-    for (int64_t i = 0; i < m; ++i) acc += p[i0 + i];
-    total += double(acc);
-  }
-  return total;
-}
-
-template <class T>
-static double block_sq_dev(const T* p, int64_t n, T mean) {
-  double total = 0;
-  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
-    const int64_t m = std::min<int64_t>(4096, n - i0);
-    T acc = 0;
-#pragma omp simd reduction(+ : acc)
-    for (int64_t i = 0; i < m; ++i) acc += (p[i0 + i] - mean) * (p[i0 + i] - mean);
-    total += double(acc);
-  }
-  return total;
-}
-
-template <class T>
-static double block_dot(const T* a, const T* b, int64_t n) {
-  double total = 0;
-  for (int64_t i0 = 0; i0 < n; i0 += 4096) {
-    const int64_t m = std::min<int64_t>(4096, n - i0);
-    T acc = 0;
-#pragma omp simd reduction(+ : acc)
-    for (int64_t i = 0; i < m; ++i) acc += a[i0 + i] * b[i0 + i];
-    total += double(acc);
-  }
-  return total;
 }
 
 template <class T>
