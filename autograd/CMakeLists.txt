@@ -14,6 +14,7 @@ add_library(pnp_autograd
   tensor.cpp
   var.cpp
   ops/conv.cpp
+  ops/channels_last.cpp
   ops/conv_f32.cpp
   ops/elementwise.cpp
   ops/index_ops.cpp

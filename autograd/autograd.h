@@ -4,6 +4,7 @@
 #include "autograd/allocator.h"
 #include "autograd/error.h"
 #include "autograd/gradcheck.h"
+#include "autograd/ops/channels_last.h"
 #include "autograd/ops/conv.h"
 #include "autograd/ops/elementwise.h"
 #include "autograd/ops/index_ops.h"

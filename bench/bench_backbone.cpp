@@ -46,7 +46,7 @@ void run_after_first(benchmark::State& state, bool backward) {
   const Setup s = setup(int(state.range(0)));
   Rng rng(1);
   Backbone<float> net(s.config, rng);
-  const Var<float> first(Tensor<float>::normal({1, s.config.stem_channels[0], s.voxels.rows / 2, s.voxels.columns / 2}, rng));
+  const Var<float> first(Tensor<float>::normal({1, s.voxels.rows / 2, s.voxels.columns / 2, s.config.stem_channels[0]}, rng));  // NHWC
   for (auto _ : state) {
     if (backward) {
       sum(net.after_first(first)).backward();

@@ -31,6 +31,11 @@ Var<T> Conv2d<T>::forward(const Var<T>& x) {
   return conv2d(x, *weight_, bias_ ? *bias_ : Var<T>(), options_.conv_);
 }
 
+template <class T>
+Var<T> Conv2d<T>::forward_nhwc(const Var<T>& x) {
+  return conv2d_nhwc(x, *weight_, bias_ ? *bias_ : Var<T>(), options_.conv_);
+}
+
 template class Conv2d<float>;
 template class Conv2d<double>;
 

@@ -39,6 +39,7 @@ class Conv2d : public Layer<T> {
  public:
   explicit Conv2d(const Conv2dLayerOptions& options, Rng* rng = nullptr);
   Var<T> forward(const Var<T>& x) override;  // [N, in, H, W] -> [N, out, HO, WO]
+  Var<T> forward_nhwc(const Var<T>& x);      // [N, H, W, in] -> [N, HO, WO, out] (groups 1)
 
  private:
   Conv2dLayerOptions options_;

@@ -2,6 +2,7 @@
 #include "layers/norm.h"
 
 #include "autograd/error.h"
+#include "autograd/ops/channels_last.h"
 #include "autograd/ops/nn_ops.h"
 #include "autograd/ops/shape_ops.h"
 
@@ -46,6 +47,13 @@ Var<T> GroupNorm<T>::forward(const Var<T>& x) {
   PNP_CHECK(x.dim() >= 2 && x.size(1) == options_.channels_, "GroupNorm(", options_.groups_, ", ", options_.channels_,
             "): input must be [N, ", options_.channels_, ", ...], got ", shape_str(x.shape()));
   return group_norm(x, options_.groups_, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), options_.eps_);
+}
+
+template <class T>
+Var<T> GroupNorm<T>::forward_nhwc(const Var<T>& x) {
+  PNP_CHECK(x.dim() == 4 && x.size(3) == options_.channels_, "GroupNorm(", options_.groups_, ", ", options_.channels_,
+            "): channels-last input must be [N, H, W, ", options_.channels_, "], got ", shape_str(x.shape()));
+  return group_norm_nhwc(x, options_.groups_, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), options_.eps_);
 }
 
 template class BatchNorm2d<float>;

@@ -65,6 +65,7 @@ class GroupNorm : public Layer<T> {
  public:
   explicit GroupNorm(const GroupNormOptions& options);
   Var<T> forward(const Var<T>& x) override;  // [N, C, ...]
+  Var<T> forward_nhwc(const Var<T>& x);      // [N, H, W, C]
 
  private:
   GroupNormOptions options_;

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "autograd/error.h"
+#include "autograd/ops/channels_last.h"
 #include "autograd/ops/elementwise.h"
 #include "autograd/ops/pool.h"
 #include "pnpnet/sparse_input.h"
@@ -45,8 +46,8 @@ ConvBlock<T>::ConvBlock(int64_t in, int64_t out, int64_t kernel, int64_t stride,
 
 template <class T>
 Var<T> ConvBlock<T>::forward(const Var<T>& x) {
-  Var<T> y = conv_->forward(x);  // [1, out, H / stride, W / stride]
-  if (norm_) y = norm_->forward(y);
+  Var<T> y = conv_->forward_nhwc(x);  // [1, H / stride, W / stride, out]
+  if (norm_) y = norm_->forward_nhwc(y);
   return relu_ ? relu(y) : y;
 }
 
@@ -75,8 +76,8 @@ std::array<Var<T>, 3> CrossScaleModule<T>::forward(const std::array<Var<T>, 3>& 
   for (int i = 0; i < 3; ++i) {
     Var<T> sum_i = x[size_t(i)];  // the residual
     for (int j = 0; j < 3; ++j) {
-      Var<T> t = transforms_[size_t(i)][size_t(j)]->forward(x[size_t(j)]);  // [1, c_i, H_i, W_i] (j <= i) or [1, c_i, H_j, W_j]
-      if (j > i) t = upsample_nearest(t, int64_t(1) << (j - i));            // [1, c_i, H_i, W_i]
+      Var<T> t = transforms_[size_t(i)][size_t(j)]->forward(x[size_t(j)]);  // [1, H_i, W_i, c_i] (j <= i) or [1, H_j, W_j, c_i]
+      if (j > i) t = upsample_nearest_nhwc(t, int64_t(1) << (j - i));       // [1, H_i, W_i, c_i]
       sum_i = sum_i + t;
     }
     out[size_t(i)] = relu(sum_i);
@@ -108,32 +109,37 @@ Backbone<T>::Backbone(const BackboneConfig& config, Rng& rng) : config_(config) 
 
 template <class T>
 Var<T> Backbone<T>::after_first(const Var<T>& first) {
-  Var<T> x = first_norm_ ? first_norm_->forward(first) : first;  // [1, s0, H/2, W/2]
+  Var<T> x = first_norm_ ? first_norm_->forward_nhwc(first) : first;  // [1, H/2, W/2, s0]
   x = relu(x);
-  x = stem2_->forward(x);  // [1, s1, H/2, W/2]
+  x = stem2_->forward(x);  // [1, H/2, W/2, s1]
   std::array<Var<T>, 3> scales;
-  scales[0] = stem3_->forward(x);          // [1, c0, H/4, W/4]
-  scales[1] = down1_->forward(scales[0]);  // [1, c1, H/8, W/8]
-  scales[2] = down2_->forward(scales[1]);  // [1, c2, H/16, W/16]
+  scales[0] = stem3_->forward(x);          // [1, H/4, W/4, c0]
+  scales[1] = down1_->forward(scales[0]);  // [1, H/8, W/8, c1]
+  scales[2] = down2_->forward(scales[1]);  // [1, H/16, W/16, c2]
   for (auto& m : modules_) scales = m->forward(scales);
-  Var<T> p = laterals_[2]->forward(scales[2]);                    // [1, out, H/16, W/16]
-  p = laterals_[1]->forward(scales[1]) + upsample_nearest(p, 2);  // [1, out, H/8, W/8]
-  p = laterals_[0]->forward(scales[0]) + upsample_nearest(p, 2);  // [1, out, H/4, W/4]
+  Var<T> p = laterals_[2]->forward_nhwc(scales[2]);                         // [1, H/16, W/16, out]
+  p = laterals_[1]->forward_nhwc(scales[1]) + upsample_nearest_nhwc(p, 2);  // [1, H/8, W/8, out]
+  p = laterals_[0]->forward_nhwc(scales[0]) + upsample_nearest_nhwc(p, 2);  // [1, H/4, W/4, out]
   return fpn_out_->forward(p);
 }
 
 template <class T>
-Var<T> Backbone<T>::forward(const OccupiedVoxels& voxels) {
+Var<T> Backbone<T>::forward_nhwc(const OccupiedVoxels& voxels) {
   PNP_CHECK(voxels.channels == config_.input_channels, "Backbone: the voxels have ", voxels.channels, " channels, the config ",
             config_.input_channels);
   PNP_CHECK(voxels.rows % 16 == 0 && voxels.columns % 16 == 0, "Backbone: the grid (", voxels.rows, " x ", voxels.columns,
             ") must be divisible by 16 (three scales below the 1/4 map)");
-  return after_first(first_->forward(voxels));
+  return after_first(first_->forward_nhwc(voxels));
+}
+
+template <class T>
+Var<T> Backbone<T>::forward(const OccupiedVoxels& voxels) {
+  return nhwc_to_nchw(forward_nhwc(voxels));
 }
 
 template <class T>
 Var<T> Backbone<T>::forward_dense(const Var<T>& occupancy) {
-  return after_first(first_->forward_dense(occupancy));
+  return nhwc_to_nchw(after_first(nchw_to_nhwc(first_->forward_dense(occupancy))));
 }
 
 template <class T>
@@ -150,10 +156,15 @@ DetectionHeader<T>::DetectionHeader(int64_t in_channels, const HeaderConfig& con
 }
 
 template <class T>
-Var<T> DetectionHeader<T>::forward(const Var<T>& features) {
+Var<T> DetectionHeader<T>::forward_nhwc(const Var<T>& features) {
   Var<T> x = features;
-  for (auto& l : layers_) x = l->forward(x);
-  return output_->forward(x);  // [1, outputs_per_class C, H, W]
+  for (auto& l : layers_) x = l->forward(x);      // [1, H, W, channels]
+  return nhwc_to_nchw(output_->forward_nhwc(x));  // [1, outputs_per_class C, H, W]
+}
+
+template <class T>
+Var<T> DetectionHeader<T>::forward(const Var<T>& features) {
+  return forward_nhwc(nchw_to_nhwc(features));
 }
 
 template <class T>
@@ -164,19 +175,22 @@ Detector<T>::Detector(const BackboneConfig& backbone, const HeaderConfig& header
 
 template <class T>
 Var<T> Detector<T>::forward(const OccupiedVoxels& voxels) {
-  return header_->forward(backbone_->forward(voxels));
+  return header_->forward_nhwc(backbone_->forward_nhwc(voxels));
 }
 
 template <class T>
 DetectorOutput<T> Detector<T>::forward_with_features(const OccupiedVoxels& voxels, bool backbone_on_tape) {
   DetectorOutput<T> out;
+  Var<T> features;  // [1, rows / 4, columns / 4, output_channels]: the header reads it channels-last
   if (backbone_on_tape) {
-    out.features = backbone_->forward(voxels);
+    features = backbone_->forward_nhwc(voxels);
+    out.features = nhwc_to_nchw(features);
   } else {
     NoGradGuard detached;
-    out.features = backbone_->forward(voxels);
+    features = backbone_->forward_nhwc(voxels);
+    out.features = nhwc_to_nchw(features);
   }
-  out.header = header_->forward(out.features);
+  out.header = header_->forward_nhwc(features);
   return out;
 }
 

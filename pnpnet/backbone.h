@@ -15,6 +15,8 @@
 //   header: [4] 3x3 convs of [128] filters, then a 1x1 conv to (6 + 1) x C outputs per cell:
 //         (dx, dy, log w, log l, sin yaw, cos yaw, score logit) per class (see detection.h).
 // Every conv but the last is followed by GroupNorm (norm_groups, 0 = none) and ReLU.
+// Everything between the sparse input layer and the header's output runs channels-last
+// (Note [Channels-last backbone], autograd/ops/channels_last.h).
 // Defaults: the paper's widths (config keys: Note [One home for config defaults], train/config.h).
 #pragma once
 
@@ -48,7 +50,7 @@ struct HeaderConfig {
   void validate() const;
 };
 
-// conv -> GroupNorm -> optional ReLU.
+// conv -> GroupNorm -> optional ReLU, channels-last: [N, H, W, in] -> [N, H / stride, W / stride, out].
 template <class T>
 class ConvBlock : public Layer<T> {
  public:
@@ -61,6 +63,7 @@ class ConvBlock : public Layer<T> {
   bool relu_;
 };
 
+// One cross-scale module on the three scales, channels-last: x[i] is [1, H_i, W_i, c_i].
 template <class T>
 class CrossScaleModule : public Module<T> {
  public:
@@ -77,12 +80,14 @@ class Backbone : public Module<T> {
   Backbone(const BackboneConfig& config, Rng& rng);
   // The occupancy of one frame -> [1, output_channels, rows / 4, columns / 4].
   Var<T> forward(const OccupiedVoxels& voxels);
+  // The same, channels-last: [1, rows / 4, columns / 4, output_channels].
+  Var<T> forward_nhwc(const OccupiedVoxels& voxels);
   // The same network on a dense [1, C, H, W] input (tests compare the two).
   Var<T> forward_dense(const Var<T>& occupancy);
   const BackboneConfig& config() const { return config_; }
-  // Everything after the first convolution: its output [1, stem_channels[0], H/2, W/2] (before
-  // its norm) -> [1, output_channels, H/4, W/4] (benchmarks time the network without the sparse
-  // input layer with it).
+  // Everything after the first convolution, channels-last: its output [1, H/2, W/2,
+  // stem_channels[0]] (before its norm) -> [1, H/4, W/4, output_channels] (benchmarks time the
+  // network without the sparse input layer with it).
   Var<T> after_first(const Var<T>& first);
 
  private:
@@ -100,6 +105,7 @@ class DetectionHeader : public Layer<T> {
   // outputs_per_class: 7 for detection; the w/o-track baseline's forecast header (pnpnet/wo_track.h) has 2 W.
   DetectionHeader(int64_t in_channels, const HeaderConfig& config, Rng& rng, int64_t outputs_per_class = kBoxParams + 1);
   Var<T> forward(const Var<T>& features) override;  // [1, in, H, W] -> [1, outputs_per_class C, H, W]
+  Var<T> forward_nhwc(const Var<T>& features);      // [1, H, W, in] -> [1, outputs_per_class C, H, W]
 
  private:
   std::vector<std::shared_ptr<ConvBlock<T>>> layers_;

@@ -66,7 +66,7 @@ std::vector<std::vector<int64_t>> cells_by_band(const OccupiedVoxels& in, const 
 }  // namespace
 
 template <class T>
-Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& o) {
+Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& o, bool channels_last) {
   PNP_PROFILE_OP("sparse_conv2d");
   PNP_CHECK(weight.dim() == 4, "sparse_conv2d: weight must be [F, C, KH, KW], got ", shape_str(weight.shape()));
   PNP_CHECK(o.groups == 1 && o.dilation[0] == 1 && o.dilation[1] == 1, "sparse_conv2d: groups and dilation must be 1");
@@ -118,38 +118,50 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
       });
     }
   }
-  Tensor<T> y = Tensor<T>::empty({1, F, g.out_rows, g.out_columns});
+  Tensor<T> y;
   {
     const int64_t pixels = g.out_rows * g.out_columns;
-    const T* src = hwc.data();
     const T* b = bias.defined() ? bias.value().data() : nullptr;
-    T* dst = y.data();
+    if (channels_last) {  // the buffer is the output: + bias in place
+      y = hwc.reshape({1, g.out_rows, g.out_columns, F});
+      T* dst = y.data();
 #pragma omp parallel for schedule(static)
-    for (int64_t f = 0; f < F; ++f)
-      for (int64_t p = 0; p < pixels; ++p) dst[f * pixels + p] = src[p * F + f] + (b ? b[f] : T(0));
+      for (int64_t p = 0; p < pixels; ++p)
+        for (int64_t f = 0; f < F; ++f) dst[p * F + f] += b ? b[f] : T(0);
+    } else {
+      y = Tensor<T>::empty({1, F, g.out_rows, g.out_columns});
+      const T* src = hwc.data();
+      T* dst = y.data();
+#pragma omp parallel for schedule(static)
+      for (int64_t f = 0; f < F; ++f)
+        for (int64_t p = 0; p < pixels; ++p) dst[f * pixels + p] = src[p * F + f] + (b ? b[f] : T(0));
+    }
   }
 
   const OccupiedVoxels cells = input;  // shares the index buffer
   const Shape w_shape = weight.shape();
   return record_op<T>("sparse_conv2d", std::move(y), {&weight, bias.defined() ? &bias : nullptr},
-                      [cells, g, w_shape](const Tensor<T>& grad, GradSink<T>& sink) {
+                      [cells, g, w_shape, channels_last](const Tensor<T>& grad, GradSink<T>& sink) {
                         const int64_t nf = g.filters, ntaps = g.kh * g.kw, pixels = g.out_rows * g.out_columns;
                         const T* gy = grad.data();
                         if (sink.needs(1)) {
                           Tensor<T> db = Tensor<T>::zeros({nf});
                           for (int64_t f = 0; f < nf; ++f) {
                             T s = 0;
-                            for (int64_t p = 0; p < pixels; ++p) s += gy[f * pixels + p];
+                            for (int64_t p = 0; p < pixels; ++p) s += channels_last ? gy[p * nf + f] : gy[f * pixels + p];
                             db.data()[f] = s;
                           }
                           sink.add(1, std::move(db));
                         }
                         if (!sink.needs(0)) return;
-                        Tensor<T> g_hwc = Tensor<T>::empty({g.out_rows, g.out_columns, nf});
-                        T* gh = g_hwc.data();
+                        Tensor<T> g_hwc = channels_last ? grad : Tensor<T>::empty({g.out_rows, g.out_columns, nf});
+                        const T* gh = g_hwc.data();
+                        if (!channels_last) {
+                          T* gt = g_hwc.data();
 #pragma omp parallel for schedule(static)
-                        for (int64_t p = 0; p < pixels; ++p)
-                          for (int64_t f = 0; f < nf; ++f) gh[p * nf + f] = gy[f * pixels + p];
+                          for (int64_t p = 0; p < pixels; ++p)
+                            for (int64_t f = 0; f < nf; ++f) gt[p * nf + f] = gy[f * pixels + p];
+                        }
                         // Cells are sorted by channel: the cells of channel c are one range.
                         const int64_t plane = g.rows * g.columns, n = cells.cells.numel();
                         const int64_t* idx = cells.cells.data();
@@ -197,6 +209,11 @@ Var<T> SparseInputConv<T>::forward(const OccupiedVoxels& voxels) {
 }
 
 template <class T>
+Var<T> SparseInputConv<T>::forward_nhwc(const OccupiedVoxels& voxels) {
+  return sparse_conv2d(voxels, *weight_, *bias_, options_, true);
+}
+
+template <class T>
 Var<T> SparseInputConv<T>::forward_dense(const Var<T>& occupancy) {
   return conv2d(occupancy, *weight_, *bias_, options_);
 }
@@ -204,7 +221,7 @@ Var<T> SparseInputConv<T>::forward_dense(const Var<T>& occupancy) {
 template class SparseInputConv<float>;
 template class SparseInputConv<double>;
 
-template Var<float> sparse_conv2d(const OccupiedVoxels&, const Var<float>&, const Var<float>&, const Conv2dOptions&);
-template Var<double> sparse_conv2d(const OccupiedVoxels&, const Var<double>&, const Var<double>&, const Conv2dOptions&);
+template Var<float> sparse_conv2d(const OccupiedVoxels&, const Var<float>&, const Var<float>&, const Conv2dOptions&, bool);
+template Var<double> sparse_conv2d(const OccupiedVoxels&, const Var<double>&, const Var<double>&, const Conv2dOptions&, bool);
 
 }  // namespace pnp

@@ -5,7 +5,8 @@
 // the dense conv2d of the occupancy grid (autograd/ops/conv.h) exactly, summed in another order.
 // Only the weight and bias get gradients (the occupancy is data).
 //   Forward: every output row band on its own thread scatters the weight columns of the cells
-//   that reach it, into an [HO, WO, F] buffer (contiguous over filters), then one transpose.
+//   that reach it, into an [HO, WO, F] buffer (contiguous over filters): the channels-last
+//   output itself, or one transpose to NCHW.
 //   Backward: dW[f, c, :, :] only gathers from cells of channel c, so channels are split over
 //   threads: no races, and the result does not depend on the thread count.
 #pragma once
@@ -17,17 +18,19 @@
 namespace pnp {
 
 // input: cells of a [C, H, W] grid; weight [F, C, KH, KW]; bias [F] or undefined.
-// Returns [1, F, HO, WO]. groups and dilation must be 1.
+// Returns [1, F, HO, WO], or [1, HO, WO, F] with channels_last. groups and dilation must be 1.
 template <class T>
-Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options);
+Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options,
+                     bool channels_last = false);
 
 // The layer: weight [out, in, k, k] and bias [out] with Conv2d's initialisation and names.
 template <class T>
 class SparseInputConv : public Module<T> {
  public:
   SparseInputConv(int64_t in, int64_t out, int64_t kernel, int64_t stride, Rng& rng);
-  Var<T> forward(const OccupiedVoxels& voxels);   // [1, out, HO, WO]
-  Var<T> forward_dense(const Var<T>& occupancy);  // the same on a dense [1, in, H, W] grid
+  Var<T> forward(const OccupiedVoxels& voxels);       // [1, out, HO, WO]
+  Var<T> forward_nhwc(const OccupiedVoxels& voxels);  // [1, HO, WO, out]
+  Var<T> forward_dense(const Var<T>& occupancy);      // the same on a dense [1, in, H, W] grid
 
  private:
   Conv2dOptions options_;

@@ -19,8 +19,8 @@ WoTrackNet<T>::WoTrackNet(const BackboneConfig& backbone, const HeaderConfig& he
 
 template <class T>
 WoTrackOutput<T> WoTrackNet<T>::forward_with_forecast(const OccupiedVoxels& voxels) {
-  const Var<T> features = this->backbone().forward(voxels);  // [1, C_bev, H, W]
-  return {this->header().forward(features), forecast_->forward(features)};
+  const Var<T> features = this->backbone().forward_nhwc(voxels);  // [1, H, W, C_bev]
+  return {this->header().forward_nhwc(features), forecast_->forward_nhwc(features)};
 }
 
 template <class T>

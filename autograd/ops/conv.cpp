@@ -8,6 +8,7 @@
 #include "autograd/error.h"
 #include "autograd/ops/conv_kernels.h"
 #include "autograd/ops/linalg.h"
+#include "autograd/ops/shape_ops.h"
 #include "autograd/profiler.h"
 
 namespace pnp {
@@ -143,46 +144,68 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
   }
 }
 
-}  // namespace
+// [N, C, H, W] <-> [N, H, W, C] copies for the channels-last fallback (double, or float without
+// our kernel): the NCHW kernels above on a permuted copy (tests only; the fast path has none).
+template <class T>
+Tensor<T> to_nchw(const Tensor<T>& x) {
+  return permute_tensor(x, {0, 3, 1, 2});
+}
+template <class T>
+Tensor<T> to_nhwc(const Tensor<T>& x) {
+  return permute_tensor(x, {0, 2, 3, 1});
+}
 
 template <class T>
-Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
+Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options, bool nhwc) {
   PNP_PROFILE_OP("conv2d");
-  const ConvGeometry g = geometry(x.shape(), weight.shape(), options);
+  if (nhwc) {
+    PNP_CHECK(x.dim() == 4, "conv2d_nhwc: input must be [N, H, W, C], got ", shape_str(x.shape()));
+    PNP_CHECK(weight.dim() == 4 && weight.size(1) * options.groups == x.size(3), "conv2d_nhwc: weight ", shape_str(weight.shape()),
+              " expects ", weight.dim() == 4 ? weight.size(1) * options.groups : 0, " input channels but input ", shape_str(x.shape()),
+              " has ", x.size(3), " (channels last)");
+  }
+  const Shape x_nchw = nhwc ? Shape{x.size(0), x.size(3), x.size(1), x.size(2)} : x.shape();
+  ConvGeometry g = geometry(x_nchw, weight.shape(), options);
+  PNP_CHECK(!nhwc || g.groups == 1, "conv2d_nhwc: groups must be 1, got ", g.groups);
   if (bias.defined()) PNP_CHECK(bias.shape() == Shape{g.f}, "conv2d: bias must be [", g.f, "], got ", shape_str(bias.shape()));
+  bool fast = false;
+  if constexpr (std::is_same_v<T, float>) fast = conv2d_f32_fast_available();
+  g.nhwc = nhwc && fast;  // the kernels' layout; the fallback runs NCHW on copies
+  const bool copies = nhwc && !fast;
   // One GEMM-equivalent. The fast path reports it here; the plain path's gemm calls report theirs.
   const double flops = 2.0 * double(g.n) * double(g.f) * double(g.k()) * double(g.p());
-  Tensor<T> y = Tensor<T>::empty({g.n, g.f, g.ho, g.wo});
+  const Shape y_nchw{g.n, g.f, g.ho, g.wo};
+  Tensor<T> y = Tensor<T>::empty(nhwc && fast ? Shape{g.n, g.ho, g.wo, g.f} : y_nchw);
   const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
-  if constexpr (std::is_same_v<T, float>) {
-    if (conv2d_f32_fast_available()) {
-      profile_add_flops(flops);
-      conv2d_forward_f32(g, x.value().data(), weight.value().data(), bias_data, y.data());
-    } else {
-      conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
-    }
-  } else {
-    conv_forward<T>(g, x.value().data(), weight.value().data(), bias_data, y.data());
-  }
   // dW reads x, dX reads w: save each only when the other needs a gradient.
-  Tensor<T> xv = weight.requires_grad() ? x.value() : Tensor<T>();
+  Tensor<T> xv = weight.requires_grad() ? (copies ? to_nchw(x.value()) : x.value()) : Tensor<T>();
   Tensor<T> wv = x.requires_grad() ? weight.value() : Tensor<T>();
-  const Shape x_shape = x.shape(), w_shape = weight.shape();
+  if (fast) {
+    profile_add_flops(flops);
+    if constexpr (std::is_same_v<T, float>) conv2d_forward_f32(g, x.value().data(), weight.value().data(), bias_data, y.data());
+  } else {
+    const Tensor<T> xc = copies ? (xv.defined() ? xv : to_nchw(x.value())) : x.value();
+    conv_forward<T>(g, xc.data(), weight.value().data(), bias_data, y.data());
+    if (copies) y = to_nhwc(y);
+  }
+  const Shape x_shape = x_nchw, w_shape = weight.shape();
   return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
-                      [g, xv, wv, x_shape, w_shape, flops](const Tensor<T>& gy, GradSink<T>& sink) {
-                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(x_shape) : Tensor<T>();
+                      [g, xv, wv, x_shape, w_shape, flops, fast, copies](const Tensor<T>& gy, GradSink<T>& sink) {
+                        // The kernels' layout: x_shape is NCHW, so NHWC buffers take the permuted shape.
+                        const Shape dx_shape = g.nhwc ? Shape{x_shape[0], x_shape[2], x_shape[3], x_shape[1]} : x_shape;
+                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(dx_shape) : Tensor<T>();
                         Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(w_shape) : Tensor<T>();
                         Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
                         T* pdx = dx.defined() ? dx.data() : nullptr;
                         T* pdw = dw.defined() ? dw.data() : nullptr;
                         T* pdb = db.defined() ? db.data() : nullptr;
-                        bool fast = false;
-                        if constexpr (std::is_same_v<T, float>) fast = conv2d_f32_fast_available();
                         if (fast) {
                           profile_add_flops(flops * double(int(sink.needs(0)) + int(sink.needs(1))));
                           if constexpr (std::is_same_v<T, float>) conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
                         } else {
-                          conv_backward<T>(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
+                          const Tensor<T> gc = copies ? to_nchw(gy) : gy;
+                          conv_backward<T>(g, xv.data(), wv.data(), gc.data(), pdx, pdw, pdb);
+                          if (copies && dx.defined()) dx = to_nhwc(dx);
                         }
                         if (dx.defined()) sink.add(0, std::move(dx));
                         if (dw.defined()) sink.add(1, std::move(dw));
@@ -190,7 +213,21 @@ Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const C
                       });
 }
 
+}  // namespace
+
+template <class T>
+Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
+  return conv2d_any(x, weight, bias, options, false);
+}
+
+template <class T>
+Var<T> conv2d_nhwc(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options) {
+  return conv2d_any(x, weight, bias, options, true);
+}
+
 template Var<float> conv2d(const Var<float>&, const Var<float>&, const Var<float>&, const Conv2dOptions&);
 template Var<double> conv2d(const Var<double>&, const Var<double>&, const Var<double>&, const Conv2dOptions&);
+template Var<float> conv2d_nhwc(const Var<float>&, const Var<float>&, const Var<float>&, const Conv2dOptions&);
+template Var<double> conv2d_nhwc(const Var<double>&, const Var<double>&, const Var<double>&, const Conv2dOptions&);
 
 }  // namespace pnp

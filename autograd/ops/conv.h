@@ -4,8 +4,15 @@
 //   y[n, f, i, j] = bias[f] + sum_{c, a, b} weight[f, c, a, b] x[n, g C/groups + c, i s_h - p_h + a d_h, j s_w - p_w + b d_w]
 // Backward: dweight = dY col^T, dx = col2im(W^T dY), dbias = sum of dY over n, i, j.
 // double: GEMMs over explicit im2col chunks of about 4 MiB. float (with our AVX-512 kernel):
-// implicit GEMMs that pack the im2col panels from the image (ops/conv_kernels.h); they hold a
-// zero-padded copy of the input and the output over the padded width, both from the tensor cache.
+// implicit GEMMs over a zero-padded NHWC copy of each operand (ops/conv_kernels.h, Note [NHWC
+// convolution] in conv_f32.cpp).
+//
+// conv2d_nhwc: the same convolution on channels-last tensors, x [N, H, W, C] -> y [N, HO, WO, F]
+// (weight and bias as above, so a checkpoint serves both), groups 1 only: PyTorch's
+// channels_last. The float kernels then copy nothing but the zero-padded operand, and the
+// forward, dX and dW carry the same bits as conv2d's (the bias gradient is summed in another
+// order). double, or float without our kernel, runs conv2d's kernels on permuted copies. Note
+// [Channels-last backbone] (autograd/ops/channels_last.h) says where it is used.
 #pragma once
 
 #include <array>
@@ -39,5 +46,7 @@ struct Conv2dOptions {
 
 template <class T>
 Var<T> conv2d(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options = {});
+template <class T>
+Var<T> conv2d_nhwc(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options = {});
 
 }  // namespace pnp

@@ -42,10 +42,10 @@ struct TapShift {
   int64_t phase, dy, dx;
 };
 
-// A zero-padded NHWC copy of `channels` NCHW planes, split into stride phases: phase
-// (rh, rw) = rh sw + rw is a plane of hp x wp pixels whose pixel (y, x) holds
-// src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the source) at
-// ((phase hp + y) wp + x) channels + c.
+// A zero-padded NHWC copy of a [channels, src_h, src_w] image (NCHW planes, or one NHWC image
+// when src_nhwc), split into stride phases: phase (rh, rw) = rh sw + rw is a plane of hp x wp
+// pixels whose pixel (y, x) holds src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the
+// source) at ((phase hp + y) wp + x) channels + c.
 struct NhwcOperand {
   Tensor<float> buffer;  // [phases hp wp + slack, channels]
   int64_t hp = 0, wp = 0, top = 0, left = 0;
@@ -63,7 +63,7 @@ __attribute__((target("avx2"))) void take_even_8(const float* src, float* dst) {
 
 // The padded copy for taps read over a grid_h x grid_w output grid. Slack past the last plane
 // (zeros): the weight gradient's padding columns may run past a plane's last row.
-NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
+NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
                          const std::vector<TapShift>& taps, int64_t grid_h, int64_t grid_w) {
   int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
   for (const TapShift& t : taps) {
@@ -93,6 +93,15 @@ NhwcOperand nhwc_operand(const float* src, int64_t channels, int64_t src_h, int6
     const int64_t x0 = op.left, x1 = std::max(x0, std::min(op.wp, op.left + (src_w - rw + sw - 1) / sw));
     std::memset(out, 0, size_t(x0 * channels) * sizeof(float));
     std::memset(out + x1 * channels, 0, size_t((op.wp - x1) * channels) * sizeof(float));
+    if (src_nhwc) {  // whole pixels: one copy of the row at stride 1, a pixel at a time otherwise
+      const float* px = src + (sy * src_w + rw) * channels;
+      if (sw == 1) {
+        std::memcpy(out + x0 * channels, px, size_t((x1 - x0) * channels) * sizeof(float));
+      } else {
+        for (int64_t x = x0; x < x1; ++x) std::memcpy(out + x * channels, px + (x - x0) * sw * channels, size_t(channels) * sizeof(float));
+      }
+      continue;
+    }
     const float* in = src + sy * src_w + rw;  // in[c plane + (x - x0) sw] = the source of pixel x
     const int64_t plane = src_h * src_w;
     int64_t c_done = 0;
@@ -155,8 +164,8 @@ GemmPackB pack_rows(const float* b, int64_t ldb) {
 
 // y[f, u, v] = out[(u pitch + v) fg + f] + add_f (v < grid_w): the GEMM's NHWC result back to
 // NCHW. `add` may be null (then + 0, as the earlier kernels added).
-void nhwc_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, int64_t pitch, const float* add, float* y, int64_t y_ld_u,
-                  int64_t y_ld_v, int64_t y_plane) {
+void gemm_rows_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t grid_w, int64_t pitch, const float* add, float* y,
+                       int64_t y_ld_u, int64_t y_ld_v, int64_t y_plane) {
   static const float zeros[8] = {0, 0, 0, 0, 0, 0, 0, 0};
 #pragma omp parallel for if (fg * grid_h * grid_w > (1 << 15))
   for (int64_t u = 0; u < grid_h; ++u) {
@@ -193,17 +202,26 @@ void transpose(const float* src, int64_t rows, int64_t cols, float* dst) {
 
 void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
   const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
+  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
   const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * g.wo;
   std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
   for (int64_t c = 0; c < g.cg; ++c)
     for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
   Tensor<float> wt = Tensor<float>::empty({K * g.fg});  // [K, fg] = W^T
   transpose(w, g.fg, K, wt.data());
+  const GemmAInPlace a{op.data(), g.cg, offsets.data(), g.wo, op.wp};
+  if (g.nhwc) {  // the GEMM's rows are y's pixels; the bias added after, as the NCHW copy adds it
+    sgemm_driver(m, g.fg, K, 1.0f, a, pack_rows(wt.data(), g.fg), 0.0f, y, g.fg);
+    if (bias) {
+#pragma omp parallel for if (m * g.fg > (1 << 15))
+      for (int64_t p = 0; p < m; ++p)
+        for (int64_t f = 0; f < g.fg; ++f) y[p * g.fg + f] += bias[f];
+    }
+    return;
+  }
   Tensor<float> out = Tensor<float>::empty({m * g.fg});  // [ho wo, fg]
-  sgemm_driver(m, g.fg, K, 1.0f, GemmAInPlace{op.data(), g.cg, offsets.data(), g.wo, op.wp}, pack_rows(wt.data(), g.fg), 0.0f, out.data(),
-               g.fg);
-  nhwc_to_nchw(out.data(), g.fg, g.ho, g.wo, g.wo, bias, y, g.wo, 1, g.ho * g.wo);
+  sgemm_driver(m, g.fg, K, 1.0f, a, pack_rows(wt.data(), g.fg), 0.0f, out.data(), g.fg);
+  gemm_rows_to_nchw(out.data(), g.fg, g.ho, g.wo, g.wo, bias, y, g.wo, 1, g.ho * g.wo);
 }
 
 // dW^T[(t, c), fg] = beta dW^T + sum_q X[q + shift(t), c] dY[f, q], for one image's group, over
@@ -212,8 +230,8 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
 // B[q, f] = dY's pixel q.
 void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_t) {
   const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);                 // [phases, hp, wp, cg]
-  const NhwcOperand dy_n = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);  // [ho, wp, fg]
+  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);                 // [phases, hp, wp, cg]
+  const NhwcOperand dy_n = nhwc_operand(dy, g.nhwc, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);  // [ho, wp, fg]
   const int64_t np = g.ho * op.wp, K = g.k(), taps_n = g.kh * g.kw;
   std::vector<int64_t> row_offsets(static_cast<size_t>(K)), pixel_offsets(static_cast<size_t>(np));  // A row (t, c); A column q
   for (int64_t t = 0; t < taps_n; ++t)
@@ -285,16 +303,28 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
   const bool whole = phases.size() == 1 && phases[0].gu == g.h && phases[0].gv == g.w;
   if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
-  const NhwcOperand op = nhwc_operand(dy, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);  // [hp, wp, fg]
+  const NhwcOperand op = nhwc_operand(dy, g.nhwc, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);  // [hp, wp, fg]
   Tensor<float> out;  // [gu gv, cg] of the largest phase, from the tensor cache
   for (const Phase& ph : phases) {
     std::vector<int64_t> offsets(static_cast<size_t>(ph.k));
     for (int64_t r = 0; r < ph.k; ++r) offsets[size_t(r)] = op.pixel_offset(shifts[size_t(ph.row_begin + r)]) * g.fg + ph.filter[size_t(r)];
     const int64_t m = ph.gu * ph.gv;
+    const GemmAInPlace a{op.data(), g.fg, offsets.data(), ph.gv, op.wp};
+    if (g.nhwc && whole) {  // the GEMM's rows are dx's pixels
+      sgemm_driver(m, g.cg, ph.k, 1.0f, a, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, dx, g.cg);
+      continue;
+    }
     if (out.numel() < m * g.cg) out = Tensor<float>::empty({m * g.cg});
-    sgemm_driver(m, g.cg, ph.k, 1.0f, GemmAInPlace{op.data(), g.fg, offsets.data(), ph.gv, op.wp},
-                 pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, out.data(), g.cg);
-    nhwc_to_nchw(out.data(), g.cg, ph.gu, ph.gv, ph.gv, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
+    sgemm_driver(m, g.cg, ph.k, 1.0f, a, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, out.data(), g.cg);
+    if (!g.nhwc) {
+      gemm_rows_to_nchw(out.data(), g.cg, ph.gu, ph.gv, ph.gv, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
+      continue;
+    }
+#pragma omp parallel for if (m * g.cg > (1 << 15))
+    for (int64_t u = 0; u < ph.gu; ++u)  // the phase's pixel (u, v) is dx's (rh + sh u, rw + sw v)
+      for (int64_t v = 0; v < ph.gv; ++v)
+        std::memcpy(dx + ((ph.rh + g.sh * u) * g.w + ph.rw + g.sw * v) * g.cg, out.data() + (u * ph.gv + v) * g.cg,
+                    size_t(g.cg) * sizeof(float));
   }
 }
 
@@ -333,7 +363,23 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
       for (int64_t gr = 0; gr < g.groups; ++gr)
         input_gradient(one, w + gr * g.fg * K, dy + (n * g.f + gr * g.fg) * P, dx + (n * g.c + gr * g.cg) * g.h * g.w);
   }
-  if (dbias) {
+  if (dbias && g.nhwc) {  // dy [n, P, f]: 16 channels a thread, the pixels in float blocks of 4096 added in double
+    constexpr int64_t CB = 16;
+#pragma omp parallel for if (g.f * P > (1 << 16))
+    for (int64_t f0 = 0; f0 < g.f; f0 += CB) {
+      const int64_t nf = std::min(CB, g.f - f0);
+      double total[CB] = {};
+      for (int64_t n = 0; n < g.n; ++n)
+        for (int64_t p0 = 0; p0 < P; p0 += 4096) {
+          float acc[CB] = {};
+          const float* row = dy + (n * P + p0) * g.f + f0;
+          for (int64_t p = 0; p < std::min<int64_t>(4096, P - p0); ++p, row += g.f)
+            for (int64_t j = 0; j < nf; ++j) acc[j] += row[j];
+          for (int64_t j = 0; j < nf; ++j) total[j] += double(acc[j]);
+        }
+      for (int64_t j = 0; j < nf; ++j) dbias[f0 + j] = float(total[j]);
+    }
+  } else if (dbias) {
 #pragma omp parallel for if (g.f * P > (1 << 16))
     for (int64_t f = 0; f < g.f; ++f) {
       double acc = 0;

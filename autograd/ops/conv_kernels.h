@@ -5,7 +5,8 @@
 //   dX:       one GEMM per stride phase (input pixels congruent mod the stride), a stride-1
 //             correlation of dY with the taps that reach it: M = the phase's pixels, K = F x taps
 //   dW:       dW^T[(t, c), f] += sum_q X[q + shift(t), c] dY[f, q]
-// Each reads its shifted operand in place (no im2col matrix, packed or not).
+// Each reads its shifted operand in place (no im2col matrix, packed or not). With nhwc the
+// operands and results are channels-last: no layout copy but the zero-padded one.
 #pragma once
 
 #include <cstdint>
@@ -18,6 +19,7 @@ struct ConvGeometry {
   int64_t ho, wo;      // output
   int64_t sh, sw, ph, pw, dh, dw, groups;
   int64_t cg, fg;                             // channels and filters per group
+  bool nhwc = false;                          // x [N, H, W, C], y [N, HO, WO, F] (groups == 1 only)
   int64_t k() const { return cg * kh * kw; }  // GEMM reduction size
   int64_t p() const { return ho * wo; }       // output pixels per image
 };

@@ -88,17 +88,17 @@ TEST(Backbone, EveryCellOfTheQuarterMapReachesTheSixteenthScale) {
   Rng rng(6);
   CrossScaleModule<double> module({16, 16, 16}, 0, rng);  // 16 channels: the middle ReLU is never shut in all
   Rng data(7);
-  Tensor<double> coarse = Tensor<double>::normal({1, 16, 4, 4}, data);
-  coarse.array() += 50.0;  // keeps the output ReLU open
+  Tensor<double> coarse = Tensor<double>::normal({1, 4, 4, 16}, data);  // channels-last, as the module runs
+  coarse.array() += 50.0;                                               // keeps the output ReLU open
   std::array<Var<double>, 3> x = {Var<double>::parameter(Tensor<double>::normal({1, 16, 16, 16}, data)),
-                                  Var<double>(Tensor<double>::normal({1, 16, 8, 8}, data)), Var<double>(coarse)};
+                                  Var<double>(Tensor<double>::normal({1, 8, 8, 16}, data)), Var<double>(coarse)};
   const std::array<Var<double>, 3> y = module.forward(x);
   sum(y[2]).backward();
-  const Tensor<double>& g = x[0].grad();  // [1, 16, 16, 16]
+  const Tensor<double>& g = x[0].grad();  // [1, 16 rows, 16 columns, 16 channels]
   for (int64_t r = 0; r < 16; ++r)
     for (int64_t c = 0; c < 16; ++c) {
       double reach = 0;
-      for (int64_t k = 0; k < 16; ++k) reach += std::abs(g.data()[(k * 16 + r) * 16 + c]);
+      for (int64_t k = 0; k < 16; ++k) reach += std::abs(g.data()[(r * 16 + c) * 16 + k]);
       EXPECT_GT(reach, 0) << "cell (" << r << ", " << c << ") of the 1/4 map does not reach the 1/16 map";
     }
   // PyTorch-style names of the two steps.

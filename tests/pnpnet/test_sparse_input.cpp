@@ -1,6 +1,6 @@
 // The sparse input layer equals the dense convolution of the occupancy grid, forward and weight
-// gradient (double to 1e-12, float to float rounding), passes gradcheck, and does not depend on
-// the thread count.
+// gradient (double to 1e-12, float to float rounding), passes gradcheck, gives the same bits
+// channels-last, and does not depend on the thread count.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -77,6 +77,23 @@ TEST(SparseInput, Gradcheck) {
       {Tensor<double>::normal({3, 4, 3, 3}, rng, 0, 1), Tensor<double>::normal({3}, rng, 0, 1)}, options);
   EXPECT_TRUE(r.ok) << r.message;
   EXPECT_GT(r.comparisons, 0);
+}
+
+TEST(SparseInput, ChannelsLastIsThePermutedOutputBitForBit) {
+  const OccupiedVoxels v = random_voxels(10, 30, 26, 0.05, 8);
+  Rng rng(9);
+  const Tensor<float> w0 = Tensor<float>::normal({12, 10, 3, 3}, rng, 0, 1), b0 = Tensor<float>::normal({12}, rng, 0, 1);
+  const Conv2dOptions o = Conv2dOptions().set_stride(2).set_padding(1);
+  Var<float> w1 = Var<float>::parameter(w0.clone()), b1 = Var<float>::parameter(b0.clone());
+  Var<float> w2 = Var<float>::parameter(w0.clone()), b2 = Var<float>::parameter(b0.clone());
+  const Var<float> nchw = sparse_conv2d(v, w1, b1, o), nhwc = sparse_conv2d(v, w2, b2, o, true);
+  ASSERT_EQ(nhwc.shape(), (Shape{1, 15, 13, 12}));
+  const Tensor<float> permuted = permute_tensor(nhwc.value(), {0, 3, 1, 2});
+  EXPECT_TRUE(std::equal(permuted.data(), permuted.data() + permuted.numel(), nchw.value().data()));
+  const Tensor<float> r = Tensor<float>::normal(nchw.shape(), rng, 0, 1);
+  (sum(nchw * Var<float>(r)) + sum(nhwc * Var<float>(permute_tensor(r, {0, 2, 3, 1})))).backward();
+  EXPECT_TRUE(std::equal(w1.grad().data(), w1.grad().data() + w0.numel(), w2.grad().data()));
+  EXPECT_TRUE(std::equal(b1.grad().data(), b1.grad().data() + b0.numel(), b2.grad().data()));
 }
 
 TEST(SparseInput, DoesNotDependOnTheThreadCount) {

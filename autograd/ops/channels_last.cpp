@@ -1,0 +1,256 @@
+// Channels-last layout changes, GroupNorm and nearest upsampling; see channels_last.h.
+#include "autograd/ops/channels_last.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "autograd/error.h"
+#include "autograd/profiler.h"
+
+namespace pnp {
+
+namespace {
+
+// dst[n, j, i] = src[n, i, j] for each of n images of [rows, cols], in 16 x 16 tiles.
+template <class T>
+void transpose_images(const T* src, int64_t images, int64_t rows, int64_t cols, T* dst) {
+  constexpr int64_t B = 16;
+  const int64_t row_tiles = (rows + B - 1) / B, col_tiles = (cols + B - 1) / B;
+#pragma omp parallel for if (images * rows * cols > (1 << 15))
+  for (int64_t job = 0; job < images * row_tiles * col_tiles; ++job) {
+    const int64_t n = job / (row_tiles * col_tiles), i0 = (job / col_tiles) % row_tiles * B, j0 = job % col_tiles * B;
+    const T* s = src + n * rows * cols;
+    T* d = dst + n * rows * cols;
+    for (int64_t j = j0; j < std::min(cols, j0 + B); ++j)
+      for (int64_t i = i0; i < std::min(rows, i0 + B); ++i) d[j * rows + i] = s[i * cols + j];
+  }
+}
+
+// [N, A, B] -> [N, B, A] of a 4-d tensor viewed as images of A x B: nchw_to_nhwc has A = C,
+// B = H W; nhwc_to_nchw has A = H W, B = C.
+template <class T>
+Tensor<T> swap_inner(const Tensor<T>& x, int64_t a, int64_t b, const Shape& out_shape) {
+  Tensor<T> y = Tensor<T>::empty(out_shape);
+  transpose_images(x.data(), x.numel() / std::max<int64_t>(a * b, 1), a, b, y.data());
+  return y;
+}
+
+template <class T>
+Tensor<T> to_nhwc(const Tensor<T>& x) {
+  const Shape& s = x.shape();
+  return swap_inner(x, s[1], s[2] * s[3], Shape{s[0], s[2], s[3], s[1]});
+}
+
+template <class T>
+Tensor<T> to_nchw(const Tensor<T>& x) {
+  const Shape& s = x.shape();
+  return swap_inner(x, s[1] * s[2], s[3], Shape{s[0], s[3], s[1], s[2]});
+}
+
+// GroupNorm's sums over a [n, pixels, c] tensor run in fixed chunks of pixels: float per channel
+// within a chunk, the chunks added in double in order, so a sum does not depend on the thread
+// count.
+constexpr int64_t kPixelChunk = 256;
+
+}  // namespace
+
+template <class T>
+Var<T> nchw_to_nhwc(const Var<T>& x) {
+  PNP_PROFILE_OP("nchw_to_nhwc");
+  PNP_CHECK(x.dim() == 4, "nchw_to_nhwc: input must be [N, C, H, W], got ", shape_str(x.shape()));
+  return record_op<T>("nchw_to_nhwc", to_nhwc(x.value()), {&x}, [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, to_nchw(g)); });
+}
+
+template <class T>
+Var<T> nhwc_to_nchw(const Var<T>& x) {
+  PNP_PROFILE_OP("nhwc_to_nchw");
+  PNP_CHECK(x.dim() == 4, "nhwc_to_nchw: input must be [N, H, W, C], got ", shape_str(x.shape()));
+  return record_op<T>("nhwc_to_nchw", to_nchw(x.value()), {&x}, [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, to_nhwc(g)); });
+}
+
+template <class T>
+Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps) {
+  PNP_PROFILE_OP("group_norm");
+  PNP_CHECK(x.dim() == 4, "group_norm_nhwc: input must be [N, H, W, C], got ", shape_str(x.shape()));
+  const int64_t n = x.size(0), c = x.size(3), pixels = x.size(1) * x.size(2);
+  PNP_CHECK(groups > 0 && c % groups == 0, "group_norm_nhwc: ", c, " channels do not divide into ", groups, " groups");
+  if (weight.defined()) PNP_CHECK(weight.shape() == Shape{c}, "group_norm_nhwc: weight must be [", c, "], got ", shape_str(weight.shape()));
+  if (bias.defined()) PNP_CHECK(bias.shape() == Shape{c}, "group_norm_nhwc: bias must be [", c, "], got ", shape_str(bias.shape()));
+  const int64_t cpg = c / groups, count = cpg * pixels, chunks = (pixels + kPixelChunk - 1) / kPixelChunk;
+  const T* px = x.value().data();
+  // As group_norm: one pass of sums of (x - K) and (x - K)^2 shifted by the group's first value K
+  // (its channel g0 at pixel 0, the same element), per chunk of pixels in float.
+  std::vector<double> part1(size_t(n * chunks * groups)), part2(size_t(n * chunks * groups));
+#pragma omp parallel for if (x.numel() > (1 << 15))
+  for (int64_t job = 0; job < n * chunks; ++job) {
+    const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(pixels, p0 + kPixelChunk);
+    const T* image = px + i * pixels * c;
+    std::vector<T> shift(static_cast<size_t>(c)), a1(static_cast<size_t>(c), T(0)), a2(size_t(c), T(0));
+    for (int64_t ch = 0; ch < c; ++ch) shift[size_t(ch)] = image[ch / cpg * cpg];
+    for (int64_t p = p0; p < p1; ++p) {
+      const T* row = image + p * c;
+#pragma omp simd
+      for (int64_t ch = 0; ch < c; ++ch) {
+        const T d = row[ch] - shift[size_t(ch)];
+        a1[size_t(ch)] += d;
+        a2[size_t(ch)] += d * d;
+      }
+    }
+    for (int64_t gr = 0; gr < groups; ++gr) {
+      double s1 = 0, s2 = 0;
+      for (int64_t k = gr * cpg; k < (gr + 1) * cpg; ++k) s1 += double(a1[size_t(k)]), s2 += double(a2[size_t(k)]);
+      part1[size_t(job * groups + gr)] = s1, part2[size_t(job * groups + gr)] = s2;
+    }
+  }
+  Tensor<T> mean = Tensor<T>::empty({n * groups}), invstd = Tensor<T>::empty({n * groups});
+  std::vector<T> scale(size_t(n * c)), offset(size_t(n * c));  // y = x scale + offset per (image, channel)
+  const T* w = weight.defined() ? weight.value().data() : nullptr;
+  const T* bb = bias.defined() ? bias.value().data() : nullptr;
+  for (int64_t ng = 0; ng < n * groups; ++ng) {
+    const int64_t i = ng / groups, gr = ng % groups;
+    double s1 = 0, s2 = 0;
+    for (int64_t ch = 0; ch < chunks; ++ch)
+      s1 += part1[size_t((i * chunks + ch) * groups + gr)], s2 += part2[size_t((i * chunks + ch) * groups + gr)];
+    const double m1 = s1 / double(count);
+    const double var = std::max(0.0, s2 / double(count) - m1 * m1);
+    const T shift0 = px[i * pixels * c + gr * cpg];
+    const T mu = T(double(shift0) + m1), is = T(1.0 / std::sqrt(var + eps));
+    mean[ng] = mu, invstd[ng] = is;
+    for (int64_t k = gr * cpg; k < (gr + 1) * cpg; ++k) {
+      const T sc = (w ? w[k] : T(1)) * is;
+      scale[size_t(i * c + k)] = sc, offset[size_t(i * c + k)] = (bb ? bb[k] : T(0)) - mu * sc;
+    }
+  }
+  Tensor<T> y = Tensor<T>::empty(x.shape());
+#pragma omp parallel for if (x.numel() > (1 << 15))
+  for (int64_t row = 0; row < n * pixels; ++row) {
+    const T* src = px + row * c;
+    const T* sc = scale.data() + row / pixels * c;
+    const T* of = offset.data() + row / pixels * c;
+    T* dst = y.data() + row * c;
+#pragma omp simd
+    for (int64_t ch = 0; ch < c; ++ch) dst[ch] = src[ch] * sc[ch] + of[ch];
+  }
+  Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
+  Tensor<T> xv = x.value();
+  return record_op<T>("group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
+                      [xv, mean, invstd, wv, n, c, groups, cpg, pixels, count, chunks](const Tensor<T>& g, GradSink<T>& sink) {
+                        // The per-(n, c) sums of g and g x, as group_norm's backward, in chunks of pixels.
+                        std::vector<double> part_g(size_t(n * chunks * c)), part_gx(size_t(n * chunks * c));
+#pragma omp parallel for if (xv.numel() > (1 << 15))
+                        for (int64_t job = 0; job < n * chunks; ++job) {
+                          const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(pixels, p0 + kPixelChunk);
+                          std::vector<T> ag(static_cast<size_t>(c), T(0)), agx(static_cast<size_t>(c), T(0));
+                          for (int64_t p = p0; p < p1; ++p) {
+                            const T* gr = g.data() + (i * pixels + p) * c;
+                            const T* xr = xv.data() + (i * pixels + p) * c;
+#pragma omp simd
+                            for (int64_t ch = 0; ch < c; ++ch) {
+                              ag[size_t(ch)] += gr[ch];
+                              agx[size_t(ch)] += gr[ch] * xr[ch];
+                            }
+                          }
+                          for (int64_t ch = 0; ch < c; ++ch)
+                            part_g[size_t(job * c + ch)] = double(ag[size_t(ch)]), part_gx[size_t(job * c + ch)] = double(agx[size_t(ch)]);
+                        }
+                        std::vector<double> sg(size_t(n * c), 0.0), sgx(size_t(n * c), 0.0);
+                        for (int64_t i = 0; i < n; ++i)
+                          for (int64_t ch = 0; ch < c; ++ch) {
+                            double a = 0, b = 0;
+                            for (int64_t k = 0; k < chunks; ++k)
+                              a += part_g[size_t((i * chunks + k) * c + ch)], b += part_gx[size_t((i * chunks + k) * c + ch)];
+                            const int64_t ng = i * groups + ch / cpg;
+                            sg[size_t(i * c + ch)] = a;
+                            sgx[size_t(i * c + ch)] = double(invstd[ng]) * (b - double(mean[ng]) * a);  // sum g xhat
+                          }
+                        Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
+                        for (int64_t ch = 0; ch < c; ++ch) {
+                          double a = 0, b = 0;
+                          for (int64_t i = 0; i < n; ++i) a += sgx[size_t(i * c + ch)], b += sg[size_t(i * c + ch)];
+                          dw[ch] = T(a), db[ch] = T(b);
+                        }
+                        if (sink.needs(0)) {
+                          // dx = is (g w - mean(dxhat) - (x - mu) is mean(dxhat xhat)) per group, as group_norm.
+                          std::vector<T> k_g(size_t(n * c)), k_x(size_t(n * c)), k_0(size_t(n * c));  // dx = k_g g + k_x x + k_0
+                          for (int64_t ng = 0; ng < n * groups; ++ng) {
+                            const int64_t i = ng / groups, g0 = ng % groups * cpg;
+                            double s1 = 0, s2 = 0;
+                            for (int64_t k = g0; k < g0 + cpg; ++k) {
+                              const double sc = wv.defined() ? double(wv[k]) : 1.0;
+                              s1 += sc * sg[size_t(i * c + k)];
+                              s2 += sc * sgx[size_t(i * c + k)];
+                            }
+                            const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng], mu = mean[ng];
+                            for (int64_t k = g0; k < g0 + cpg; ++k) {
+                              const T sc = wv.defined() ? wv[k] : T(1);
+                              k_g[size_t(i * c + k)] = is * sc;
+                              k_x[size_t(i * c + k)] = -is * is * m2;
+                              k_0[size_t(i * c + k)] = is * (mu * is * m2 - m1);
+                            }
+                          }
+                          Tensor<T> dx = Tensor<T>::empty(xv.shape());
+#pragma omp parallel for if (xv.numel() > (1 << 15))
+                          for (int64_t row = 0; row < n * pixels; ++row) {
+                            const int64_t base = row / pixels * c;
+                            const T* gr = g.data() + row * c;
+                            const T* xr = xv.data() + row * c;
+                            T* dr = dx.data() + row * c;
+#pragma omp simd
+                            for (int64_t ch = 0; ch < c; ++ch)
+                              dr[ch] = k_g[size_t(base + ch)] * gr[ch] + k_x[size_t(base + ch)] * xr[ch] + k_0[size_t(base + ch)];
+                          }
+                          sink.add(0, std::move(dx));
+                        }
+                        sink.add(1, std::move(dw));
+                        sink.add(2, std::move(db));
+                      });
+}
+
+template <class T>
+Var<T> upsample_nearest_nhwc(const Var<T>& x, int64_t factor) {
+  PNP_PROFILE_OP("upsample_nearest");
+  PNP_CHECK(x.dim() == 4, "upsample_nearest_nhwc: input must be [N, H, W, C], got ", shape_str(x.shape()));
+  PNP_CHECK(factor >= 1, "upsample_nearest_nhwc: factor must be >= 1, got ", factor);
+  const int64_t n = x.size(0), h = x.size(1), w = x.size(2), c = x.size(3), ho = h * factor, wo = w * factor;
+  Tensor<T> y = Tensor<T>::empty({n, ho, wo, c});
+  const T* px = x.value().data();
+#pragma omp parallel for if (n * ho * wo * c > (1 << 15))
+  for (int64_t row = 0; row < n * h; ++row) {  // a source row, widened once, then copied to the other factor - 1 rows
+    const T* src = px + row * w * c;
+    T* first = y.data() + row * factor * wo * c;
+    for (int64_t k = 0; k < w; ++k)
+      for (int64_t t = 0; t < factor; ++t) std::memcpy(first + (k * factor + t) * c, src + k * c, size_t(c) * sizeof(T));
+    for (int64_t t = 1; t < factor; ++t) std::memcpy(first + t * wo * c, first, size_t(wo * c) * sizeof(T));
+  }
+  const Shape in_shape = x.shape();
+  return record_op<T>("upsample_nearest", std::move(y), {&x}, [in_shape, factor, n, h, w, c, wo](const Tensor<T>& g, GradSink<T>& sink) {
+    Tensor<T> dx = Tensor<T>::zeros(in_shape);
+#pragma omp parallel for if (n * h * factor * wo * c > (1 << 15))
+    for (int64_t row = 0; row < n * h; ++row) {
+      T* dst = dx.data() + row * w * c;
+      for (int64_t a = 0; a < factor; ++a) {  // upsample_nearest's order: output rows, then the factor columns
+        const T* src = g.data() + (row * factor + a) * wo * c;
+        for (int64_t k = 0; k < w; ++k)
+          for (int64_t t = 0; t < factor; ++t) {
+            const T* s = src + (k * factor + t) * c;
+            T* d = dst + k * c;
+#pragma omp simd
+            for (int64_t ch = 0; ch < c; ++ch) d[ch] += s[ch];
+          }
+      }
+    }
+    sink.add(0, std::move(dx));
+  });
+}
+
+#define PNP_INSTANTIATE_CHANNELS_LAST(T)                                                         \
+  template Var<T> nchw_to_nhwc(const Var<T>&);                                                   \
+  template Var<T> nhwc_to_nchw(const Var<T>&);                                                   \
+  template Var<T> group_norm_nhwc(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double); \
+  template Var<T> upsample_nearest_nhwc(const Var<T>&, int64_t);
+PNP_INSTANTIATE_CHANNELS_LAST(float)
+PNP_INSTANTIATE_CHANNELS_LAST(double)
+
+}  // namespace pnp

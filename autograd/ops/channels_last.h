@@ -1,0 +1,37 @@
+// Channels-last (NHWC) tensors and the ops the backbone runs on them, beside conv2d_nhwc
+// (ops/conv.h):
+//   nchw_to_nhwc(x)                   [N, C, H, W] -> [N, H, W, C]; dx = nhwc_to_nchw(g)
+//   nhwc_to_nchw(x)                   [N, H, W, C] -> [N, C, H, W]; dx = nchw_to_nhwc(g)
+//   group_norm_nhwc(x, G, w, b, eps)  group_norm (ops/nn_ops.h) of x [N, H, W, C] over its C
+//                                     axis, the same statistics and gradients in NHWC
+//   upsample_nearest_nhwc(x, f)       [N, H, W, C] -> [N, H f, W f, C]; dx sums each f x f
+//                                     block, the same additions in the same order as
+//                                     upsample_nearest (the same bits)
+// relu, add and the other elementwise ops need no layout of their own.
+//
+// Note [Channels-last backbone]
+//   The backbone and the detection header (pnpnet/backbone.h) run channels-last from the sparse
+//   input layer's output (sparse_conv2d writes NHWC directly) to the header's last convolution:
+//   conv2d_nhwc, group_norm_nhwc, relu, add and upsample_nearest_nhwc, as PyTorch's
+//   channels_last runs a CNN. Our convolution kernels work in NHWC (Note [NHWC convolution]), so
+//   an NCHW network paid two layout copies per convolution (into NHWC and back); channels-last
+//   pays one zero-padding copy. Only the features F_bev (NCHW for the tracker) and the header's
+//   output change layout, once each. The convolutions give conv2d's bits; group_norm_nhwc sums
+//   its statistics in another order than group_norm (its last bits differ), so training from one
+//   seed logged other last digits from this change on (docs/architecture.md, Note [GEMM kernel]).
+#pragma once
+
+#include "autograd/var.h"
+
+namespace pnp {
+
+template <class T>
+Var<T> nchw_to_nhwc(const Var<T>& x);
+template <class T>
+Var<T> nhwc_to_nchw(const Var<T>& x);
+template <class T>
+Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps = 1e-5);
+template <class T>
+Var<T> upsample_nearest_nhwc(const Var<T>& x, int64_t factor);
+
+}  // namespace pnp
