@@ -4,13 +4,19 @@
 //
 // BM_OnlineFrame: random weights with every cell's score logit raised, so each frame brings the
 // full N = 50 detections after NMS and the tracker holds its M = 50 tracks of up to T = 16
-// frames: the loop's worst case. The ego stands still; a scene is 40 frames at 10 Hz.
+// frames: the loop's worst case. The ego stands still; a scene is 40 frames at 10 Hz. With
+// PNP_BENCH_PROFILE=1 in the environment it prints the profiler's table of its frames after the
+// run (autograd/profiler.h), as pnp_eval --profile does.
 //
 // BM_TrainingFrameTape: one frame's detector forward (backbone + header) with gradient, as a
 // training clip's frame with its backbone on the tape; counters: tape_MB, the bytes it leaves
 // allocated for backward (the caching allocator's bytes in use after the forward, less before),
 // and peak_MB, the allocator's peak above the start through forward and backward.
 #include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <string>
 
 #include "autograd/autograd.h"
 #include "bench/bench_configs.h"
@@ -35,6 +41,8 @@ void BM_OnlineFrame(benchmark::State& state) {
   raise_scores(model, int64_t(rc.model.classes.size()));
   OnlinePnPNet<float> online(model, rc.detection_grid(), rc.decode, rc.predict.step_s);
   int64_t frame = 0, tracks = 0;
+  const char* profile = std::getenv("PNP_BENCH_PROFILE");
+  Profiler::set_enabled(profile && std::string(profile) == "1");
   for (auto _ : state) {
     if (frame % 40 == 0) online.reset();
     TrackerFrame info;
@@ -44,6 +52,11 @@ void BM_OnlineFrame(benchmark::State& state) {
     ++frame;
   }
   state.counters["tracks"] = double(tracks) / double(std::max<int64_t>(frame, 1));
+  if (Profiler::enabled()) {
+    std::fprintf(stderr, "BM_OnlineFrame/%lld: %lld frames\n%s", static_cast<long long>(state.range(0)), static_cast<long long>(frame),
+                 Profiler::table().c_str());
+    Profiler::set_enabled(false);
+  }
 }
 BENCHMARK(BM_OnlineFrame)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -50,10 +50,10 @@ Var<T> GroupNorm<T>::forward(const Var<T>& x) {
 }
 
 template <class T>
-Var<T> GroupNorm<T>::forward_nhwc(const Var<T>& x) {
+Var<T> GroupNorm<T>::forward_nhwc(const Var<T>& x, bool relu) {
   PNP_CHECK(x.dim() == 4 && x.size(3) == options_.channels_, "GroupNorm(", options_.groups_, ", ", options_.channels_,
             "): channels-last input must be [N, H, W, ", options_.channels_, "], got ", shape_str(x.shape()));
-  return group_norm_nhwc(x, options_.groups_, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), options_.eps_);
+  return group_norm_nhwc(x, options_.groups_, weight_ ? *weight_ : Var<T>(), bias_ ? *bias_ : Var<T>(), options_.eps_, relu);
 }
 
 template class BatchNorm2d<float>;

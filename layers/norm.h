@@ -64,8 +64,8 @@ template <class T>
 class GroupNorm : public Layer<T> {
  public:
   explicit GroupNorm(const GroupNormOptions& options);
-  Var<T> forward(const Var<T>& x) override;  // [N, C, ...]
-  Var<T> forward_nhwc(const Var<T>& x);      // [N, H, W, C]
+  Var<T> forward(const Var<T>& x) override;                 // [N, C, ...]
+  Var<T> forward_nhwc(const Var<T>& x, bool relu = false);  // [N, H, W, C]; relu: relu(norm(x)) in one op
 
  private:
   GroupNormOptions options_;

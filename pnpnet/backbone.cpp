@@ -46,8 +46,8 @@ ConvBlock<T>::ConvBlock(int64_t in, int64_t out, int64_t kernel, int64_t stride,
 
 template <class T>
 Var<T> ConvBlock<T>::forward(const Var<T>& x) {
-  Var<T> y = conv_->forward_nhwc(x);  // [1, H / stride, W / stride, out]
-  if (norm_) y = norm_->forward_nhwc(y);
+  Var<T> y = conv_->forward_nhwc(x);                // [1, H / stride, W / stride, out]
+  if (norm_) return norm_->forward_nhwc(y, relu_);  // the ReLU fused into the norm
   return relu_ ? relu(y) : y;
 }
 
@@ -74,13 +74,13 @@ template <class T>
 std::array<Var<T>, 3> CrossScaleModule<T>::forward(const std::array<Var<T>, 3>& x) {
   std::array<Var<T>, 3> out;
   for (int i = 0; i < 3; ++i) {
-    Var<T> sum_i = x[size_t(i)];  // the residual
+    std::vector<Var<T>> terms = {x[size_t(i)]};  // the residual, then T_i0, T_i1, T_i2
     for (int j = 0; j < 3; ++j) {
       Var<T> t = transforms_[size_t(i)][size_t(j)]->forward(x[size_t(j)]);  // [1, H_i, W_i, c_i] (j <= i) or [1, H_j, W_j, c_i]
       if (j > i) t = upsample_nearest_nhwc(t, int64_t(1) << (j - i));       // [1, H_i, W_i, c_i]
-      sum_i = sum_i + t;
+      terms.push_back(t);
     }
-    out[size_t(i)] = relu(sum_i);
+    out[size_t(i)] = add_n_relu(terms);  // relu(x_i + T_i0 + T_i1 + T_i2) in one pass
   }
   return out;
 }
@@ -109,9 +109,8 @@ Backbone<T>::Backbone(const BackboneConfig& config, Rng& rng) : config_(config) 
 
 template <class T>
 Var<T> Backbone<T>::after_first(const Var<T>& first) {
-  Var<T> x = first_norm_ ? first_norm_->forward_nhwc(first) : first;  // [1, H/2, W/2, s0]
-  x = relu(x);
-  x = stem2_->forward(x);  // [1, H/2, W/2, s1]
+  Var<T> x = first_norm_ ? first_norm_->forward_nhwc(first, true) : relu(first);  // [1, H/2, W/2, s0]
+  x = stem2_->forward(x);                                                         // [1, H/2, W/2, s1]
   std::array<Var<T>, 3> scales;
   scales[0] = stem3_->forward(x);          // [1, H/4, W/4, c0]
   scales[1] = down1_->forward(scales[0]);  // [1, H/8, W/8, c1]

@@ -71,7 +71,7 @@ Var<T> nhwc_to_nchw(const Var<T>& x) {
 }
 
 template <class T>
-Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps) {
+Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps, bool relu_after) {
   PNP_PROFILE_OP("group_norm");
   PNP_CHECK(x.dim() == 4, "group_norm_nhwc: input must be [N, H, W, C], got ", shape_str(x.shape()));
   const int64_t n = x.size(0), c = x.size(3), pixels = x.size(1) * x.size(2);
@@ -130,13 +130,33 @@ Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, co
     const T* sc = scale.data() + row / pixels * c;
     const T* of = offset.data() + row / pixels * c;
     T* dst = y.data() + row * c;
+    if (relu_after) {
 #pragma omp simd
-    for (int64_t ch = 0; ch < c; ++ch) dst[ch] = src[ch] * sc[ch] + of[ch];
+      for (int64_t ch = 0; ch < c; ++ch) {
+        const T v = src[ch] * sc[ch] + of[ch];
+        dst[ch] = v > T(0) ? v : T(0);
+      }
+    } else {
+#pragma omp simd
+      for (int64_t ch = 0; ch < c; ++ch) dst[ch] = src[ch] * sc[ch] + of[ch];
+    }
   }
   Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
-  Tensor<T> xv = x.value();
+  Tensor<T> xv = x.value(), yv = relu_after ? y : Tensor<T>();
   return record_op<T>("group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
-                      [xv, mean, invstd, wv, n, c, groups, cpg, pixels, count, chunks](const Tensor<T>& g, GradSink<T>& sink) {
+                      [xv, yv, mean, invstd, wv, n, c, groups, cpg, pixels, count, chunks](const Tensor<T>& g_out, GradSink<T>& sink) {
+                        // The gradient at the norm's output: with the fused ReLU, relu's backward first
+                        // (g [y > 0], as relu computes it).
+                        Tensor<T> g = g_out;
+                        if (yv.defined()) {
+                          g = Tensor<T>::empty(g_out.shape());
+                          const T* pg = g_out.data();
+                          const T* pv = yv.data();
+                          T* pd = g.data();
+                          const int64_t total = g_out.numel();
+#pragma omp parallel for simd if (total > (1 << 16))
+                          for (int64_t i = 0; i < total; ++i) pd[i] = pg[i] * T(pv[i] > T(0));
+                        }
                         // The per-(n, c) sums of g and g x, as group_norm's backward, in chunks of pixels.
                         std::vector<double> part_g(size_t(n * chunks * c)), part_gx(size_t(n * chunks * c));
 #pragma omp parallel for if (xv.numel() > (1 << 15))
@@ -245,10 +265,10 @@ Var<T> upsample_nearest_nhwc(const Var<T>& x, int64_t factor) {
   });
 }
 
-#define PNP_INSTANTIATE_CHANNELS_LAST(T)                                                         \
-  template Var<T> nchw_to_nhwc(const Var<T>&);                                                   \
-  template Var<T> nhwc_to_nchw(const Var<T>&);                                                   \
-  template Var<T> group_norm_nhwc(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double); \
+#define PNP_INSTANTIATE_CHANNELS_LAST(T)                                                               \
+  template Var<T> nchw_to_nhwc(const Var<T>&);                                                         \
+  template Var<T> nhwc_to_nchw(const Var<T>&);                                                         \
+  template Var<T> group_norm_nhwc(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double, bool); \
   template Var<T> upsample_nearest_nhwc(const Var<T>&, int64_t);
 PNP_INSTANTIATE_CHANNELS_LAST(float)
 PNP_INSTANTIATE_CHANNELS_LAST(double)

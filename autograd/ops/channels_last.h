@@ -2,8 +2,11 @@
 // (ops/conv.h):
 //   nchw_to_nhwc(x)                   [N, C, H, W] -> [N, H, W, C]; dx = nhwc_to_nchw(g)
 //   nhwc_to_nchw(x)                   [N, H, W, C] -> [N, C, H, W]; dx = nchw_to_nhwc(g)
-//   group_norm_nhwc(x, G, w, b, eps)  group_norm (ops/nn_ops.h) of x [N, H, W, C] over its C
-//                                     axis, the same statistics and gradients in NHWC
+//   group_norm_nhwc(x, G, w, b, eps, relu)
+//                                     group_norm (ops/nn_ops.h) of x [N, H, W, C] over its C
+//                                     axis, the same statistics and gradients in NHWC; with
+//                                     relu, relu(group_norm(x)) in the same pass (the bits of the
+//                                     two ops, one pass over memory fewer)
 //   upsample_nearest_nhwc(x, f)       [N, H, W, C] -> [N, H f, W f, C]; dx sums each f x f
 //                                     block, the same additions in the same order as
 //                                     upsample_nearest (the same bits)
@@ -12,7 +15,7 @@
 // Note [Channels-last backbone]
 //   The backbone and the detection header (pnpnet/backbone.h) run channels-last from the sparse
 //   input layer's output (sparse_conv2d writes NHWC directly) to the header's last convolution:
-//   conv2d_nhwc, group_norm_nhwc, relu, add and upsample_nearest_nhwc, as PyTorch's
+//   conv2d_nhwc, group_norm_nhwc (its ReLU fused), add_n_relu and upsample_nearest_nhwc, as PyTorch's
 //   channels_last runs a CNN. Our convolution kernels work in NHWC (Note [NHWC convolution]), so
 //   an NCHW network paid two layout copies per convolution (into NHWC and back); channels-last
 //   pays one zero-padding copy. Only the features F_bev (NCHW for the tracker) and the header's
@@ -30,7 +33,7 @@ Var<T> nchw_to_nhwc(const Var<T>& x);
 template <class T>
 Var<T> nhwc_to_nchw(const Var<T>& x);
 template <class T>
-Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps = 1e-5);
+Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, const Var<T>& bias, double eps = 1e-5, bool relu = false);
 template <class T>
 Var<T> upsample_nearest_nhwc(const Var<T>& x, int64_t factor);
 

@@ -190,16 +190,6 @@ void gemm_rows_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t gri
   }
 }
 
-// dst[j, i] = src[i, j] for src [rows, cols], in 16 x 16 tiles.
-void transpose(const float* src, int64_t rows, int64_t cols, float* dst) {
-  constexpr int64_t T = 16;
-#pragma omp parallel for if (rows * cols > (1 << 16))
-  for (int64_t j0 = 0; j0 < cols; j0 += T)
-    for (int64_t i0 = 0; i0 < rows; i0 += T)
-      for (int64_t j = j0; j < std::min(cols, j0 + T); ++j)
-        for (int64_t i = i0; i < std::min(rows, i0 + T); ++i) dst[j * rows + i] = src[i * cols + j];
-}
-
 void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
   const std::vector<TapShift> taps = forward_taps(g);
   const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
@@ -207,11 +197,12 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
   std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
   for (int64_t c = 0; c < g.cg; ++c)
     for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
-  Tensor<float> wt = Tensor<float>::empty({K * g.fg});  // [K, fg] = W^T
-  transpose(w, g.fg, K, wt.data());
   const GemmAInPlace a{op.data(), g.cg, offsets.data(), g.wo, op.wp};
+  const GemmPackB w_t = [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {  // B[r, f] = W[f, r]
+    gemm_pack_b_rowmajor(w, K, true, k0, kc, n0, nc, dst);
+  };
   if (g.nhwc) {  // the GEMM's rows are y's pixels; the bias added after, as the NCHW copy adds it
-    sgemm_driver(m, g.fg, K, 1.0f, a, pack_rows(wt.data(), g.fg), 0.0f, y, g.fg);
+    sgemm_driver(m, g.fg, K, 1.0f, a, w_t, 0.0f, y, g.fg);
     if (bias) {
 #pragma omp parallel for if (m * g.fg > (1 << 15))
       for (int64_t p = 0; p < m; ++p)
@@ -220,7 +211,7 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
     return;
   }
   Tensor<float> out = Tensor<float>::empty({m * g.fg});  // [ho wo, fg]
-  sgemm_driver(m, g.fg, K, 1.0f, a, pack_rows(wt.data(), g.fg), 0.0f, out.data(), g.fg);
+  sgemm_driver(m, g.fg, K, 1.0f, a, w_t, 0.0f, out.data(), g.fg);
   gemm_rows_to_nchw(out.data(), g.fg, g.ho, g.wo, g.wo, bias, y, g.wo, 1, g.ho * g.wo);
 }
 
@@ -239,7 +230,7 @@ void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, flo
   for (int64_t q = 0; q < np; ++q) pixel_offsets[size_t(q)] = q * g.cg;
   GemmAInPlace a{op.data(), 0, pixel_offsets.data()};
   a.row_offsets = row_offsets.data();
-  a.block_k = 256;  // the pixels in blocks of 256, as the packed driver sums them: the same dW bits as the NCHW kernels
+  a.block_k = 256;  // the pixels in blocks of 256 (measured: 128 to 512 alike, 4096 slower; the A rows stride a pixel apart)
   sgemm_driver(K, g.fg, np, 1.0f, a, pack_rows(dy_n.data(), g.fg), beta, dw_t, g.fg);
 }
 
@@ -363,21 +354,24 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
       for (int64_t gr = 0; gr < g.groups; ++gr)
         input_gradient(one, w + gr * g.fg * K, dy + (n * g.f + gr * g.fg) * P, dx + (n * g.c + gr * g.cg) * g.h * g.w);
   }
-  if (dbias && g.nhwc) {  // dy [n, P, f]: 16 channels a thread, the pixels in float blocks of 4096 added in double
-    constexpr int64_t CB = 16;
-#pragma omp parallel for if (g.f * P > (1 << 16))
-    for (int64_t f0 = 0; f0 < g.f; f0 += CB) {
-      const int64_t nf = std::min(CB, g.f - f0);
-      double total[CB] = {};
-      for (int64_t n = 0; n < g.n; ++n)
-        for (int64_t p0 = 0; p0 < P; p0 += 4096) {
-          float acc[CB] = {};
-          const float* row = dy + (n * P + p0) * g.f + f0;
-          for (int64_t p = 0; p < std::min<int64_t>(4096, P - p0); ++p, row += g.f)
-            for (int64_t j = 0; j < nf; ++j) acc[j] += row[j];
-          for (int64_t j = 0; j < nf; ++j) total[j] += double(acc[j]);
-        }
-      for (int64_t j = 0; j < nf; ++j) dbias[f0 + j] = float(total[j]);
+  if (dbias && g.nhwc) {  // dy [n P, f]: float sums over fixed chunks of pixels, vectorised over f, the chunks added in double in order
+    constexpr int64_t PC = 1024;
+    const int64_t rows = g.n * P, chunks = (rows + PC - 1) / PC;
+    std::vector<double> part(static_cast<size_t>(chunks * g.f));
+#pragma omp parallel for if (g.f * rows > (1 << 16))
+    for (int64_t ch = 0; ch < chunks; ++ch) {
+      std::vector<float> acc(static_cast<size_t>(g.f), 0.0f);
+      for (int64_t r = ch * PC; r < std::min(rows, (ch + 1) * PC); ++r) {
+        const float* row = dy + r * g.f;
+#pragma omp simd
+        for (int64_t f = 0; f < g.f; ++f) acc[size_t(f)] += row[f];
+      }
+      for (int64_t f = 0; f < g.f; ++f) part[size_t(ch * g.f + f)] = double(acc[size_t(f)]);
+    }
+    for (int64_t f = 0; f < g.f; ++f) {
+      double total = 0;
+      for (int64_t ch = 0; ch < chunks; ++ch) total += part[size_t(ch * g.f + f)];
+      dbias[f] = float(total);
     }
   } else if (dbias) {
 #pragma omp parallel for if (g.f * P > (1 << 16))

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <vector>
 
 #include "autograd/error.h"
 #include "autograd/profiler.h"
@@ -18,6 +20,64 @@ Var<T> add(const Var<T>& a, const Var<T>& b) {
     sink.add(0, g);
     sink.add(1, g);
   });
+}
+
+namespace {
+
+template <class T>
+Var<T> add_n_impl(const char* op, const std::vector<Var<T>>& xs, bool relu_after) {
+  PNP_CHECK(!xs.empty(), op, ": no inputs");
+  for (const Var<T>& x : xs)
+    PNP_CHECK(x.shape() == xs[0].shape(), op, ": every input must have one shape (no broadcasting): ", shape_str(xs[0].shape()), " and ",
+              shape_str(x.shape()));
+  Tensor<T> y = Tensor<T>::empty(xs[0].shape());
+  const int64_t n = y.numel(), chunk = 4096;
+  T* py = y.data();
+#pragma omp parallel for if (n > (1 << 16))
+  for (int64_t c0 = 0; c0 < n; c0 += chunk) {  // a chunk stays in L1 while every input is added in turn
+    const int64_t m = std::min(chunk, n - c0);
+    T* dst = py + c0;
+    std::memcpy(dst, xs[0].value().data() + c0, size_t(m) * sizeof(T));
+    for (size_t k = 1; k < xs.size(); ++k) {
+      const T* src = xs[k].value().data() + c0;
+#pragma omp simd
+      for (int64_t i = 0; i < m; ++i) dst[i] += src[i];
+    }
+    if (relu_after) {
+#pragma omp simd
+      for (int64_t i = 0; i < m; ++i) dst[i] = dst[i] > T(0) ? dst[i] : T(0);
+    }
+  }
+  const size_t count = xs.size();
+  Tensor<T> yv = relu_after ? y : Tensor<T>();
+  return record_op<T>(op, std::move(y), xs, [count, yv](const Tensor<T>& g, GradSink<T>& sink) {
+    Tensor<T> dx = g;
+    if (yv.defined()) {  // relu's backward: g [y > 0], as relu computes it
+      dx = Tensor<T>::empty(g.shape());
+      const T* pg = g.data();
+      const T* pv = yv.data();
+      T* pd = dx.data();
+      const int64_t total = g.numel();
+#pragma omp parallel for simd if (total > (1 << 16))
+      for (int64_t i = 0; i < total; ++i) pd[i] = pg[i] * T(pv[i] > T(0));
+    }
+    for (size_t k = 0; k + 1 < count; ++k) sink.add(k, static_cast<const Tensor<T>&>(dx));
+    sink.add(count - 1, std::move(dx));
+  });
+}
+
+}  // namespace
+
+template <class T>
+Var<T> add_n(const std::vector<Var<T>>& xs) {
+  PNP_PROFILE_OP("add_n");
+  return add_n_impl("add_n", xs, false);
+}
+
+template <class T>
+Var<T> add_n_relu(const std::vector<Var<T>>& xs) {
+  PNP_PROFILE_OP("add_n_relu");
+  return add_n_impl("add_n_relu", xs, true);
 }
 
 template <class T>
@@ -207,26 +267,28 @@ Var<T> softplus(const Var<T>& x, double beta, double threshold) {
       [b, th](T v, T) { return b * v > th ? T(1) : stable_sigmoid(b * v); }, kX);
 }
 
-#define PNP_INSTANTIATE_ELEMENTWISE(T)                  \
-  template Var<T> add(const Var<T>&, const Var<T>&);    \
-  template Var<T> sub(const Var<T>&, const Var<T>&);    \
-  template Var<T> mul(const Var<T>&, const Var<T>&);    \
-  template Var<T> div(const Var<T>&, const Var<T>&);    \
-  template Var<T> neg(const Var<T>&);                   \
-  template Var<T> add_scalar(const Var<T>&, double);    \
-  template Var<T> mul_scalar(const Var<T>&, double);    \
-  template Var<T> rsub_scalar(const Var<T>&, double);   \
-  template Var<T> rdiv_scalar(const Var<T>&, double);   \
-  template Var<T> exp(const Var<T>&);                   \
-  template Var<T> log(const Var<T>&);                   \
-  template Var<T> sqrt(const Var<T>&);                  \
-  template Var<T> pow(const Var<T>&, double);           \
-  template Var<T> abs(const Var<T>&);                   \
-  template Var<T> clamp(const Var<T>&, double, double); \
-  template Var<T> relu(const Var<T>&);                  \
-  template Var<T> leaky_relu(const Var<T>&, double);    \
-  template Var<T> sigmoid(const Var<T>&);               \
-  template Var<T> tanh(const Var<T>&);                  \
+#define PNP_INSTANTIATE_ELEMENTWISE(T)                    \
+  template Var<T> add(const Var<T>&, const Var<T>&);      \
+  template Var<T> sub(const Var<T>&, const Var<T>&);      \
+  template Var<T> mul(const Var<T>&, const Var<T>&);      \
+  template Var<T> div(const Var<T>&, const Var<T>&);      \
+  template Var<T> neg(const Var<T>&);                     \
+  template Var<T> add_scalar(const Var<T>&, double);      \
+  template Var<T> mul_scalar(const Var<T>&, double);      \
+  template Var<T> rsub_scalar(const Var<T>&, double);     \
+  template Var<T> rdiv_scalar(const Var<T>&, double);     \
+  template Var<T> exp(const Var<T>&);                     \
+  template Var<T> log(const Var<T>&);                     \
+  template Var<T> sqrt(const Var<T>&);                    \
+  template Var<T> pow(const Var<T>&, double);             \
+  template Var<T> abs(const Var<T>&);                     \
+  template Var<T> clamp(const Var<T>&, double, double);   \
+  template Var<T> relu(const Var<T>&);                    \
+  template Var<T> add_n(const std::vector<Var<T>>&);      \
+  template Var<T> add_n_relu(const std::vector<Var<T>>&); \
+  template Var<T> leaky_relu(const Var<T>&, double);      \
+  template Var<T> sigmoid(const Var<T>&);                 \
+  template Var<T> tanh(const Var<T>&);                    \
   template Var<T> softplus(const Var<T>&, double, double);
 PNP_INSTANTIATE_ELEMENTWISE(float)
 PNP_INSTANTIATE_ELEMENTWISE(double)

@@ -17,6 +17,10 @@
 //   sigmoid  y = 1/(1+e^-x)       dx = g y (1 - y)
 //   tanh     y = tanh x           dx = g (1 - y^2)
 //   softplus y = log(1+e^(b x))/b (x if b x > threshold)   dx = g sigmoid(b x)
+//   add_n      y = ((x0 + x1) + x2) + ...   (one shape, no broadcasting)   dx_k = g
+//   add_n_relu y = relu(add_n(xs))          dx_k = g [y > 0]
+//              one pass over memory instead of one per add; the same bits as the chain of adds
+//              (and relu) it replaces
 #pragma once
 
 #include "autograd/var.h"
@@ -31,6 +35,11 @@ template <class T>
 Var<T> mul(const Var<T>& a, const Var<T>& b);
 template <class T>
 Var<T> div(const Var<T>& a, const Var<T>& b);
+
+template <class T>
+Var<T> add_n(const std::vector<Var<T>>& xs);
+template <class T>
+Var<T> add_n_relu(const std::vector<Var<T>>& xs);
 
 template <class T>
 Var<T> neg(const Var<T>& x);

@@ -166,6 +166,26 @@ TEST(ChannelsLast, GroupNormEqualsGroupNorm) {
   }
 }
 
+TEST(ChannelsLast, FusedReluGivesTheBitsOfTheTwoOps) {
+  // group_norm_nhwc(..., relu) against group_norm_nhwc then relu; add_n_relu against a chain of
+  // adds then relu: forward and every input gradient, bit for bit.
+  const Tensor<float> x = randn<float>({1, 9, 11, 16}, 30), w = randn<float>({16}, 31), b = randn<float>({16}, 32);
+  auto run = [&](bool fused) {
+    TapeScope scope;
+    Var<float> xv = Var<float>::parameter(x.clone()), wv = Var<float>::parameter(w.clone()), bv = Var<float>::parameter(b.clone());
+    Var<float> y = fused ? group_norm_nhwc(xv, 4, wv, bv, 1e-5, true) : relu(group_norm_nhwc(xv, 4, wv, bv, 1e-5));
+    Var<float> other = Var<float>::parameter(randn<float>(x.shape(), 33)), third = Var<float>::parameter(randn<float>(x.shape(), 34));
+    Var<float> z = fused ? add_n_relu(std::vector<Var<float>>{y, other, third}) : relu((y + other) + third);
+    sum(z * Var<float>(randn<float>(x.shape(), 35))).backward();
+    return std::vector<Tensor<float>>{z.value().clone(), xv.grad().clone(),    wv.grad().clone(),
+                                      bv.grad().clone(), other.grad().clone(), third.grad().clone()};
+  };
+  const auto fused = run(true), plain = run(false);
+  for (size_t k = 0; k < fused.size(); ++k) EXPECT_TRUE(same_bits(fused[k], plain[k])) << k;
+  expect_gradcheck("group_norm_nhwc relu", [](const Vs& v) { return group_norm_nhwc(v[0], 2, v[1], v[2], 1e-5, true); },
+                   {randn<double>({1, 3, 3, 4}, 36), randn<double>({4}, 37), randn<double>({4}, 38)});
+}
+
 TEST(ChannelsLast, UpsampleEqualsUpsampleBitForBit) {
   for (int64_t f : {2, 4}) {
     const Pair<float> p =

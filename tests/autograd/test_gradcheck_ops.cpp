@@ -65,6 +65,20 @@ TEST(GradcheckElementwise, SameInputTwice) {
   expect_gradcheck("x * x + x", [](const Vs& v) { return v[0] * v[0] + v[0]; }, {randn({3, 2}, 5)});
 }
 
+TEST(GradcheckElementwise, AddN) {
+  const T a = randn({2, 3, 4}, 71), b = randn({2, 3, 4}, 72), c = randn({2, 3, 4}, 73);
+  expect_gradcheck("add_n of one", [](const Vs& v) { return add_n(v); }, {a});
+  expect_gradcheck("add_n of three", [](const Vs& v) { return add_n(v); }, {a, b, c});
+  // The sum kept away from relu's kink at 0.
+  expect_gradcheck("add_n_relu", [](const Vs& v) { return add_n_relu(v); },
+                   {away_from(a, {0.0}, 0.3), T::zeros({2, 3, 4}), T::zeros({2, 3, 4})});
+  expect_gradcheck("add_n the same input twice",
+                   [](const Vs& v) {
+                     return add_n_relu(Vs{v[0], v[0], v[1]});
+                   },
+                   {away_from(a, {0.0}, 0.3), T::zeros({2, 3, 4})});
+}
+
 TEST(GradcheckElementwise, ScalarOps) {
   const T x = randn({2, 5}, 11);
   const T x_nonzero = away_from(rand_range({2, 5}, 12, -2, 2), {0.0}, 0.4);
