@@ -7,7 +7,9 @@ Each round times every case once in PyTorch (in this process, torch.set_num_thre
 once in ours (build/bin/pnp_bench, a Google Benchmark binary, one case per call); the figures
 are medians over the rounds, so both sides see the same machine state. ratio = torch_ms /
 ours_ms: above 1 means we are faster; for the convolution and backbone cases PyTorch runs in
-both memory formats (NCHW and channels_last) and torch_ms is the faster; the online-frame cases
+both memory formats (NCHW and channels_last) and torch_ms is the faster; the convolution cases
+run ours in both too (conv2d and conv2d_nhwc) and ours_ms is our faster (the backbone runs
+channels-last inside, Note [Channels-last backbone], so its rows have one); the online-frame cases
 have no PyTorch counterpart (ours alone). GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
 three GEMM-sized products (forward, dX, dW).
 
@@ -215,19 +217,20 @@ def norm_case(group):
     return run, 0.0  # memory-bound: no GFLOP/s
 
 
-# (case name, Google Benchmark name of ours, PyTorch builder[, PyTorch builder in channels_last]):
-# where a case has both memory formats, ours is compared with the faster (oneDNN's blocked NHWC
-# kernels are PyTorch's fastest CPU path for convolutions).
+# (case name, Google Benchmark name of ours (or a pair: NCHW, channels-last), PyTorch builder[,
+# PyTorch builder in channels_last]): where a case has both memory formats, the faster of ours is
+# compared with the faster of PyTorch's (oneDNN's blocked NHWC kernels are PyTorch's fastest CPU
+# path for convolutions).
 CASES = [
     ("gemm 1024x1024x1024", "BM_GemmOurs/1024/1024/1024/real_time", lambda: gemm_case(1024, 1024, 1024)),
     ("gemm M=128 K=1152 N=25600", "BM_GemmOurs/128/1152/25600/real_time", lambda: gemm_case(128, 1152, 25600)),
-    ("conv3x3 64->128 160^2 s2 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/2/real_time", lambda: conv_case(64, 128, 160, 2),
+    ("conv3x3 64->128 160^2 s2 fwd+bwd", ("BM_Conv3x3ForwardBackward/64/128/160/2/real_time", "BM_Conv3x3ForwardBackwardNhwc/64/128/160/2/real_time"), lambda: conv_case(64, 128, 160, 2),
      lambda: conv_case(64, 128, 160, 2, channels_last=True)),
-    ("conv3x3 128->128 80^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/80/1/real_time", lambda: conv_case(128, 128, 80, 1),
+    ("conv3x3 128->128 80^2 s1 fwd+bwd", ("BM_Conv3x3ForwardBackward/128/128/80/1/real_time", "BM_Conv3x3ForwardBackwardNhwc/128/128/80/1/real_time"), lambda: conv_case(128, 128, 80, 1),
      lambda: conv_case(128, 128, 80, 1, channels_last=True)),
-    ("conv3x3 64->128 160^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/64/128/160/1/real_time", lambda: conv_case(64, 128, 160, 1),
+    ("conv3x3 64->128 160^2 s1 fwd+bwd", ("BM_Conv3x3ForwardBackward/64/128/160/1/real_time", "BM_Conv3x3ForwardBackwardNhwc/64/128/160/1/real_time"), lambda: conv_case(64, 128, 160, 1),
      lambda: conv_case(64, 128, 160, 1, channels_last=True)),
-    ("conv3x3 128->128 40^2 s1 fwd+bwd", "BM_Conv3x3ForwardBackward/128/128/40/1/real_time", lambda: conv_case(128, 128, 40, 1),
+    ("conv3x3 128->128 40^2 s1 fwd+bwd", ("BM_Conv3x3ForwardBackward/128/128/40/1/real_time", "BM_Conv3x3ForwardBackwardNhwc/128/128/40/1/real_time"), lambda: conv_case(128, 128, 40, 1),
      lambda: conv_case(128, 128, 40, 1, channels_last=True)),
     ("LSTM 128->128 T=16 B=50 fwd+bwd", "BM_LSTMForwardBackward/real_time", lstm_case),
     ("MLP 256-128-128-1 x2500 fwd+bwd", "BM_MLPForwardBackward/real_time", mlp_case),
@@ -301,6 +304,7 @@ def main():
                                   "removed_env": ["OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"],
                                   "rounds": args.rounds}}), file=sys.stderr)
     ours = {c[0]: [] for c in cases}
+    ours_nhwc = {c[0]: [] for c in cases if isinstance(c[1], tuple)}
     theirs = {c[0]: [] for c in cases}
     theirs_nhwc = {name: [] for name in built_nhwc}
     for _ in range(args.rounds):
@@ -311,12 +315,22 @@ def main():
             if name in built_nhwc:
                 theirs_nhwc[name].append(time_torch(built_nhwc[name][0]))
             time.sleep(0.05)  # let PyTorch's OpenMP threads stop spinning
-            ours[name].append(time_ours(args.bench, bench_name))
+            if isinstance(bench_name, tuple):
+                ours[name].append(time_ours(args.bench, bench_name[0]))
+                ours_nhwc[name].append(time_ours(args.bench, bench_name[1]))
+            else:
+                ours[name].append(time_ours(args.bench, bench_name))
     rows = []
     for c in cases:
         name = c[0]
         o = statistics.median(ours[name])
-        row = {"case": name, "ours_ms": round(o, 3)}
+        row = {"case": name}
+        if name in ours_nhwc:  # ours in both formats: the faster counts
+            o_nhwc = statistics.median(ours_nhwc[name])
+            row.update({"ours_nchw_ms": round(o, 3), "ours_channels_last_ms": round(o_nhwc, 3),
+                        "ours_format": "channels_last" if o_nhwc < o else "nchw"})
+            o = min(o, o_nhwc)
+        row["ours_ms"] = round(o, 3)
         if not built[name]:
             rows.append(row)
             continue
