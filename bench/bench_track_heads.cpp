@@ -17,7 +17,7 @@ static void BM_TrackHeadsFrame(benchmark::State& state) {
   TrackHeads<float> heads(c, rng);
   DetectionGrid g;
   g.x_min = -50, g.y_min = -50, g.cell_x = 1, g.cell_y = 1, g.rows = 100, g.columns = 100;
-  Var<float> map = Var<float>::parameter(Tensor<float>::normal({1, 64, 100, 100}, rng));  // [1, C, H, W]
+  Var<float> map = Var<float>::parameter(Tensor<float>::normal({1, 100, 100, 64}, rng));  // [1, H, W, C]
   const Var<float> det_xy(Tensor<float>::uniform({50, 2}, rng, -45, 45));                 // [N, 2]
   const Var<float> way_xy(Tensor<float>::uniform({800, 2}, rng, -45, 45));                // [M T, 2]
   const Var<float> det_velocity(Tensor<float>::normal({50, kVelocityFeatures}, rng));     // [N, 6]

@@ -180,16 +180,13 @@ Var<T> Detector<T>::forward(const OccupiedVoxels& voxels) {
 template <class T>
 DetectorOutput<T> Detector<T>::forward_with_features(const OccupiedVoxels& voxels, bool backbone_on_tape) {
   DetectorOutput<T> out;
-  Var<T> features;  // [1, rows / 4, columns / 4, output_channels]: the header reads it channels-last
   if (backbone_on_tape) {
-    features = backbone_->forward_nhwc(voxels);
-    out.features = nhwc_to_nchw(features);
+    out.features = backbone_->forward_nhwc(voxels);
   } else {
     NoGradGuard detached;
-    features = backbone_->forward_nhwc(voxels);
-    out.features = nhwc_to_nchw(features);
+    out.features = backbone_->forward_nhwc(voxels);
   }
-  out.header = header_->forward_nhwc(features);
+  out.header = header_->forward_nhwc(out.features);
   return out;
 }
 

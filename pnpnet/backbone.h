@@ -118,7 +118,7 @@ namespace pnp {
 
 template <class T>
 struct DetectorOutput {
-  Var<T> features;  // [1, output_channels, rows / 4, columns / 4]: F_bev, which tracking samples
+  Var<T> features;  // [1, rows / 4, columns / 4, output_channels]: F_bev, channels-last, which tracking samples
   Var<T> header;    // [1, 7 C, rows / 4, columns / 4]
 };
 

@@ -132,7 +132,7 @@ struct OnlineTrack {
 template <class T>
 struct MemoryFrame {
   int64_t frame = 0;
-  Var<T> map;  // [1, C, H, W]
+  Var<T> map;  // [1, H, W, C]: F_bev, channels-last
   TrackerFrame info;
   std::vector<BoxLabel> labels;  // the frame's ground truth of configured classes within range
 };

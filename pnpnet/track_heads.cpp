@@ -115,14 +115,14 @@ Var<T> TrackHeads<T>::forecast(const Var<T>& h) {
 
 template <class T>
 Var<T> sample_bev(const Var<T>& map, const DetectionGrid& grid, const Var<T>& xy) {
-  PNP_CHECK(map.dim() == 4 && map.size(0) == 1 && map.size(2) == grid.rows && map.size(3) == grid.columns, "sample_bev: map ",
-            shape_str(map.shape()), " is not [1, C, ", grid.rows, ", ", grid.columns, "]");
+  PNP_CHECK(map.dim() == 4 && map.size(0) == 1 && map.size(1) == grid.rows && map.size(2) == grid.columns, "sample_bev: map ",
+            shape_str(map.shape()), " is not [1, ", grid.rows, ", ", grid.columns, ", C] (channels-last)");
   PNP_CHECK(xy.dim() == 2 && xy.size(1) == 2, "sample_bev: points must be [K, 2], got ", shape_str(xy.shape()));
   // Cell (row, col) has its centre at x = x_min + (col + 0.5) cell_x: u = (x - x_min) / cell_x - 0.5.
   const Tensor<T> origin = Tensor<T>::from_data({1, 2}, {T(grid.x_min + 0.5 * grid.cell_x), T(grid.y_min + 0.5 * grid.cell_y)});
   const Tensor<T> scale = Tensor<T>::from_data({1, 2}, {T(1 / grid.cell_x), T(1 / grid.cell_y)});
   const Var<T> uv = (xy - Var<T>(origin)) * Var<T>(scale);  // [K, 2] (column, row)
-  return bilinear_sample(reshape(map, {map.size(1), grid.rows, grid.columns}), uv);
+  return bilinear_sample_nhwc(reshape(map, {grid.rows, grid.columns, map.size(3)}), uv);
 }
 
 template class TrackHeads<float>;

@@ -79,8 +79,8 @@ class TrackHeads : public Module<T> {
   std::shared_ptr<LSTM<T>> lstm_;
 };
 
-// The features of a BEV map at points of the frame's ego plane: map [1, C, H, W] (the backbone's
-// F_bev on `grid`), xy [K, 2] metres -> [K, C], bilinear, 0 outside the map. The points may carry
+// The features of a BEV map at points of the frame's ego plane: map [1, H, W, C] (the backbone's
+// F_bev on `grid`, channels-last as the backbone gives it), xy [K, 2] metres -> [K, C], bilinear, 0 outside the map. The points may carry
 // gradient (refined positions).
 template <class T>
 Var<T> sample_bev(const Var<T>& map, const DetectionGrid& grid, const Var<T>& xy);

@@ -9,6 +9,8 @@
 // Gradients flow to the map (the same weights, scattered) and to the points
 // (d/du, d/dv of the weights; at integer u or v the one-sided derivative of the floor cell,
 // as PyTorch does).
+// bilinear_sample_nhwc: the same on a channels-last map [H, W, C] (one cell's channels
+// contiguous), the same values and gradients bit for bit.
 #pragma once
 
 #include "autograd/var.h"
@@ -17,5 +19,7 @@ namespace pnp {
 
 template <class T>
 Var<T> bilinear_sample(const Var<T>& map, const Var<T>& points);
+template <class T>
+Var<T> bilinear_sample_nhwc(const Var<T>& map, const Var<T>& points);
 
 }  // namespace pnp

@@ -1,7 +1,8 @@
 // The channels-last ops (autograd/ops/channels_last.h, conv2d_nhwc): gradient checks in double,
 // and each equal to its NCHW op on permuted tensors: conv2d_nhwc's float forward, dX and dW bit
-// for bit (the same GEMMs), upsampling bit for bit, GroupNorm to float rounding (its sums run in
-// another order); results independent of the thread count; bad shapes named.
+// for bit (the same GEMMs), upsampling and bilinear sampling bit for bit, GroupNorm to float
+// rounding (its sums run in another order), the fused ReLUs bit for bit against the ops they
+// fuse; results independent of the thread count; bad shapes named.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -184,6 +185,23 @@ TEST(ChannelsLast, FusedReluGivesTheBitsOfTheTwoOps) {
   for (size_t k = 0; k < fused.size(); ++k) EXPECT_TRUE(same_bits(fused[k], plain[k])) << k;
   expect_gradcheck("group_norm_nhwc relu", [](const Vs& v) { return group_norm_nhwc(v[0], 2, v[1], v[2], 1e-5, true); },
                    {randn<double>({1, 3, 3, 4}, 36), randn<double>({4}, 37), randn<double>({4}, 38)});
+}
+
+TEST(ChannelsLast, BilinearSampleEqualsBilinearSampleBitForBit) {
+  // Points inside, on the border and off the map; map and points both get gradients.
+  const Tensor<float> map = randn<float>({5, 7, 9}, 40);  // [C, H, W]
+  const Tensor<float> pts = Tensor<float>::from_data({4, 2}, {1.3f, 2.6f, 0.0f, 6.0f, 8.5f, -0.4f, 20.0f, 3.0f});
+  auto run = [&](bool nhwc) {
+    TapeScope scope;
+    Var<float> m = Var<float>::parameter(nhwc ? permute_tensor(map, {1, 2, 0}) : map.clone()), p = Var<float>::parameter(pts.clone());
+    Var<float> y = nhwc ? bilinear_sample_nhwc(m, p) : bilinear_sample(m, p);
+    sum(y * Var<float>(randn<float>(y.shape(), 41))).backward();
+    return std::vector<Tensor<float>>{y.value().clone(), nhwc ? permute_tensor(m.grad(), {2, 0, 1}) : m.grad().clone(), p.grad().clone()};
+  };
+  const auto a = run(false), b = run(true);
+  for (size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(same_bits(a[k], b[k])) << k;
+  expect_gradcheck("bilinear_sample_nhwc", [](const Vs& v) { return bilinear_sample_nhwc(v[0], v[1]); },
+                   {randn<double>({4, 5, 3}, 42), Tensor<double>::from_data({2, 2}, {1.3, 2.6, 3.7, 0.2})});
 }
 
 TEST(ChannelsLast, UpsampleEqualsUpsampleBitForBit) {

@@ -114,7 +114,7 @@ TEST(Backbone, TheDetectorAlsoGivesItsBevFeatures) {
   Detector<double> detector(small_config(), hc, rng);
   const OccupiedVoxels v = random_voxels(6, 32, 32, 0.05, 9);
   const DetectorOutput<double> out = detector.forward_with_features(v);
-  EXPECT_EQ(out.features.shape(), (Shape{1, 16, 8, 8}));
+  EXPECT_EQ(out.features.shape(), (Shape{1, 8, 8, 16}));  // channels-last
   const Var<double> header = detector.forward(v);
   ASSERT_EQ(out.header.shape(), header.shape());
   for (int64_t i = 0; i < header.numel(); ++i) EXPECT_EQ(out.header.value()[i], header.value()[i]);

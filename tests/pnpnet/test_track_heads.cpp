@@ -84,13 +84,13 @@ TEST(TrackHeads, ANewModelNeitherMovesNorForecastsMotion) {
 TEST(TrackHeads, SampleBevReadsTheDetectionGridsCells) {
   const DetectionGrid g = small_grid();
   Rng data(3);
-  const Tensor<double> map = Tensor<double>::normal({1, 2, 8, 16}, data);
+  const Tensor<double> map = Tensor<double>::normal({1, 8, 16, 2}, data);  // channels-last
   // The centre of cell (row 3, col 5): x = -4 + 5.5 * 0.5, y = -2 + 3.5 * 0.5; and a point off the map.
   const Var<double> xy(Tensor<double>::from_data({2, 2}, {-4 + 5.5 * 0.5, -2 + 3.5 * 0.5, 100.0, 100.0}));
   const Var<double> s = sample_bev(Var<double>(map), g, xy);
   ASSERT_EQ(s.shape(), (Shape{2, 2}));
-  EXPECT_NEAR(s.value().at({0, 0}), map.at({0, 0, 3, 5}), 1e-12);
-  EXPECT_NEAR(s.value().at({0, 1}), map.at({0, 1, 3, 5}), 1e-12);
+  EXPECT_NEAR(s.value().at({0, 0}), map.at({0, 3, 5, 0}), 1e-12);
+  EXPECT_NEAR(s.value().at({0, 1}), map.at({0, 3, 5, 1}), 1e-12);
   EXPECT_EQ(s.value().at({1, 0}), 0.0);
 }
 
@@ -105,7 +105,7 @@ TEST(TrackHeads, EveryHeadsGradientInDouble) {
   const Tensor<double> weights = Tensor<double>::normal({31}, data);  // a random projection of the 31 outputs
   const IndexTensor lengths = IndexTensor::from_data({2}, {3, 1});
   // Inputs: the map, the detection points (off the cell grid's kinks), a track's sequence; then every parameter.
-  std::vector<Tensor<double>> inputs = {Tensor<double>::normal({1, 5, 8, 16}, data),
+  std::vector<Tensor<double>> inputs = {Tensor<double>::normal({1, 8, 16, 5}, data),
                                         Tensor<double>::from_data({3, 2}, {-2.13, 0.37, 1.21, -0.88, 3.04, 1.66}),
                                         Tensor<double>::normal({2, 3, 4}, data)};
   GradcheckOptions options;

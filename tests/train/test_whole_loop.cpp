@@ -183,7 +183,7 @@ TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {
   PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
   DecisionLog log = recorded(model, s);
   // A zero probe on frame 1's F_bev: its gradient is what reaches frame 1's backbone pass.
-  const Var<double> probe(Tensor<double>::zeros({1, 4, 8, 8}), true);
+  const Var<double> probe(Tensor<double>::zeros({1, 8, 8, 4}), true);  // F_bev is channels-last
   const LoopRun all = run_loop(model, s, log, {true, true, true}, {probe});
   all.last_affinity.backward();
   double reach = 0;
