@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "autograd/error.h"
@@ -143,89 +144,98 @@ Var<T> group_norm_nhwc(const Var<T>& x, int64_t groups, const Var<T>& weight, co
   }
   Tensor<T> wv = weight.defined() ? weight.value() : Tensor<T>();
   Tensor<T> xv = x.value(), yv = relu_after ? y : Tensor<T>();
-  return record_op<T>("group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
-                      [xv, yv, mean, invstd, wv, n, c, groups, cpg, pixels, count, chunks](const Tensor<T>& g_out, GradSink<T>& sink) {
-                        // The gradient at the norm's output: with the fused ReLU, relu's backward first
-                        // (g [y > 0], as relu computes it).
-                        Tensor<T> g = g_out;
-                        if (yv.defined()) {
-                          g = Tensor<T>::empty(g_out.shape());
-                          const T* pg = g_out.data();
-                          const T* pv = yv.data();
-                          T* pd = g.data();
-                          const int64_t total = g_out.numel();
-#pragma omp parallel for simd if (total > (1 << 16))
-                          for (int64_t i = 0; i < total; ++i) pd[i] = pg[i] * T(pv[i] > T(0));
-                        }
-                        // The per-(n, c) sums of g and g x, as group_norm's backward, in chunks of pixels.
-                        std::vector<double> part_g(size_t(n * chunks * c)), part_gx(size_t(n * chunks * c));
+  return record_op<T>(
+      "group_norm", std::move(y), {&x, weight.defined() ? &weight : nullptr, bias.defined() ? &bias : nullptr},
+      [xv, yv, mean, invstd, wv, n, c, groups, cpg, pixels, count, chunks](const Tensor<T>& g_out, GradSink<T>& sink) mutable {
+        // The gradient at the norm's output: with the fused ReLU, relu's backward first
+        // (g [y > 0], as relu computes it).
+        // With the fused ReLU the gradient at the norm's output is relu's backward first,
+        // g [y > 0] as relu computes it, formed where it is read (no tensor of it).
+        const Tensor<T>& g = g_out;
+        auto backward = [&](auto relu_tag) {
+          constexpr bool kRelu = decltype(relu_tag)::value;
+          // The per-(n, c) sums of g and g x, as group_norm's backward, in chunks of pixels.
+          std::vector<double> part_g(size_t(n * chunks * c)), part_gx(size_t(n * chunks * c));
 #pragma omp parallel for if (xv.numel() > (1 << 15))
-                        for (int64_t job = 0; job < n * chunks; ++job) {
-                          const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(pixels, p0 + kPixelChunk);
-                          std::vector<T> ag(static_cast<size_t>(c), T(0)), agx(static_cast<size_t>(c), T(0));
-                          for (int64_t p = p0; p < p1; ++p) {
-                            const T* gr = g.data() + (i * pixels + p) * c;
-                            const T* xr = xv.data() + (i * pixels + p) * c;
+          for (int64_t job = 0; job < n * chunks; ++job) {
+            const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(pixels, p0 + kPixelChunk);
+            std::vector<T> ag(static_cast<size_t>(c), T(0)), agx(static_cast<size_t>(c), T(0));
+            for (int64_t p = p0; p < p1; ++p) {
+              const T* gr = g.data() + (i * pixels + p) * c;
+              const T* xr = xv.data() + (i * pixels + p) * c;
+              const T* yr = kRelu ? yv.data() + (i * pixels + p) * c : nullptr;
 #pragma omp simd
-                            for (int64_t ch = 0; ch < c; ++ch) {
-                              ag[size_t(ch)] += gr[ch];
-                              agx[size_t(ch)] += gr[ch] * xr[ch];
-                            }
-                          }
-                          for (int64_t ch = 0; ch < c; ++ch)
-                            part_g[size_t(job * c + ch)] = double(ag[size_t(ch)]), part_gx[size_t(job * c + ch)] = double(agx[size_t(ch)]);
-                        }
-                        std::vector<double> sg(size_t(n * c), 0.0), sgx(size_t(n * c), 0.0);
-                        for (int64_t i = 0; i < n; ++i)
-                          for (int64_t ch = 0; ch < c; ++ch) {
-                            double a = 0, b = 0;
-                            for (int64_t k = 0; k < chunks; ++k)
-                              a += part_g[size_t((i * chunks + k) * c + ch)], b += part_gx[size_t((i * chunks + k) * c + ch)];
-                            const int64_t ng = i * groups + ch / cpg;
-                            sg[size_t(i * c + ch)] = a;
-                            sgx[size_t(i * c + ch)] = double(invstd[ng]) * (b - double(mean[ng]) * a);  // sum g xhat
-                          }
-                        Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
-                        for (int64_t ch = 0; ch < c; ++ch) {
-                          double a = 0, b = 0;
-                          for (int64_t i = 0; i < n; ++i) a += sgx[size_t(i * c + ch)], b += sg[size_t(i * c + ch)];
-                          dw[ch] = T(a), db[ch] = T(b);
-                        }
-                        if (sink.needs(0)) {
-                          // dx = is (g w - mean(dxhat) - (x - mu) is mean(dxhat xhat)) per group, as group_norm.
-                          std::vector<T> k_g(size_t(n * c)), k_x(size_t(n * c)), k_0(size_t(n * c));  // dx = k_g g + k_x x + k_0
-                          for (int64_t ng = 0; ng < n * groups; ++ng) {
-                            const int64_t i = ng / groups, g0 = ng % groups * cpg;
-                            double s1 = 0, s2 = 0;
-                            for (int64_t k = g0; k < g0 + cpg; ++k) {
-                              const double sc = wv.defined() ? double(wv[k]) : 1.0;
-                              s1 += sc * sg[size_t(i * c + k)];
-                              s2 += sc * sgx[size_t(i * c + k)];
-                            }
-                            const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng], mu = mean[ng];
-                            for (int64_t k = g0; k < g0 + cpg; ++k) {
-                              const T sc = wv.defined() ? wv[k] : T(1);
-                              k_g[size_t(i * c + k)] = is * sc;
-                              k_x[size_t(i * c + k)] = -is * is * m2;
-                              k_0[size_t(i * c + k)] = is * (mu * is * m2 - m1);
-                            }
-                          }
-                          Tensor<T> dx = Tensor<T>::empty(xv.shape());
+              for (int64_t ch = 0; ch < c; ++ch) {
+                const T gc = kRelu ? gr[ch] * T(yr[ch] > T(0)) : gr[ch];
+                ag[size_t(ch)] += gc;
+                agx[size_t(ch)] += gc * xr[ch];
+              }
+            }
+            for (int64_t ch = 0; ch < c; ++ch)
+              part_g[size_t(job * c + ch)] = double(ag[size_t(ch)]), part_gx[size_t(job * c + ch)] = double(agx[size_t(ch)]);
+          }
+          std::vector<double> sg(size_t(n * c), 0.0), sgx(size_t(n * c), 0.0);
+          for (int64_t i = 0; i < n; ++i)
+            for (int64_t ch = 0; ch < c; ++ch) {
+              double a = 0, b = 0;
+              for (int64_t k = 0; k < chunks; ++k)
+                a += part_g[size_t((i * chunks + k) * c + ch)], b += part_gx[size_t((i * chunks + k) * c + ch)];
+              const int64_t ng = i * groups + ch / cpg;
+              sg[size_t(i * c + ch)] = a;
+              sgx[size_t(i * c + ch)] = double(invstd[ng]) * (b - double(mean[ng]) * a);  // sum g xhat
+            }
+          Tensor<T> dw = Tensor<T>::empty({c}), db = Tensor<T>::empty({c});
+          for (int64_t ch = 0; ch < c; ++ch) {
+            double a = 0, b = 0;
+            for (int64_t i = 0; i < n; ++i) a += sgx[size_t(i * c + ch)], b += sg[size_t(i * c + ch)];
+            dw[ch] = T(a), db[ch] = T(b);
+          }
+          if (sink.needs(0)) {
+            // dx = is (g w - mean(dxhat) - (x - mu) is mean(dxhat xhat)) per group, as group_norm.
+            std::vector<T> k_g(size_t(n * c)), k_x(size_t(n * c)), k_0(size_t(n * c));  // dx = k_g g + k_x x + k_0
+            for (int64_t ng = 0; ng < n * groups; ++ng) {
+              const int64_t i = ng / groups, g0 = ng % groups * cpg;
+              double s1 = 0, s2 = 0;
+              for (int64_t k = g0; k < g0 + cpg; ++k) {
+                const double sc = wv.defined() ? double(wv[k]) : 1.0;
+                s1 += sc * sg[size_t(i * c + k)];
+                s2 += sc * sgx[size_t(i * c + k)];
+              }
+              const T m1 = T(s1 / double(count)), m2 = T(s2 / double(count)), is = invstd[ng], mu = mean[ng];
+              for (int64_t k = g0; k < g0 + cpg; ++k) {
+                const T sc = wv.defined() ? wv[k] : T(1);
+                k_g[size_t(i * c + k)] = is * sc;
+                k_x[size_t(i * c + k)] = -is * is * m2;
+                k_0[size_t(i * c + k)] = is * (mu * is * m2 - m1);
+              }
+            }
+            // The saved output, when nothing else holds it, is read one element before dx
+            // overwrites it there: backward needs no buffer of its own (Note [Memory reuse]).
+            const T* y_saved = kRelu ? yv.data() : nullptr;
+            Tensor<T> dx = kRelu && yv.storage_use_count() == 1 ? std::move(yv) : Tensor<T>::empty(xv.shape());
 #pragma omp parallel for if (xv.numel() > (1 << 15))
-                          for (int64_t row = 0; row < n * pixels; ++row) {
-                            const int64_t base = row / pixels * c;
-                            const T* gr = g.data() + row * c;
-                            const T* xr = xv.data() + row * c;
-                            T* dr = dx.data() + row * c;
+            for (int64_t row = 0; row < n * pixels; ++row) {
+              const int64_t base = row / pixels * c;
+              const T* gr = g.data() + row * c;
+              const T* xr = xv.data() + row * c;
+              const T* yr = kRelu ? y_saved + row * c : nullptr;
+              T* dr = dx.data() + row * c;
 #pragma omp simd
-                            for (int64_t ch = 0; ch < c; ++ch)
-                              dr[ch] = k_g[size_t(base + ch)] * gr[ch] + k_x[size_t(base + ch)] * xr[ch] + k_0[size_t(base + ch)];
-                          }
-                          sink.add(0, std::move(dx));
-                        }
-                        sink.add(1, std::move(dw));
-                        sink.add(2, std::move(db));
-                      });
+              for (int64_t ch = 0; ch < c; ++ch) {
+                const T gc = kRelu ? gr[ch] * T(yr[ch] > T(0)) : gr[ch];
+                dr[ch] = k_g[size_t(base + ch)] * gc + k_x[size_t(base + ch)] * xr[ch] + k_0[size_t(base + ch)];
+              }
+            }
+            sink.add(0, std::move(dx));
+          }
+          sink.add(1, std::move(dw));
+          sink.add(2, std::move(db));
+        };
+        if (yv.defined())
+          backward(std::true_type{});
+        else
+          backward(std::false_type{});
+      });
 }
 
 template <class T>

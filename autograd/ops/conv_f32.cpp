@@ -47,10 +47,11 @@ struct TapShift {
 // pixels whose pixel (y, x) holds src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the
 // source) at ((phase hp + y) wp + x) channels + c.
 struct NhwcOperand {
-  Tensor<float> buffer;  // [phases hp wp + slack, channels]
+  Tensor<float> buffer;         // [phases hp wp + slack, channels]
+  const float* view = nullptr;  // instead of buffer: an NHWC source already laid out so (no padding, one phase)
   int64_t hp = 0, wp = 0, top = 0, left = 0;
   int64_t pixel_offset(const TapShift& t) const { return t.phase * hp * wp + (t.dy + top) * wp + (t.dx + left); }
-  const float* data() const { return buffer.data(); }
+  const float* data() const { return view ? view : buffer.data(); }
 };
 
 // dst[i] = src[2 i] for i in [0, 8) (reads src[0, 15) only).
@@ -75,6 +76,12 @@ NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int6
   op.top = -dy_min, op.left = -dx_min;
   op.hp = std::max(hs, grid_h + dy_max) + op.top;
   op.wp = std::max(std::max(ws, grid_w + dx_max) + op.left, grid_w);
+  if (src_nhwc && sh == 1 && sw == 1 && op.hp == src_h && op.wp == src_w && op.top == 0 && op.left == 0) {
+    // Every tap reads inside the image (1x1 at stride 1): the padded copy would equal the source,
+    // and no read runs past it (rows past the last are clamped, no padding columns).
+    op.view = src;
+    return op;
+  }
   const int64_t phases = sh * sw, pixels = phases * op.hp * op.wp, slack = op.wp + 2 * MR;
   op.buffer = Tensor<float>::empty({(pixels + slack) * channels});
   float* dst = op.buffer.data();
@@ -221,8 +228,22 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
 // B[q, f] = dY's pixel q.
 void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_t) {
   const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);                 // [phases, hp, wp, cg]
-  const NhwcOperand dy_n = nhwc_operand(dy, g.nhwc, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);  // [ho, wp, fg]
+  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
+  // B[q, f] = dY's pixel q = u wp + v of the padded grid (0 for v >= wo): NCHW dY is copied so,
+  // NHWC dY is packed straight from where it lies.
+  const NhwcOperand dy_n = g.nhwc ? NhwcOperand() : nhwc_operand(dy, false, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);
+  const int64_t wp = op.wp, wo = g.wo, fg = g.fg;
+  const GemmPackB pack_dy = g.nhwc ? GemmPackB([=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+    for (int64_t j = 0; j < nc; j += kGemmNR) {
+      const int64_t cols = std::min(kGemmNR, nc - j);
+      for (int64_t q = k0; q < k0 + kc; ++q, dst += kGemmNR) {
+        const int64_t u = q / wp, v = q % wp;
+        if (v < wo) std::memcpy(dst, dy + (u * wo + v) * fg + n0 + j, size_t(cols) * sizeof(float));
+        std::memset(dst + (v < wo ? cols : 0), 0, size_t(kGemmNR - (v < wo ? cols : 0)) * sizeof(float));
+      }
+    }
+  })
+                                   : pack_rows(dy_n.data(), g.fg);
   const int64_t np = g.ho * op.wp, K = g.k(), taps_n = g.kh * g.kw;
   std::vector<int64_t> row_offsets(static_cast<size_t>(K)), pixel_offsets(static_cast<size_t>(np));  // A row (t, c); A column q
   for (int64_t t = 0; t < taps_n; ++t)
@@ -231,7 +252,7 @@ void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, flo
   GemmAInPlace a{op.data(), 0, pixel_offsets.data()};
   a.row_offsets = row_offsets.data();
   a.block_k = 256;  // the pixels in blocks of 256 (measured: 128 to 512 alike, 4096 slower; the A rows stride a pixel apart)
-  sgemm_driver(K, g.fg, np, 1.0f, a, pack_rows(dy_n.data(), g.fg), beta, dw_t, g.fg);
+  sgemm_driver(K, g.fg, np, 1.0f, a, pack_dy, beta, dw_t, g.fg);
 }
 
 // Kernel taps a that reach input coordinates ≡ phase (mod stride), with the output offset

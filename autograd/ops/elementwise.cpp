@@ -50,12 +50,14 @@ Var<T> add_n_impl(const char* op, const std::vector<Var<T>>& xs, bool relu_after
   }
   const size_t count = xs.size();
   Tensor<T> yv = relu_after ? y : Tensor<T>();
-  return record_op<T>(op, std::move(y), xs, [count, yv](const Tensor<T>& g, GradSink<T>& sink) {
+  return record_op<T>(op, std::move(y), xs, [count, yv](const Tensor<T>& g, GradSink<T>& sink) mutable {
     Tensor<T> dx = g;
     if (yv.defined()) {  // relu's backward: g [y > 0], as relu computes it
-      dx = Tensor<T>::empty(g.shape());
-      const T* pg = g.data();
+      // The saved output, when nothing else holds it, is read one element before dx overwrites
+      // it there (Note [Memory reuse]).
       const T* pv = yv.data();
+      dx = yv.storage_use_count() == 1 ? std::move(yv) : Tensor<T>::empty(g.shape());
+      const T* pg = g.data();
       T* pd = dx.data();
       const int64_t total = g.numel();
 #pragma omp parallel for simd if (total > (1 << 16))

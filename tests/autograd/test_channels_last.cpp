@@ -187,6 +187,33 @@ TEST(ChannelsLast, FusedReluGivesTheBitsOfTheTwoOps) {
                    {randn<double>({1, 3, 3, 4}, 36), randn<double>({4}, 37), randn<double>({4}, 38)});
 }
 
+TEST(ChannelsLast, FusedReluWritesItsGradientOverItsSavedOutput) {
+  // With no Var holding the fused op's output at backward time, dx takes the saved output's
+  // buffer: the same bits as the unfused ops, with one full-size buffer fewer at the peak.
+  const Tensor<float> x = randn<float>({1, 64, 64, 32}, 50), w = randn<float>({32}, 51), b = randn<float>({32}, 52);
+  const Tensor<float> r = randn<float>(x.shape(), 53), other = randn<float>(x.shape(), 54);
+  CachingAllocator& allocator = CachingAllocator::instance();
+  auto run = [&](bool fused, double& peak_mb) {
+    TapeScope scope;
+    Var<float> xv = Var<float>::parameter(x.clone()), wv = Var<float>::parameter(w.clone()), bv = Var<float>::parameter(b.clone());
+    const Var<float> o(other), rv(r);
+    const int64_t before = allocator.stats().bytes_in_use;
+    allocator.reset_peak();
+    {
+      const Var<float> loss = fused ? sum(add_n_relu(std::vector<Var<float>>{group_norm_nhwc(xv, 4, wv, bv, 1e-5, true), o}) * rv)
+                                    : sum(relu(relu(group_norm_nhwc(xv, 4, wv, bv, 1e-5)) + o) * rv);
+      loss.backward();
+    }
+    peak_mb = double(allocator.stats().peak_bytes_in_use - before) / 1e6;
+    return std::vector<Tensor<float>>{xv.grad().clone(), wv.grad().clone(), bv.grad().clone()};
+  };
+  double peak_fused = 0, peak_plain = 0;
+  const auto fused = run(true, peak_fused), plain = run(false, peak_plain);
+  for (size_t k = 0; k < fused.size(); ++k) EXPECT_TRUE(same_bits(fused[k], plain[k])) << k;
+  const double tensor_mb = double(x.numel()) * sizeof(float) / 1e6;
+  EXPECT_LT(peak_fused, peak_plain - 0.9 * tensor_mb) << "fused " << peak_fused << " MB, unfused " << peak_plain << " MB";
+}
+
 TEST(ChannelsLast, BilinearSampleEqualsBilinearSampleBitForBit) {
   // Points inside, on the border and off the map; map and points both get gradients.
   const Tensor<float> map = randn<float>({5, 7, 9}, 40);  // [C, H, W]
