@@ -275,9 +275,28 @@ void gemm_pack_a_rowmajor(const float* a, int64_t lda, bool trans, int64_t m0, i
   }
 }
 
+namespace {
+
+// Packs kc rows of 32 contiguous values (src rows ld apart) into dst (64-byte aligned): two
+// vector copies a row instead of a memcpy call.
+__attribute__((target("avx512f"))) void pack_rows_of_32(const float* src, int64_t ld, int64_t kc, float* dst) {
+  for (int64_t p = 0; p < kc; ++p, src += ld, dst += 32) {
+    _mm512_store_ps(dst, _mm512_loadu_ps(src));
+    _mm512_store_ps(dst + 16, _mm512_loadu_ps(src + 16));
+  }
+}
+
+}  // namespace
+
 void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+  static_assert(NR == 32, "pack_rows_of_32 packs 32-wide panels");
   for (int64_t j = 0; j < nc; j += NR) {
     const int64_t cols = std::min(NR, nc - j);
+    if (!trans && cols == NR && (reinterpret_cast<uintptr_t>(dst) & 63) == 0 && sgemm_kernel_available()) {
+      pack_rows_of_32(b + k0 * ldb + n0 + j, ldb, kc, dst);
+      dst += kc * NR;
+      continue;
+    }
     if (!trans) {  // B[k, n]: each k gives NR contiguous values
       for (int64_t p = 0; p < kc; ++p) {
         const float* src = b + (k0 + p) * ldb + n0 + j;
