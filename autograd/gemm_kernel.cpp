@@ -305,7 +305,13 @@ void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, i
         dst += NR;
       }
     } else {  // B^T[k, n] = B[n, k]
-      for (int64_t p = 0; p < kc; ++p) {
+      int64_t p = 0;
+      if (cols == NR && sgemm_kernel_available())  // full panels: 8 x 8 blocks transposed in registers
+        for (; p + 8 <= kc; p += 8) {
+          for (int64_t q = 0; q < NR; q += 8) transpose_8x8(b + (n0 + j + q) * ldb + k0 + p, ldb, dst + q, NR, nullptr);
+          dst += 8 * NR;
+        }
+      for (; p < kc; ++p) {
         int64_t q = 0;
         for (; q < cols; ++q) dst[q] = b[(n0 + j + q) * ldb + k0 + p];
         for (; q < NR; ++q) dst[q] = 0.0f;
