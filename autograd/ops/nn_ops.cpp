@@ -56,27 +56,53 @@ Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias) {
                       });
 }
 
+// exp in float without a call into libm, so the LSTM's loops over it vectorise: 2^n e^r with
+// n = round(x / ln 2) and r = x - n ln 2 (ln 2 in two parts, n ln2_hi exact), e^r by its degree-6
+// Taylor polynomial on |r| <= ln 2 / 2 (relative error < 1e-7, about an ulp); x is clamped to
+// [-87, 88], where 2^n stays a normal float.
+static inline float exp_f32(float x) {
+  x = x < -87.0f ? -87.0f : (x > 88.0f ? 88.0f : x);
+  const float t = x * 1.44269504088896341f;
+  const float n = (t + 12582912.0f) - 12582912.0f;  // round to nearest: 1.5 * 2^23 pushes the fraction out
+  const float r = (x - n * 0.693145751953125f) - n * 1.428606765330187e-06f;
+  float p = 1.0f / 720;
+  p = p * r + 1.0f / 120;
+  p = p * r + 1.0f / 24;
+  p = p * r + 1.0f / 6;
+  p = p * r + 0.5f;
+  p = p * r + 1.0f;
+  p = p * r + 1.0f;
+  const int32_t bits = (int32_t(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof(scale));
+  return p * scale;
+}
+
+// Double: libm. Float: branch-free on exp_f32 (1 / (1 + e^-v) is exact to rounding on both sides:
+// e^-v is clamped, never inf).
 template <class T>
 static T sigmoid_of(T v) {
-  return v >= T(0) ? T(1) / (T(1) + std::exp(-v)) : std::exp(v) / (T(1) + std::exp(v));
+  if constexpr (std::is_same_v<T, double>) {
+    return v >= T(0) ? T(1) / (T(1) + std::exp(-v)) : std::exp(v) / (T(1) + std::exp(v));
+  } else {
+    return 1.0f / (1.0f + exp_f32(-v));
+  }
 }
 
 // tanh through one exp (libm's tanhf is several times slower): tanh v = sign(v) (1 - e) / (1 + e)
 // with e = exp(-2 |v|), which cannot overflow; below |v| = 1/16, where 1 - e cancels, the series
-// v - v^3/3 + 2 v^5/15 - 17 v^7/315 (relative error < 1e-9 there). Double uses std::tanh.
+// v - v^3/3 + 2 v^5/15 - 17 v^7/315 (relative error < 1e-9 there), both computed and one
+// selected (no branch). Double uses std::tanh.
 template <class T>
 static T tanh_of(T v) {
   if constexpr (std::is_same_v<T, double>) {
     return std::tanh(v);
   } else {
-    const T a = std::abs(v);
-    if (a < T(0.0625)) {
-      const T v2 = v * v;
-      return v * (T(1) + v2 * (T(-1.0 / 3) + v2 * (T(2.0 / 15) + v2 * T(-17.0 / 315))));
-    }
-    const T e = std::exp(T(-2) * a);
-    const T t = (T(1) - e) / (T(1) + e);
-    return v < T(0) ? -t : t;
+    const float a = v < 0.0f ? -v : v, v2 = v * v;
+    const float series = v * (1.0f + v2 * (-1.0f / 3 + v2 * (2.0f / 15 + v2 * (-17.0f / 315))));
+    const float e = exp_f32(-2.0f * a);
+    const float t = (1.0f - e) / (1.0f + e);
+    return a < 0.0625f ? series : (v < 0.0f ? -t : t);
   }
 }
 
