@@ -42,24 +42,26 @@ void for_each_tap(const int64_t* cells, const Geometry& g, int64_t begin, int64_
   }
 }
 
-// The cells whose taps reach each band of output rows [band out_rows / bands, (band + 1)
-// out_rows / bands), in cell order (a cell reaches one band or two), so that each band visits only
-// its own cells and every output pixel still adds its contributions in the order of a scan of all.
-std::vector<std::vector<int64_t>> cells_by_band(const OccupiedVoxels& in, const Geometry& g, int64_t bands) {
-  std::vector<int64_t> band_of_row(static_cast<size_t>(g.out_rows));
-  for (int64_t b = 0; b < bands; ++b)
-    for (int64_t y = b * g.out_rows / bands; y < (b + 1) * g.out_rows / bands; ++y) band_of_row[size_t(y)] = b;
-  std::vector<std::vector<int64_t>> out(static_cast<size_t>(bands));
+// The cells bucketed by their input row, in cell order within a row (channel, then column): a
+// counting sort, O(cells). A band of output rows then visits the input rows that reach it, in
+// order, and each row's cells write to the kh / sh output rows around it, which stay in cache
+// (in cell order, channel-major, every channel swept the whole output). Every output pixel adds
+// its contributions in the order (input row, channel, column), whatever the bands.
+struct CellsByRow {
+  std::vector<int64_t> start;  // [rows + 1]: row r's cells are cells[start[r], start[r + 1])
+  std::vector<int64_t> cells;
+};
+
+CellsByRow cells_by_row(const OccupiedVoxels& in, const Geometry& g) {
+  CellsByRow out;
+  out.start.assign(size_t(g.rows + 1), 0);
   const int64_t* cells = in.cells.data();
-  for (int64_t k = 0; k < in.cells.numel(); ++k) {
-    const int64_t r = (cells[k] / g.columns) % g.rows;
-    // Output rows y = (r + ph - a) / sh for the taps a in [0, kh) that divide evenly.
-    const int64_t lo = r + g.ph - (g.kh - 1), hi = r + g.ph;
-    const int64_t y_min = std::max<int64_t>(0, lo <= 0 ? 0 : (lo + g.sh - 1) / g.sh);
-    const int64_t y_max = std::min<int64_t>(g.out_rows - 1, hi < 0 ? -1 : hi / g.sh);
-    if (y_min > y_max) continue;
-    for (int64_t b = band_of_row[size_t(y_min)]; b <= band_of_row[size_t(y_max)]; ++b) out[size_t(b)].push_back(cells[k]);
-  }
+  const int64_t n = in.cells.numel();
+  for (int64_t k = 0; k < n; ++k) ++out.start[size_t((cells[k] / g.columns) % g.rows + 1)];
+  for (int64_t r = 0; r < g.rows; ++r) out.start[size_t(r + 1)] += out.start[size_t(r)];
+  out.cells.resize(size_t(n));
+  std::vector<int64_t> next(out.start.begin(), out.start.end() - 1);
+  for (int64_t k = 0; k < n; ++k) out.cells[size_t(next[size_t((cells[k] / g.columns) % g.rows)]++)] = cells[k];
   return out;
 }
 
@@ -105,17 +107,20 @@ Var<T> sparse_conv2d(const OccupiedVoxels& input, const Var<T>& weight, const Va
     T* out = hwc.data();
     const T* w = wt.data();
     const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(g.out_rows, 4 * omp_get_max_threads()));
-    const std::vector<std::vector<int64_t>> band_cells = cells_by_band(input, g, bands);
+    const CellsByRow by_row = cells_by_row(input, g);
 #pragma omp parallel for schedule(dynamic, 1)
     for (int64_t band = 0; band < bands; ++band) {
       const int64_t y0 = band * g.out_rows / bands, y1 = (band + 1) * g.out_rows / bands;
-      const std::vector<int64_t>& mine = band_cells[size_t(band)];
-      for_each_tap(mine.data(), g, 0, int64_t(mine.size()), y0, y1, [&](int64_t c, int64_t y, int64_t x, int64_t a, int64_t b) {
-        T* dst = out + (y * g.out_columns + x) * F;
-        const T* src = w + (c * taps + a * g.kw + b) * F;
+      // Input rows r = y sh - ph + a reach output rows [y0, y1).
+      const int64_t r0 = std::max<int64_t>(0, y0 * g.sh - g.ph), r1 = std::min<int64_t>(g.rows, (y1 - 1) * g.sh - g.ph + g.kh);
+      if (r0 >= r1) continue;
+      for_each_tap(by_row.cells.data(), g, by_row.start[size_t(r0)], by_row.start[size_t(r1)], y0, y1,
+                   [&](int64_t c, int64_t y, int64_t x, int64_t a, int64_t b) {
+                     T* dst = out + (y * g.out_columns + x) * F;
+                     const T* src = w + (c * taps + a * g.kw + b) * F;
 #pragma omp simd
-        for (int64_t f = 0; f < F; ++f) dst[f] += src[f];
-      });
+                     for (int64_t f = 0; f < F; ++f) dst[f] += src[f];
+                   });
     }
   }
   Tensor<T> y;

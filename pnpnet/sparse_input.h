@@ -4,9 +4,11 @@
 //   y[f, i, j] = bias[f] + sum over occupied (c, r, q) with r = i s - p + a, q = j s - p + b of weight[f, c, a, b],
 // the dense conv2d of the occupancy grid (autograd/ops/conv.h) exactly, summed in another order.
 // Only the weight and bias get gradients (the occupancy is data).
-//   Forward: every output row band on its own thread scatters the weight columns of the cells
-//   that reach it, into an [HO, WO, F] buffer (contiguous over filters): the channels-last
-//   output itself, or one transpose to NCHW.
+//   Forward: the cells bucketed by input row; every output row band on its own thread scatters
+//   the weight columns of the rows' cells that reach it, row by row (so the writes stay in
+//   cache), into an [HO, WO, F] buffer (contiguous over filters): the channels-last output
+//   itself, or one transpose to NCHW. A pixel sums its contributions in (input row, channel,
+//   column) order at any thread count.
 //   Backward: dW[f, c, :, :] only gathers from cells of channel c, so channels are split over
 //   threads: no races, and the result does not depend on the thread count.
 #pragma once
