@@ -62,7 +62,7 @@ void run_one_gradient(benchmark::State& state, int part) {
   ConvCase c(state, true);
   Var<float> x = part == 0 ? c.x : Var<float>(c.x.value()), w = part == 1 ? c.w : Var<float>(c.w.value());
   for (auto _ : state) {
-    Var<float> y = c.nhwc ? conv2d_nhwc(x, w, Var<float>(), c.opt) : conv2d(x, w, Var<float>(), c.opt);
+    Var<float> y = conv2d_nhwc(x, w, Var<float>(), c.opt);
     y.backward(c.gy);
     x.zero_grad();
     w.zero_grad();

@@ -18,10 +18,10 @@
 //   conv2d_nhwc, group_norm_nhwc (its ReLU fused), add_n_relu and upsample_nearest_nhwc, as PyTorch's
 //   channels_last runs a CNN. Our convolution kernels work in NHWC (Note [NHWC convolution]), so
 //   an NCHW network paid two layout copies per convolution (into NHWC and back); channels-last
-//   pays one zero-padding copy. Only the features F_bev (NCHW for the tracker) and the header's
-//   output change layout, once each. The convolutions give conv2d's bits; group_norm_nhwc sums
-//   its statistics in another order than group_norm (its last bits differ), so training from one
-//   seed logged other last digits from this change on (docs/architecture.md, Note [GEMM kernel]).
+//   pays one zero-padding copy. F_bev stays NHWC (the tracker samples it with
+//   bilinear_sample_nhwc, ops/sample.h); only the header's output changes layout, once. The convolutions give conv2d's bits;
+//   group_norm_nhwc sums its statistics in another order than group_norm (its last bits differ), so training from one seed logged other
+//   last digits from this change on (docs/architecture.md, Note [GEMM kernel]).
 #pragma once
 
 #include "autograd/var.h"

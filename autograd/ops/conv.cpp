@@ -175,7 +175,7 @@ Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, con
   // One GEMM-equivalent. The fast path reports it here; the plain path's gemm calls report theirs.
   const double flops = 2.0 * double(g.n) * double(g.f) * double(g.k()) * double(g.p());
   const Shape y_nchw{g.n, g.f, g.ho, g.wo};
-  Tensor<T> y = Tensor<T>::empty(nhwc && fast ? Shape{g.n, g.ho, g.wo, g.f} : y_nchw);
+  Tensor<T> y = Tensor<T>::empty(nhwc && fast ? Shape{g.n, g.ho, g.wo, g.f} : y_nchw);  // [N, HO, WO, F] (fast NHWC) or [N, F, HO, WO]
   const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
   // dW reads x, dX reads w: save each only when the other needs a gradient.
   Tensor<T> xv = weight.requires_grad() ? (copies ? to_nchw(x.value()) : x.value()) : Tensor<T>();
@@ -193,7 +193,7 @@ Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, con
                       [g, xv, wv, x_shape, w_shape, flops, fast, copies](const Tensor<T>& gy, GradSink<T>& sink) {
                         // The kernels' layout: x_shape is NCHW, so NHWC buffers take the permuted shape.
                         const Shape dx_shape = g.nhwc ? Shape{x_shape[0], x_shape[2], x_shape[3], x_shape[1]} : x_shape;
-                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(dx_shape) : Tensor<T>();
+                        Tensor<T> dx = sink.needs(0) ? Tensor<T>::empty(dx_shape) : Tensor<T>();  // x's shape in the kernels' layout
                         Tensor<T> dw = sink.needs(1) ? Tensor<T>::empty(w_shape) : Tensor<T>();
                         Tensor<T> db = sink.needs(2) ? Tensor<T>::empty({g.f}) : Tensor<T>();
                         T* pdx = dx.defined() ? dx.data() : nullptr;

@@ -9,7 +9,8 @@
 //
 // conv2d_nhwc: the same convolution on channels-last tensors, x [N, H, W, C] -> y [N, HO, WO, F]
 // (weight and bias as above, so a checkpoint serves both), groups 1 only: PyTorch's
-// channels_last. The float kernels then copy nothing but the zero-padded operand, and the
+// channels_last. The float kernels then copy nothing but the zero-padded operands (none for a
+// 1x1 stride-1 input; dW packs dY from the tensor), and the
 // forward, dX and dW carry the same bits as conv2d's (the bias gradient is summed in another
 // order). double, or float without our kernel, runs conv2d's kernels on permuted copies. Note
 // [Channels-last backbone] (autograd/ops/channels_last.h) says where it is used.

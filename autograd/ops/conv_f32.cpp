@@ -4,7 +4,9 @@
 //
 // Note [NHWC convolution]
 //   Each operand (x for the forward and dW, dY for dX and dW) is copied once into a zero-padded
-//   NHWC buffer, one plane per stride phase, in which a kernel tap is a constant shift: output
+//   NHWC buffer, one plane per stride phase (channels-last tensors, conv2d_nhwc: an NHWC operand
+//   that needs no padding, a 1x1 stride-1 input, is read where it lies, and dW packs NHWC dY
+//   straight from the tensor), in which a kernel tap is a constant shift: output
 //   pixel (u, v), at q = u wp + v on the padded grid, reads buffer pixel q + pixel_offset(tap).
 //   Then every product is a GEMM whose left operand is read where it lies (GemmAInPlace), so no
 //   im2col matrix is ever formed or packed; only the right operand (weights, or dY's pixels for
@@ -76,9 +78,11 @@ NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int6
   op.top = -dy_min, op.left = -dx_min;
   op.hp = std::max(hs, grid_h + dy_max) + op.top;
   op.wp = std::max(std::max(ws, grid_w + dx_max) + op.left, grid_w);
-  if (src_nhwc && sh == 1 && sw == 1 && op.hp == src_h && op.wp == src_w && op.top == 0 && op.left == 0) {
-    // Every tap reads inside the image (1x1 at stride 1): the padded copy would equal the source,
-    // and no read runs past it (rows past the last are clamped, no padding columns).
+  const bool one_tap = dy_min == 0 && dy_max == 0 && dx_min == 0 && dx_max == 0;
+  if (src_nhwc && one_tap && sh == 1 && sw == 1 && grid_h == src_h && grid_w == src_w) {
+    // One tap at no shift over the whole image (a 1x1 convolution at stride 1, or dY itself):
+    // the padded copy would equal the source, and no read runs past it (hp, wp = the image, no
+    // padding columns; rows past the last are clamped).
     op.view = src;
     return op;
   }

@@ -30,7 +30,7 @@ Var<T> add_n_impl(const char* op, const std::vector<Var<T>>& xs, bool relu_after
   for (const Var<T>& x : xs)
     PNP_CHECK(x.shape() == xs[0].shape(), op, ": every input must have one shape (no broadcasting): ", shape_str(xs[0].shape()), " and ",
               shape_str(x.shape()));
-  Tensor<T> y = Tensor<T>::empty(xs[0].shape());
+  Tensor<T> y = Tensor<T>::empty(xs[0].shape());  // the inputs' shape
   const int64_t n = y.numel(), chunk = 4096;
   T* py = y.data();
 #pragma omp parallel for if (n > (1 << 16))

@@ -58,12 +58,12 @@ Var<T> linear(const Var<T>& x, const Var<T>& weight, const Var<T>& bias) {
 
 // exp in float without a call into libm, so the LSTM's loops over it vectorise: 2^n e^r with
 // n = round(x / ln 2) and r = x - n ln 2 (ln 2 in two parts, n ln2_hi exact), e^r by its degree-6
-// Taylor polynomial on |r| <= ln 2 / 2 (relative error < 1e-7, about an ulp); x is clamped to
-// [-87, 88], where 2^n stays a normal float.
+// Taylor polynomial on |r| <= ln 2 / 2 (relative error < 2e-7, one or two ulps); x is clamped
+// to [-87, 88], where 2^n stays a normal float; NaN stays NaN (r carries it; n is read as 0).
 static inline float exp_f32(float x) {
   x = x < -87.0f ? -87.0f : (x > 88.0f ? 88.0f : x);
   const float t = x * 1.44269504088896341f;
-  const float n = (t + 12582912.0f) - 12582912.0f;  // round to nearest: 1.5 * 2^23 pushes the fraction out
+  float n = (t + 12582912.0f) - 12582912.0f;  // round to nearest: 1.5 * 2^23 pushes the fraction out
   const float r = (x - n * 0.693145751953125f) - n * 1.428606765330187e-06f;
   float p = 1.0f / 720;
   p = p * r + 1.0f / 120;
@@ -72,6 +72,7 @@ static inline float exp_f32(float x) {
   p = p * r + 0.5f;
   p = p * r + 1.0f;
   p = p * r + 1.0f;
+  n = n == n ? n : 0.0f;  // NaN: converting it to an integer is undefined
   const int32_t bits = (int32_t(n) + 127) << 23;
   float scale;
   std::memcpy(&scale, &bits, sizeof(scale));

@@ -88,6 +88,8 @@ std::vector<ConvCase> conv_cases() {
           {"3x3 s2, 12 channels, 20 filters", {1, 12, 10, 13}, {20, 12, 3, 3}, Conv2dOptions().set_stride(2).set_padding(1)},
           {"1x1, batch 2", {2, 12, 6, 5}, {7, 12, 1, 1}, Conv2dOptions()},
           {"dilation 2", {1, 4, 8, 8}, {6, 4, 3, 3}, Conv2dOptions().set_dilation(2).set_padding(2)},
+          {"3x3 s1 no padding", {1, 8, 9, 11}, {10, 8, 3, 3}, Conv2dOptions()},
+          {"1x1 s2", {1, 12, 7, 9}, {5, 12, 1, 1}, Conv2dOptions().set_stride(2)},
           {"asymmetric stride and padding", {1, 5, 7, 6}, {9, 5, 3, 3}, asym}};
 }
 
@@ -212,6 +214,29 @@ TEST(ChannelsLast, FusedReluWritesItsGradientOverItsSavedOutput) {
   for (size_t k = 0; k < fused.size(); ++k) EXPECT_TRUE(same_bits(fused[k], plain[k])) << k;
   const double tensor_mb = double(x.numel()) * sizeof(float) / 1e6;
   EXPECT_LT(peak_fused, peak_plain - 0.9 * tensor_mb) << "fused " << peak_fused << " MB, unfused " << peak_plain << " MB";
+  // A Var (or a view of it) still holding the output keeps it: backward then takes a buffer of its own.
+  TapeScope scope;
+  Var<float> xv = Var<float>::parameter(x.clone());
+  const Var<float> y = group_norm_nhwc(xv, 4, Var<float>(), Var<float>(), 1e-5, true);
+  const Var<float> s = add_n_relu(std::vector<Var<float>>{y, Var<float>(other)});
+  const Tensor<float> y_before = y.value().clone(), view = s.value().reshape({-1}), s_before = s.value().clone();
+  sum(s * Var<float>(r)).backward();
+  EXPECT_TRUE(same_bits(y.value(), y_before));
+  EXPECT_TRUE(same_bits(s.value(), s_before));
+  EXPECT_TRUE(same_bits(view.reshape(s_before.shape()), s_before));
+}
+
+TEST(ChannelsLast, AddNIsTheChainOfAddsBitForBit) {
+  const Tensor<float> a = randn<float>({2, 300, 70}, 60), b = randn<float>({2, 300, 70}, 61), c = randn<float>({2, 300, 70}, 62);
+  auto run = [&](bool fused) {
+    TapeScope scope;
+    Var<float> av = Var<float>::parameter(a.clone()), bv = Var<float>::parameter(b.clone()), cv = Var<float>::parameter(c.clone());
+    const Var<float> y = fused ? add_n(std::vector<Var<float>>{av, bv, cv, av}) : ((av + bv) + cv) + av;
+    sum(y * Var<float>(randn<float>(a.shape(), 63))).backward();
+    return std::vector<Tensor<float>>{y.value().clone(), av.grad().clone(), bv.grad().clone(), cv.grad().clone()};
+  };
+  const auto fused = run(true), plain = run(false);
+  for (size_t k = 0; k < fused.size(); ++k) EXPECT_TRUE(same_bits(fused[k], plain[k])) << k;
 }
 
 TEST(ChannelsLast, BilinearSampleEqualsBilinearSampleBitForBit) {
@@ -242,15 +267,18 @@ TEST(ChannelsLast, UpsampleEqualsUpsampleBitForBit) {
 }
 
 TEST(ChannelsLast, DoesNotDependOnTheThreadCount) {
-  const Tensor<float> x = randn<float>({1, 40, 36, 32}, 26), w = randn<float>({32, 32, 3, 3}, 27, 0.2);
+  // Sizes above the ops' parallel thresholds (2^15 values): conv, GroupNorm with its ReLU,
+  // upsampling and add_n_relu, forward and backward.
+  const Tensor<float> x = randn<float>({1, 80, 72, 32}, 26), w = randn<float>({32, 32, 3, 3}, 27, 0.2);
   auto run = [&](int threads) {
     omp_set_num_threads(threads);
     TapeScope scope;
     Var<float> xv = Var<float>::parameter(x.clone()), wv = Var<float>::parameter(w.clone());
-    Var<float> y = group_norm_nhwc(conv2d_nhwc(xv, wv, Var<float>(), Conv2dOptions().set_stride(2).set_padding(1)), 8, Var<float>(),
-                                   Var<float>(), 1e-5);
-    sum(y * y).backward();
-    return std::vector<Tensor<float>>{y.value().clone(), xv.grad().clone(), wv.grad().clone()};
+    const Conv2dOptions s2 = Conv2dOptions().set_stride(2).set_padding(1);
+    Var<float> y = group_norm_nhwc(conv2d_nhwc(xv, wv, Var<float>(), s2), 8, Var<float>(), Var<float>(), 1e-5, true);  // [1, 40, 36, 32]
+    Var<float> z = add_n_relu(std::vector<Var<float>>{upsample_nearest_nhwc(y, 2), xv});                               // [1, 80, 72, 32]
+    sum(z * z).backward();
+    return std::vector<Tensor<float>>{z.value().clone(), xv.grad().clone(), wv.grad().clone()};
   };
   const int saved = omp_get_max_threads();
   const auto one = run(1), two = run(2);
