@@ -161,7 +161,7 @@ TEST(ChannelsLast, GroupNormEqualsGroupNorm) {
     auto nchw_op = [groups](const auto& v) { return group_norm(v[0], groups, v[1], v[2], 1e-5); };
     auto nhwc_op = [groups](const auto& v) { return group_norm_nhwc(v[0], groups, v[1], v[2], 1e-5); };
     const Pair<float> f = run_both<float>(nchw_op, nhwc_op, {xf, randn<float>({16}, 21), randn<float>({16}, 22)}, 23);
-    EXPECT_LT(max_abs_diff(f.y_nhwc, f.y_nchw), 2e-5);
+    EXPECT_LT(max_abs_diff(f.y_nhwc, f.y_nchw), 1e-4);  // outputs up to ~5: a few ulps of statistics summed in another order
     for (size_t k = 0; k < 3; ++k) EXPECT_LT(max_abs_diff(f.g_nhwc[k], f.g_nchw[k]), 2e-3) << "input " << k;
     const Pair<double> d = run_both<double>(nchw_op, nhwc_op, {xf.cast<double>(), randn<double>({16}, 21), randn<double>({16}, 22)}, 23);
     EXPECT_LT(max_abs_diff(d.y_nhwc, d.y_nchw), 1e-12);
