@@ -38,18 +38,6 @@ Tensor<T> swap_inner(const Tensor<T>& x, int64_t a, int64_t b, const Shape& out_
   return y;
 }
 
-template <class T>
-Tensor<T> to_nhwc(const Tensor<T>& x) {
-  const Shape& s = x.shape();
-  return swap_inner(x, s[1], s[2] * s[3], Shape{s[0], s[2], s[3], s[1]});
-}
-
-template <class T>
-Tensor<T> to_nchw(const Tensor<T>& x) {
-  const Shape& s = x.shape();
-  return swap_inner(x, s[1] * s[2], s[3], Shape{s[0], s[3], s[1], s[2]});
-}
-
 // GroupNorm's sums over a [n, pixels, c] tensor run in fixed chunks of pixels: float per channel
 // within a chunk, the chunks added in double in order, so a sum does not depend on the thread
 // count.
@@ -69,25 +57,29 @@ template <class T>
 void gn_statistics(const T* px, const GnShape& s, double eps, Tensor<T>& mean, Tensor<T>& invstd) {
   const int64_t c = s.c, cpg = s.cpg(), chunks = s.chunks(), groups = s.groups;
   std::vector<double> part1(size_t(s.n * chunks * groups)), part2(size_t(s.n * chunks * groups));  // [n, chunks, groups]
-#pragma omp parallel for if (s.n * s.pixels * c > (1 << 15))
-  for (int64_t job = 0; job < s.n * chunks; ++job) {
-    const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(s.pixels, p0 + kPixelChunk);
-    const T* image = px + i * s.pixels * c;                                                                            // [pixels, c]
-    std::vector<T> shift(static_cast<size_t>(c)), a1(static_cast<size_t>(c), T(0)), a2(static_cast<size_t>(c), T(0));  // [c]
-    for (int64_t ch = 0; ch < c; ++ch) shift[size_t(ch)] = image[ch / cpg * cpg];
-    for (int64_t p = p0; p < p1; ++p) {
-      const T* row = image + p * c;
+#pragma omp parallel if (s.n * s.pixels * c > (1 << 15))
+  {
+    std::vector<T> shift(static_cast<size_t>(c)), a1(static_cast<size_t>(c)), a2(static_cast<size_t>(c));  // [c], one set a thread
+#pragma omp for
+    for (int64_t job = 0; job < s.n * chunks; ++job) {
+      const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(s.pixels, p0 + kPixelChunk);
+      const T* image = px + i * s.pixels * c;  // [pixels, c]
+      std::fill(a1.begin(), a1.end(), T(0)), std::fill(a2.begin(), a2.end(), T(0));
+      for (int64_t ch = 0; ch < c; ++ch) shift[size_t(ch)] = image[ch / cpg * cpg];
+      for (int64_t p = p0; p < p1; ++p) {
+        const T* row = image + p * c;
 #pragma omp simd
-      for (int64_t ch = 0; ch < c; ++ch) {
-        const T d = row[ch] - shift[size_t(ch)];
-        a1[size_t(ch)] += d;
-        a2[size_t(ch)] += d * d;
+        for (int64_t ch = 0; ch < c; ++ch) {
+          const T d = row[ch] - shift[size_t(ch)];
+          a1[size_t(ch)] += d;
+          a2[size_t(ch)] += d * d;
+        }
       }
-    }
-    for (int64_t gr = 0; gr < groups; ++gr) {
-      double s1 = 0, s2 = 0;
-      for (int64_t k = gr * cpg; k < (gr + 1) * cpg; ++k) s1 += double(a1[size_t(k)]), s2 += double(a2[size_t(k)]);
-      part1[size_t(job * groups + gr)] = s1, part2[size_t(job * groups + gr)] = s2;
+      for (int64_t gr = 0; gr < groups; ++gr) {
+        double s1 = 0, s2 = 0;
+        for (int64_t k = gr * cpg; k < (gr + 1) * cpg; ++k) s1 += double(a1[size_t(k)]), s2 += double(a2[size_t(k)]);
+        part1[size_t(job * groups + gr)] = s1, part2[size_t(job * groups + gr)] = s2;
+      }
     }
   }
   for (int64_t ng = 0; ng < s.n * groups; ++ng) {
@@ -147,21 +139,25 @@ void gn_grad_sums(const T* g, const T* x, const T* y, const GnShape& s, const Te
                   std::vector<double>& sg, std::vector<double>& sgx) {
   const int64_t c = s.c, chunks = s.chunks();
   std::vector<double> part_g(size_t(s.n * chunks * c)), part_gx(size_t(s.n * chunks * c));  // [n, chunks, c]
-#pragma omp parallel for if (s.n * s.pixels * c > (1 << 15))
-  for (int64_t job = 0; job < s.n * chunks; ++job) {
-    const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(s.pixels, p0 + kPixelChunk);
-    std::vector<T> ag(static_cast<size_t>(c), T(0)), agx(static_cast<size_t>(c), T(0));  // [c]
-    for (int64_t p = p0; p < p1; ++p) {
-      const int64_t base = (i * s.pixels + p) * c;
+#pragma omp parallel if (s.n * s.pixels * c > (1 << 15))
+  {
+    std::vector<T> ag(static_cast<size_t>(c)), agx(static_cast<size_t>(c));  // [c], one pair a thread
+#pragma omp for
+    for (int64_t job = 0; job < s.n * chunks; ++job) {
+      const int64_t i = job / chunks, p0 = job % chunks * kPixelChunk, p1 = std::min(s.pixels, p0 + kPixelChunk);
+      std::fill(ag.begin(), ag.end(), T(0)), std::fill(agx.begin(), agx.end(), T(0));
+      for (int64_t p = p0; p < p1; ++p) {
+        const int64_t base = (i * s.pixels + p) * c;
 #pragma omp simd
-      for (int64_t ch = 0; ch < c; ++ch) {
-        const T gc = gn_out_grad<T, kRelu>(g, y, base + ch);
-        ag[size_t(ch)] += gc;
-        agx[size_t(ch)] += gc * x[base + ch];
+        for (int64_t ch = 0; ch < c; ++ch) {
+          const T gc = gn_out_grad<T, kRelu>(g, y, base + ch);
+          ag[size_t(ch)] += gc;
+          agx[size_t(ch)] += gc * x[base + ch];
+        }
       }
+      for (int64_t ch = 0; ch < c; ++ch)
+        part_g[size_t(job * c + ch)] = double(ag[size_t(ch)]), part_gx[size_t(job * c + ch)] = double(agx[size_t(ch)]);
     }
-    for (int64_t ch = 0; ch < c; ++ch)
-      part_g[size_t(job * c + ch)] = double(ag[size_t(ch)]), part_gx[size_t(job * c + ch)] = double(agx[size_t(ch)]);
   }
   sg.assign(size_t(s.n * c), 0.0), sgx.assign(size_t(s.n * c), 0.0);
   for (int64_t i = 0; i < s.n; ++i)
@@ -211,17 +207,33 @@ void gn_input_grad(const T* g, const T* x, const T* y, const GnShape& s, const T
 }  // namespace
 
 template <class T>
+Tensor<T> nchw_to_nhwc_tensor(const Tensor<T>& x) {
+  PNP_CHECK(x.dim() == 4, "nchw_to_nhwc: input must be [N, C, H, W], got ", shape_str(x.shape()));
+  const Shape& s = x.shape();
+  return swap_inner(x, s[1], s[2] * s[3], Shape{s[0], s[2], s[3], s[1]});
+}
+
+template <class T>
+Tensor<T> nhwc_to_nchw_tensor(const Tensor<T>& x) {
+  PNP_CHECK(x.dim() == 4, "nhwc_to_nchw: input must be [N, H, W, C], got ", shape_str(x.shape()));
+  const Shape& s = x.shape();
+  return swap_inner(x, s[1] * s[2], s[3], Shape{s[0], s[3], s[1], s[2]});
+}
+
+template <class T>
 Var<T> nchw_to_nhwc(const Var<T>& x) {
   PNP_PROFILE_OP("nchw_to_nhwc");
   PNP_CHECK(x.dim() == 4, "nchw_to_nhwc: input must be [N, C, H, W], got ", shape_str(x.shape()));
-  return record_op<T>("nchw_to_nhwc", to_nhwc(x.value()), {&x}, [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, to_nchw(g)); });
+  return record_op<T>("nchw_to_nhwc", nchw_to_nhwc_tensor(x.value()), {&x},
+                      [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, nhwc_to_nchw_tensor(g)); });
 }
 
 template <class T>
 Var<T> nhwc_to_nchw(const Var<T>& x) {
   PNP_PROFILE_OP("nhwc_to_nchw");
   PNP_CHECK(x.dim() == 4, "nhwc_to_nchw: input must be [N, H, W, C], got ", shape_str(x.shape()));
-  return record_op<T>("nhwc_to_nchw", to_nchw(x.value()), {&x}, [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, to_nhwc(g)); });
+  return record_op<T>("nhwc_to_nchw", nhwc_to_nchw_tensor(x.value()), {&x},
+                      [](const Tensor<T>& g, GradSink<T>& sink) { sink.add(0, nchw_to_nhwc_tensor(g)); });
 }
 
 template <class T>
@@ -309,6 +321,8 @@ Var<T> upsample_nearest_nhwc(const Var<T>& x, int64_t factor) {
 }
 
 #define PNP_INSTANTIATE_CHANNELS_LAST(T)                                                               \
+  template Tensor<T> nchw_to_nhwc_tensor(const Tensor<T>&);                                            \
+  template Tensor<T> nhwc_to_nchw_tensor(const Tensor<T>&);                                            \
   template Var<T> nchw_to_nhwc(const Var<T>&);                                                         \
   template Var<T> nhwc_to_nchw(const Var<T>&);                                                         \
   template Var<T> group_norm_nhwc(const Var<T>&, int64_t, const Var<T>&, const Var<T>&, double, bool); \

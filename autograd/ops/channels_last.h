@@ -30,6 +30,11 @@ namespace pnp {
 
 template <class T>
 Var<T> nchw_to_nhwc(const Var<T>& x);
+// The same copies of plain tensors (no tape), for kernels that need the other layout.
+template <class T>
+Tensor<T> nchw_to_nhwc_tensor(const Tensor<T>& x);
+template <class T>
+Tensor<T> nhwc_to_nchw_tensor(const Tensor<T>& x);
 template <class T>
 Var<T> nhwc_to_nchw(const Var<T>& x);
 template <class T>

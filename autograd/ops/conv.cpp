@@ -6,9 +6,9 @@
 #include <type_traits>
 
 #include "autograd/error.h"
+#include "autograd/ops/channels_last.h"
 #include "autograd/ops/conv_kernels.h"
 #include "autograd/ops/linalg.h"
-#include "autograd/ops/shape_ops.h"
 #include "autograd/profiler.h"
 
 namespace pnp {
@@ -144,17 +144,8 @@ void conv_backward(const ConvGeometry& g, const T* x, const T* w, const T* dy, T
   }
 }
 
-// [N, C, H, W] <-> [N, H, W, C] copies for the channels-last fallback (double, or float without
-// our kernel): the NCHW kernels above on a permuted copy (tests only; the fast path has none).
-template <class T>
-Tensor<T> to_nchw(const Tensor<T>& x) {
-  return permute_tensor(x, {0, 3, 1, 2});
-}
-template <class T>
-Tensor<T> to_nhwc(const Tensor<T>& x) {
-  return permute_tensor(x, {0, 2, 3, 1});
-}
-
+// The channels-last fallback (double, or float without our kernel) runs the NCHW kernels above on
+// permuted copies (tests only; the fast path has none).
 template <class T>
 Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, const Conv2dOptions& options, bool nhwc) {
   PNP_PROFILE_OP("conv2d");
@@ -178,15 +169,15 @@ Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, con
   Tensor<T> y = Tensor<T>::empty(nhwc && fast ? Shape{g.n, g.ho, g.wo, g.f} : y_nchw);  // [N, HO, WO, F] (fast NHWC) or [N, F, HO, WO]
   const T* bias_data = bias.defined() ? bias.value().data() : nullptr;
   // dW reads x, dX reads w: save each only when the other needs a gradient.
-  Tensor<T> xv = weight.requires_grad() ? (copies ? to_nchw(x.value()) : x.value()) : Tensor<T>();
+  Tensor<T> xv = weight.requires_grad() ? (copies ? nhwc_to_nchw_tensor(x.value()) : x.value()) : Tensor<T>();
   Tensor<T> wv = x.requires_grad() ? weight.value() : Tensor<T>();
   if (fast) {
     profile_add_flops(flops);
     if constexpr (std::is_same_v<T, float>) conv2d_forward_f32(g, x.value().data(), weight.value().data(), bias_data, y.data());
   } else {
-    const Tensor<T> xc = copies ? (xv.defined() ? xv : to_nchw(x.value())) : x.value();
+    const Tensor<T> xc = copies ? (xv.defined() ? xv : nhwc_to_nchw_tensor(x.value())) : x.value();
     conv_forward<T>(g, xc.data(), weight.value().data(), bias_data, y.data());
-    if (copies) y = to_nhwc(y);
+    if (copies) y = nchw_to_nhwc_tensor(y);
   }
   const Shape x_shape = x_nchw, w_shape = weight.shape();
   return record_op<T>("conv2d", std::move(y), {&x, &weight, bias.defined() ? &bias : nullptr},
@@ -203,9 +194,9 @@ Var<T> conv2d_any(const Var<T>& x, const Var<T>& weight, const Var<T>& bias, con
                           profile_add_flops(flops * double(int(sink.needs(0)) + int(sink.needs(1))));
                           if constexpr (std::is_same_v<T, float>) conv2d_backward_f32(g, xv.data(), wv.data(), gy.data(), pdx, pdw, pdb);
                         } else {
-                          const Tensor<T> gc = copies ? to_nchw(gy) : gy;
+                          const Tensor<T> gc = copies ? nhwc_to_nchw_tensor(gy) : gy;
                           conv_backward<T>(g, xv.data(), wv.data(), gc.data(), pdx, pdw, pdb);
-                          if (copies && dx.defined()) dx = to_nhwc(dx);
+                          if (copies && dx.defined()) dx = nchw_to_nhwc_tensor(dx);
                         }
                         if (dx.defined()) sink.add(0, std::move(dx));
                         if (dw.defined()) sink.add(1, std::move(dw));

@@ -383,15 +383,19 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
     constexpr int64_t PC = 1024;
     const int64_t rows = g.n * P, chunks = (rows + PC - 1) / PC;
     std::vector<double> part(static_cast<size_t>(chunks * g.f));
-#pragma omp parallel for if (g.f * rows > (1 << 16))
-    for (int64_t ch = 0; ch < chunks; ++ch) {
-      std::vector<float> acc(static_cast<size_t>(g.f), 0.0f);
-      for (int64_t r = ch * PC; r < std::min(rows, (ch + 1) * PC); ++r) {
-        const float* row = dy + r * g.f;
+#pragma omp parallel if (g.f * rows > (1 << 16))
+    {
+      std::vector<float> acc(static_cast<size_t>(g.f));  // [f], one a thread
+#pragma omp for
+      for (int64_t ch = 0; ch < chunks; ++ch) {
+        std::fill(acc.begin(), acc.end(), 0.0f);
+        for (int64_t r = ch * PC; r < std::min(rows, (ch + 1) * PC); ++r) {
+          const float* row = dy + r * g.f;
 #pragma omp simd
-        for (int64_t f = 0; f < g.f; ++f) acc[size_t(f)] += row[f];
+          for (int64_t f = 0; f < g.f; ++f) acc[size_t(f)] += row[f];
+        }
+        for (int64_t f = 0; f < g.f; ++f) part[size_t(ch * g.f + f)] = double(acc[size_t(f)]);
       }
-      for (int64_t f = 0; f < g.f; ++f) part[size_t(ch * g.f + f)] = double(acc[size_t(f)]);
     }
     for (int64_t f = 0; f < g.f; ++f) {
       double total = 0;
