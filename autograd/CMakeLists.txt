@@ -16,6 +16,7 @@ add_library(pnp_autograd
   ops/conv.cpp
   ops/channels_last.cpp
   ops/conv_f32.cpp
+  ops/conv_winograd.cpp
   ops/elementwise.cpp
   ops/index_ops.cpp
   ops/linalg.cpp

@@ -227,6 +227,19 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPla
   run_driver(m, n, k, alpha, GemmA{nullptr, a}, pack_b, beta, c, ldc);
 }
 
+void sgemm_in_place_packed_b(int64_t m, int64_t n, int64_t k, const GemmAInPlace& a, const float* packed_b, float beta, float* c,
+                             int64_t ldc) {
+  for (int64_t jr = 0; jr < n; jr += NR) {
+    const float* panel = packed_b + (jr / NR) * k * NR;
+    for (int64_t ir = 0; ir < m; ir += MR) {
+      const float* a_rows[MR];
+      for (int64_t r = 0; r < MR; ++r) a_rows[r] = in_place_row(a, ir + r, m);
+      micro_kernel_t<true>(k, nullptr, a_rows, a.offsets, panel, c + ir * ldc + jr, ldc, 1.0f, beta, std::min(MR, m - ir),
+                           std::min(NR, n - jr));
+    }
+  }
+}
+
 __attribute__((target("avx2"))) void transpose_8x8(const float* src, int64_t ld, float* dst, int64_t ld_dst, const float* add) {
   __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld), r2 = _mm256_loadu_ps(src + 2 * ld), r3 = _mm256_loadu_ps(src + 3 * ld),
          r4 = _mm256_loadu_ps(src + 4 * ld), r5 = _mm256_loadu_ps(src + 5 * ld), r6 = _mm256_loadu_ps(src + 6 * ld),

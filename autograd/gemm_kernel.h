@@ -50,6 +50,13 @@ struct GemmAInPlace {
 void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPlace& a, const GemmPackB& pack_b, float beta, float* c,
                   int64_t ldc);
 
+// One thread's C[m, n] = A B + beta C (beta 0 never reads C) with A read in place and B packed
+// whole, [ceil(n / kGemmNR)][k][kGemmNR] (64-byte aligned, zero past n), k summed in one block:
+// the small GEMMs of the Winograd convolutions (conv_winograd.cpp), whose callers split the work
+// over threads. Needs sgemm_kernel_available().
+void sgemm_in_place_packed_b(int64_t m, int64_t n, int64_t k, const GemmAInPlace& a, const float* packed_b, float beta, float* c,
+                             int64_t ldc);
+
 // The usual row-major GEMM through the driver: C = alpha op(A) op(B) + beta C.
 void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
                   int64_t ldb, float beta, float* c, int64_t ldc);

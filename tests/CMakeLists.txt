@@ -10,6 +10,7 @@ pnp_add_test(NAME test_gemm SOURCES ${A}/test_gemm.cpp LIBS pnp_autograd LABELS 
 pnp_add_test(NAME test_atomic_file SOURCES ${A}/test_atomic_file.cpp LIBS pnp_autograd LABELS unit)
 pnp_add_test(NAME test_profiler SOURCES ${A}/test_profiler.cpp LIBS pnp_autograd LABELS unit)
 pnp_add_test(NAME test_channels_last SOURCES ${A}/test_channels_last.cpp LIBS pnp_autograd LABELS unit gradcheck)
+pnp_add_test(NAME test_winograd SOURCES ${A}/test_winograd.cpp LIBS pnp_autograd LABELS unit)
 pnp_add_test(NAME test_gradcheck_ops SOURCES ${A}/test_gradcheck_ops.cpp LIBS pnp_autograd LABELS gradcheck)
 pnp_add_test(NAME test_gradcheck_self SOURCES ${A}/test_gradcheck_self.cpp LIBS pnp_autograd LABELS unit gradcheck)
 pnp_add_test(NAME test_reference_torch SOURCES ${A}/test_reference_torch.cpp LIBS pnp_autograd nlohmann_json::nlohmann_json LABELS reference)

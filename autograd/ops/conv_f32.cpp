@@ -349,6 +349,7 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
 bool conv2d_f32_fast_available() { return sgemm_kernel_available(); }
 
 void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
+  if (conv2d_winograd_applies(g)) return conv2d_winograd_forward(g, x, w, bias, y);
   const int64_t K = g.k(), P = g.p();
   ConvGeometry one = g;  // a single group's view: cg input planes, fg filters
   one.c = g.cg, one.f = g.fg, one.groups = 1;
@@ -362,7 +363,9 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
   const int64_t K = g.k(), P = g.p(), taps_n = g.kh * g.kw;
   ConvGeometry one = g;
   one.c = g.cg, one.f = g.fg, one.groups = 1;
-  if (dw) {
+  const bool winograd = conv2d_winograd_applies(g);
+  if (winograd && (dx || dw)) conv2d_winograd_backward(g, x, w, dy, dx, dw);
+  if (dw && !winograd) {
     Tensor<float> dw_t = Tensor<float>::empty({K * g.fg});  // [(t, c), fg] of one group
     for (int64_t gr = 0; gr < g.groups; ++gr) {
       for (int64_t n = 0; n < g.n; ++n)
@@ -374,7 +377,7 @@ void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, 
           for (int64_t c = 0; c < g.cg; ++c) dwg[f * K + c * taps_n + t] = dw_t[(t * g.cg + c) * g.fg + f];
     }
   }
-  if (dx) {
+  if (dx && !winograd) {
     for (int64_t n = 0; n < g.n; ++n)
       for (int64_t gr = 0; gr < g.groups; ++gr)
         input_gradient(one, w + gr * g.fg * K, dy + (n * g.f + gr * g.fg) * P, dx + (n * g.c + gr * g.cg) * g.h * g.w);

@@ -30,4 +30,14 @@ void conv2d_forward_f32(const ConvGeometry& g, const float* x, const float* w, c
 // Any of dx, dw, dbias may be null (not needed). Overwrites what it writes.
 void conv2d_backward_f32(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw, float* dbias);
 
+// Winograd F(2x2, 3x3) (conv_winograd.cpp, Note [Winograd convolution]) for a 3x3 convolution at
+// stride 1, dilation 1, one group, channels and filters multiples of 16 (>= 32) and at least 256
+// output pixels, when our SGEMM kernel is in use and it is not turned off (set_conv2d_winograd,
+// or PNP_CONV=direct in the environment). conv2d_forward_f32 and conv2d_backward_f32 take it
+// where it applies; the backward's dbias stays theirs.
+bool conv2d_winograd_applies(const ConvGeometry& g);
+void set_conv2d_winograd(bool enabled);
+void conv2d_winograd_forward(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y);
+void conv2d_winograd_backward(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw);
+
 }  // namespace pnp
