@@ -13,12 +13,15 @@
 //   dW) is packed:
 //     forward  Y^T[p, f]      = sum_r X[q(p) + shift(r), c_r] W[f, r]          p = output pixel, r = (c, a, b)
 //     dX^T     [p, c]         = sum_r dY[q(p) + shift(r), f_r] W[f_r, c, a_r, b_r]   per stride phase, r = (f, a, b)
-//     dW^T     [(t, c), f]    = sum_q X[q + shift(t), c] dY[f, q]              t = (a, b), q over the padded grid
-//   The forward and dX sum r in one block (GemmAInPlace's default block_k, 4096), so their last
-//   bits differ from the NCHW kernels this replaced (which summed in blocks of 256); dW sums q in
-//   blocks of 256 as they did, with the same products in the same order: the same bits. The bias
+//     dW^T     [(t, c), f]    = sum_q X[q + shift(t), c] dY[f, q]              t = (a, b), q = output pixel
+//   An NHWC x at stride > 1 is padded at full resolution instead of split (one copy a row, not a
+//   pixel; forward_operand), with the same products in the same order. The forward and dX sum r
+//   in one block (GemmAInPlace's default block_k, 4096), so their last bits differ from the NCHW
+//   kernels this replaced (which summed in blocks of 256); dW sums q in blocks of 256 (over the
+//   output pixels since 2026-12-24, over the padded grid before: other last bits). The bias
 //   gradient is summed in vectorised blocks (other last bits too). Results do not depend on the
-//   thread count (the split never cuts a reduction).
+//   thread count (the split never cuts a reduction). 3x3 stride-1 convolutions large enough run
+//   Winograd instead (conv_winograd.cpp).
 #include <immintrin.h>
 
 #include <algorithm>
@@ -201,14 +204,44 @@ void gemm_rows_to_nchw(const float* out, int64_t fg, int64_t grid_h, int64_t gri
   }
 }
 
+// The forward operand x of geometry g and where output pixel p's rows start in it. An NCHW x, or
+// NHWC x at stride 1, is the padded copy split into stride phases (forward_taps), pixel p = (u, v)
+// at u wp + v of its phase grid. An NHWC x at a larger stride is padded at full resolution, one
+// plane copied a row at a time (the phase split would copy a pixel at a time), and p starts at
+// pixel (u sh) wp + v sw: the same values in the same order either way (the same bits).
+struct ForwardOperand {
+  NhwcOperand op;
+  std::vector<TapShift> taps;         // [kh kw]
+  std::vector<int64_t> pixel_starts;  // [ho wo] p's start (in floats) in op
+};
+
+ForwardOperand forward_operand(const ConvGeometry& g, const float* x) {
+  ForwardOperand f;
+  const bool full_resolution = g.nhwc && (g.sh > 1 || g.sw > 1);
+  if (full_resolution) {
+    for (int64_t a = 0; a < g.kh; ++a)
+      for (int64_t b = 0; b < g.kw; ++b) f.taps.push_back({0, a * g.dh - g.ph, b * g.dw - g.pw});
+    f.op = nhwc_operand(x, true, g.cg, g.h, g.w, 1, 1, f.taps, (g.ho - 1) * g.sh + 1, (g.wo - 1) * g.sw + 1);  // [hp, wp, cg]
+  } else {
+    f.taps = forward_taps(g);
+    f.op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, f.taps, g.ho, g.wo);  // [phases, hp, wp, cg]
+  }
+  const int64_t sh = full_resolution ? g.sh : 1, sw = full_resolution ? g.sw : 1;
+  f.pixel_starts.resize(size_t(g.ho * g.wo));
+  for (int64_t u = 0; u < g.ho; ++u)
+    for (int64_t v = 0; v < g.wo; ++v) f.pixel_starts[size_t(u * g.wo + v)] = (u * sh * f.op.wp + v * sw) * g.cg;
+  return f;
+}
+
 void forward_group(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
-  const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
+  const ForwardOperand fo = forward_operand(g, x);
+  const NhwcOperand& op = fo.op;
   const int64_t K = g.k(), taps_n = g.kh * g.kw, m = g.ho * g.wo;
   std::vector<int64_t> offsets(static_cast<size_t>(K));  // column r = (c, a, b)
   for (int64_t c = 0; c < g.cg; ++c)
-    for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
-  const GemmAInPlace a{op.data(), g.cg, offsets.data(), g.wo, op.wp};
+    for (int64_t t = 0; t < taps_n; ++t) offsets[size_t(c * taps_n + t)] = op.pixel_offset(fo.taps[size_t(t)]) * g.cg + c;
+  GemmAInPlace a{op.data(), 0, offsets.data()};
+  a.row_offsets = fo.pixel_starts.data();
   const GemmPackB w_t = [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {  // B[r, f] = W[f, r]
     gemm_pack_b_rowmajor(w, K, true, k0, kc, n0, nc, dst);
   };
@@ -227,33 +260,19 @@ void forward_group(const ConvGeometry& g, const float* x, const float* w, const 
 }
 
 // dW^T[(t, c), fg] = beta dW^T + sum_q X[q + shift(t), c] dY[f, q], for one image's group, over
-// the padded grid q = u wp + v of the forward operand (dY is 0 on its padding columns, so they add
-// nothing). Both operands are NHWC: A, row (t, c) = X's channel c at tap t, is read in place;
-// B[q, f] = dY's pixel q.
+// the output pixels q. Both operands are NHWC: A, row (t, c) = X's channel c at tap t, is read in
+// place (column q at the forward's start of pixel q); B[q, f] = dY's pixel q.
 void weight_gradient(const ConvGeometry& g, const float* x, const float* dy, float beta, float* dw_t) {
-  const std::vector<TapShift> taps = forward_taps(g);
-  const NhwcOperand op = nhwc_operand(x, g.nhwc, g.cg, g.h, g.w, g.sh, g.sw, taps, g.ho, g.wo);  // [phases, hp, wp, cg]
-  // B[q, f] = dY's pixel q = u wp + v of the padded grid (0 for v >= wo): NCHW dY is copied so,
-  // NHWC dY is packed straight from where it lies.
-  const NhwcOperand dy_n = g.nhwc ? NhwcOperand() : nhwc_operand(dy, false, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, op.wp);
-  const int64_t wp = op.wp, wo = g.wo, fg = g.fg;
-  const GemmPackB pack_dy = g.nhwc ? GemmPackB([=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
-    for (int64_t j = 0; j < nc; j += kGemmNR) {
-      const int64_t cols = std::min(kGemmNR, nc - j);
-      for (int64_t q = k0; q < k0 + kc; ++q, dst += kGemmNR) {
-        const int64_t u = q / wp, v = q % wp;
-        if (v < wo) std::memcpy(dst, dy + (u * wo + v) * fg + n0 + j, size_t(cols) * sizeof(float));
-        std::memset(dst + (v < wo ? cols : 0), 0, size_t(kGemmNR - (v < wo ? cols : 0)) * sizeof(float));
-      }
-    }
-  })
-                                   : pack_rows(dy_n.data(), g.fg);
-  const int64_t np = g.ho * op.wp, K = g.k(), taps_n = g.kh * g.kw;
-  std::vector<int64_t> row_offsets(static_cast<size_t>(K)), pixel_offsets(static_cast<size_t>(np));  // A row (t, c); A column q
+  const ForwardOperand fo = forward_operand(g, x);
+  const NhwcOperand& op = fo.op;
+  // B[q, f] = dY's pixel q: NHWC dY is read as a row-major matrix, NCHW dY copied so first.
+  const NhwcOperand dy_n = g.nhwc ? NhwcOperand() : nhwc_operand(dy, false, g.fg, g.ho, g.wo, 1, 1, {TapShift{0, 0, 0}}, g.ho, g.wo);
+  const int64_t np = g.ho * g.wo, K = g.k(), taps_n = g.kh * g.kw;
+  std::vector<int64_t> row_offsets(static_cast<size_t>(K));  // A row (t, c); A column q at fo.pixel_starts[q]
   for (int64_t t = 0; t < taps_n; ++t)
-    for (int64_t c = 0; c < g.cg; ++c) row_offsets[size_t(t * g.cg + c)] = op.pixel_offset(taps[size_t(t)]) * g.cg + c;
-  for (int64_t q = 0; q < np; ++q) pixel_offsets[size_t(q)] = q * g.cg;
-  GemmAInPlace a{op.data(), 0, pixel_offsets.data()};
+    for (int64_t c = 0; c < g.cg; ++c) row_offsets[size_t(t * g.cg + c)] = op.pixel_offset(fo.taps[size_t(t)]) * g.cg + c;
+  const GemmPackB pack_dy = pack_rows(g.nhwc ? dy : dy_n.data(), g.fg);
+  GemmAInPlace a{op.data(), 0, fo.pixel_starts.data()};
   a.row_offsets = row_offsets.data();
   a.block_k = 256;  // the pixels in blocks of 256 (measured: 128 to 512 alike, 4096 slower; the A rows stride a pixel apart)
   sgemm_driver(K, g.fg, np, 1.0f, a, pack_dy, beta, dw_t, g.fg);
