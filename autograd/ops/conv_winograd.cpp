@@ -16,7 +16,7 @@
 //     over the tiles in a fixed order of blocks.
 //   Tiles go in blocks (kTilesPerBlock) so a block's V and M stay in L2; the transforms are
 //   vectorised over 16 channels of the NHWC pixels. The forward and dX split the blocks over
-//   threads; dW splits the 16 positions (four rows of the 4x4) over threads and each sums all
+//   threads; dW splits the 16 positions (two units of two rows of the 4x4) over threads, each summing all
 //   tiles in order: no result depends on the thread count. The arithmetic differs from the
 //   direct GEMMs in its last bits; against double its float error was no larger than the direct
 //   path's on the tested shapes (its sums are shorter: K = C, then 16 terms, against K = 9 C),
@@ -37,8 +37,11 @@ namespace pnp {
 namespace {
 
 constexpr int64_t NR = kGemmNR;
-constexpr int64_t kTilesPerBlock = 32;    // forward and dX: V and M of a block, 16 x 32 x 128 floats each at 128 channels
-constexpr int64_t kTilesPerBlockDw = 64;  // dW: K of each block's GEMMs
+constexpr int64_t kTilesPerBlock = 32;     // forward and dX: V and M of a block, 16 x 32 x 128 floats each at 128 channels
+constexpr int64_t kTilesPerBlockDw = 128;  // dW: K of each block's GEMMs
+// dW's unit of work: rows of the 4x4 positions, each unit reading every tile once (2: one unit
+// a thread on two cores, each patch loaded twice in all).
+constexpr int kRowsPerUnit = 2;
 
 bool winograd_enabled_by_default() {
   const char* env = std::getenv("PNP_CONV");
@@ -221,10 +224,11 @@ __attribute__((target("avx512f"))) inline void output_gradient_row(const __m512 
   z[3] = _mm512_sub_ps(_mm512_setzero_ps(), r[1]);
 }
 
-// Mw_e[f, c] (+)= sum over one block's tiles of Z_e[t, f] V_e[t, c] for the four positions
-// e = (i, j) of row i. z: [4][tb][f]; vp: [4][ceil(c / 32)][tb][32] (the GEMM's packed B).
+// Mw_e[f, c] (+)= sum over one block's tiles of Z_e[t, f] V_e[t, c] for the positions e = (i, j)
+// of rows i in [i0, i0 + kRowsPerUnit), local index l = (i - i0) 4 + j. z: [l][tb][f]; vp:
+// [l][ceil(c / 32)][tb][32] (the GEMM's packed B).
 __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, const float* dy, const TileGrid& g, int64_t f, int64_t t0,
-                                                              int64_t tb, int i, float beta, float* z, float* vp, float* mw,
+                                                              int64_t tb, int i0, float beta, float* z, float* vp, float* mw,
                                                               const int64_t* offsets) {
   const int64_t c_panels = (g.c + NR - 1) / NR;
   for (int64_t t = 0; t < tb; ++t) {
@@ -236,9 +240,11 @@ __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, co
       for (int64_t a = 0; a < 2; ++a)
         for (int64_t s = 0; s < 2; ++s)
           q[a][s] = a < rows && s < cols ? _mm512_loadu_ps(dy + ((2 * ty + a) * g.out_w + 2 * tx + s) * f + f0) : _mm512_setzero_ps();
-      __m512 row[4];
-      output_gradient_row(q, i, row);
-      for (int j = 0; j < 4; ++j) _mm512_storeu_ps(z + (j * tb + t) * f + f0, row[j]);
+      for (int i = 0; i < kRowsPerUnit; ++i) {
+        __m512 row[4];
+        output_gradient_row(q, i0 + i, row);
+        for (int j = 0; j < 4; ++j) _mm512_storeu_ps(z + ((i * 4 + j) * tb + t) * f + f0, row[j]);
+      }
     }
     for (int64_t c0 = 0; c0 < g.c; c0 += 16) {
       __m512 d[4][4];
@@ -246,17 +252,19 @@ __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, co
         load_patch<false>(x, g, ty, tx, c0, d);
       else
         load_patch<true>(x, g, ty, tx, c0, d);
-      __m512 row[4];
-      input_transform_row(d, i, row);
-      for (int j = 0; j < 4; ++j) _mm512_store_ps(vp + ((j * c_panels + c0 / NR) * tb + t) * NR + c0 % NR, row[j]);
+      for (int i = 0; i < kRowsPerUnit; ++i) {
+        __m512 row[4];
+        input_transform_row(d, i0 + i, row);
+        for (int j = 0; j < 4; ++j) _mm512_store_ps(vp + (((i * 4 + j) * c_panels + c0 / NR) * tb + t) * NR + c0 % NR, row[j]);
+      }
     }
   }
   if (g.c % NR != 0)  // the last panel's upper half: zeros, so its unstored columns stay finite
-    for (int j = 0; j < 4; ++j)
-      for (int64_t t = 0; t < tb; ++t) _mm512_store_ps(vp + ((j * c_panels + c_panels - 1) * tb + t) * NR + 16, _mm512_setzero_ps());
-  for (int j = 0; j < 4; ++j) {
-    GemmAInPlace a{z + j * tb * f, 1, offsets};  // A[f, t] = Z_e[t, f]: row f at z + f, column t at t f
-    sgemm_in_place_packed_b(f, g.c, tb, a, vp + j * c_panels * tb * NR, beta, mw + (i * 4 + j) * f * g.c, g.c);
+    for (int l = 0; l < 4 * kRowsPerUnit; ++l)
+      for (int64_t t = 0; t < tb; ++t) _mm512_store_ps(vp + ((l * c_panels + c_panels - 1) * tb + t) * NR + 16, _mm512_setzero_ps());
+  for (int l = 0; l < 4 * kRowsPerUnit; ++l) {
+    GemmAInPlace a{z + l * tb * f, 1, offsets};  // A[f, t] = Z_e[t, f]: row f at z + f, column t at t f
+    sgemm_in_place_packed_b(f, g.c, tb, a, vp + l * c_panels * tb * NR, beta, mw + (i0 * 4 + l) * f * g.c, g.c);
   }
 }
 
@@ -307,15 +315,15 @@ void weight_gradient_nhwc(const ConvGeometry& g, const float* x, const float* dy
   for (int64_t t = 0; t < kTilesPerBlockDw; ++t) offsets[size_t(t)] = t * g.f;
 #pragma omp parallel
   {
-    Tensor<float> z = Tensor<float>::empty({4 * kTilesPerBlockDw * g.f});             // [4][tb][f]
-    Tensor<float> vp = Tensor<float>::empty({4 * c_panels * kTilesPerBlockDw * NR});  // [4][c panels][tb][32]
+    Tensor<float> z = Tensor<float>::empty({4 * kRowsPerUnit * kTilesPerBlockDw * g.f});             // [l][tb][f]
+    Tensor<float> vp = Tensor<float>::empty({4 * kRowsPerUnit * c_panels * kTilesPerBlockDw * NR});  // [l][c panels][tb][32]
 #pragma omp for schedule(dynamic, 1)
-    for (int i = 0; i < 4; ++i)
+    for (int i0 = 0; i0 < 4; i0 += kRowsPerUnit)
       for (int64_t image = 0; image < g.n; ++image)
         for (int64_t b = 0; b < blocks; ++b) {
           const int64_t t0 = b * kTilesPerBlockDw;
           weight_gradient_block(x + image * g.h * g.w * g.c, dy + image * g.ho * g.wo * g.f, grid, g.f, t0,
-                                std::min(kTilesPerBlockDw, grid.tiles() - t0), i, image == 0 && b == 0 ? 0.0f : 1.0f, z.data(), vp.data(),
+                                std::min(kTilesPerBlockDw, grid.tiles() - t0), i0, image == 0 && b == 0 ? 0.0f : 1.0f, z.data(), vp.data(),
                                 mw.data(), offsets.data());
         }
   }
