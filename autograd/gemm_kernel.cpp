@@ -44,10 +44,12 @@ thread_local PackBuffers pack_buffers;
 // are written. beta == 0 never reads C. A's element (r, p): a packed panel's (ap[p MR + r]), or
 // with kAInPlace read where it lies (a_rows[r][a_offsets[p]], GemmAInPlace): the same products in
 // the same order either way.
+// c_rows, when given, holds where each row of the tile starts instead of c + r ldc.
 template <bool kAInPlace>
 __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* __restrict ap, const float* const* a_rows,
                                                        const int64_t* __restrict a_offsets, const float* __restrict bp, float* c,
-                                                       int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid) {
+                                                       int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid,
+                                                       float* const* c_rows = nullptr) {
   __m512 acc[MR][2];
 #pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
@@ -72,7 +74,7 @@ __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* 
   const __mmask16 m0 = n_valid >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n_valid) - 1);
   const __mmask16 m1 = n_valid >= 32 ? __mmask16(0xFFFF) : n_valid <= 16 ? __mmask16(0) : __mmask16((1u << (n_valid - 16)) - 1);
   for (int64_t r = 0; r < m_valid; ++r) {
-    float* row = c + r * ldc;
+    float* row = c_rows ? c_rows[r] : c + r * ldc;
     __m512 x0 = _mm512_mul_ps(acc[r][0], va), x1 = _mm512_mul_ps(acc[r][1], va);
     if (beta != 0.0f) {
       x0 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m0, row), x0);
@@ -149,7 +151,11 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, in
             } else {
               const float* a_rows[MR];
               for (int64_t r = 0; r < MR; ++r) a_rows[r] = in_place_row(a.in_place, ic + ir + r, m);
-              micro_kernel_t<true>(kc, nullptr, a_rows, a.in_place.offsets + pc, b_panel, c_tile, ldc, alpha, block_beta, rows, cols);
+              float* c_rows[MR];
+              if (a.in_place.c_row_offsets)
+                for (int64_t r = 0; r < rows; ++r) c_rows[r] = c + a.in_place.c_row_offsets[ic + ir + r] + jc + jr;
+              micro_kernel_t<true>(kc, nullptr, a_rows, a.in_place.offsets + pc, b_panel, c_tile, ldc, alpha, block_beta, rows, cols,
+                                   a.in_place.c_row_offsets ? c_rows : nullptr);
             }
           }
         }

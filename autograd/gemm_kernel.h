@@ -43,6 +43,9 @@ struct GemmAInPlace {
   int64_t row_length = 0, row_pitch = 0;
   // Set: row i starts at base + row_offsets[i] instead (stride and row_length unused).
   const int64_t* row_offsets = nullptr;  // [m]
+  // Set: C's row i starts at c + c_row_offsets[i] instead of c + i ldc (a stride phase's pixels
+  // written where they lie in dX; sgemm_driver only).
+  const int64_t* c_row_offsets = nullptr;  // [m]
   // K is cut into blocks of this many (0: 4096, for a small K read in one block; a long K
   // whose B micro-panel must stay in L1 wants 256, the packed driver's block).
   int64_t block_k = 0;

@@ -349,17 +349,18 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
       sgemm_driver(m, g.cg, ph.k, 1.0f, a, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, dx, g.cg);
       continue;
     }
-    if (out.numel() < m * g.cg) out = Tensor<float>::empty({m * g.cg});
-    sgemm_driver(m, g.cg, ph.k, 1.0f, a, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, out.data(), g.cg);
-    if (!g.nhwc) {
-      gemm_rows_to_nchw(out.data(), g.cg, ph.gu, ph.gv, ph.gv, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
+    if (g.nhwc) {  // the phase's pixel (u, v) is dx's (rh + sh u, rw + sw v): the GEMM writes it there
+      std::vector<int64_t> pixel_starts(static_cast<size_t>(m));
+      for (int64_t u = 0; u < ph.gu; ++u)
+        for (int64_t v = 0; v < ph.gv; ++v) pixel_starts[size_t(u * ph.gv + v)] = ((ph.rh + g.sh * u) * g.w + ph.rw + g.sw * v) * g.cg;
+      GemmAInPlace scattered = a;
+      scattered.c_row_offsets = pixel_starts.data();
+      sgemm_driver(m, g.cg, ph.k, 1.0f, scattered, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, dx, g.cg);
       continue;
     }
-#pragma omp parallel for if (m * g.cg > (1 << 15))
-    for (int64_t u = 0; u < ph.gu; ++u)  // the phase's pixel (u, v) is dx's (rh + sh u, rw + sw v)
-      for (int64_t v = 0; v < ph.gv; ++v)
-        std::memcpy(dx + ((ph.rh + g.sh * u) * g.w + ph.rw + g.sw * v) * g.cg, out.data() + (u * ph.gv + v) * g.cg,
-                    size_t(g.cg) * sizeof(float));
+    if (out.numel() < m * g.cg) out = Tensor<float>::empty({m * g.cg});
+    sgemm_driver(m, g.cg, ph.k, 1.0f, a, pack_rows(w_all.data() + ph.w_begin, g.cg), 0.0f, out.data(), g.cg);
+    gemm_rows_to_nchw(out.data(), g.cg, ph.gu, ph.gv, ph.gv, nullptr, dx + ph.rh * g.w + ph.rw, g.sh * g.w, g.sw, g.h * g.w);
   }
 }
 
