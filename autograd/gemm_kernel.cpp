@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "autograd/error.h"
+
 namespace pnp {
 
 namespace {
@@ -235,6 +237,8 @@ void sgemm_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmAInPla
 
 void sgemm_in_place_packed_b(int64_t m, int64_t n, int64_t k, const GemmAInPlace& a, const float* packed_b, float beta, float* c,
                              int64_t ldc) {
+  PNP_CHECK(!a.c_row_offsets && a.block_k == 0 && k <= KC_IN_PLACE, "sgemm_in_place_packed_b: C row offsets and K blocks are ",
+            "sgemm_driver's; this product sums k = ", k, " (at most ", KC_IN_PLACE, ") in one block into rows ldc apart");
   for (int64_t jr = 0; jr < n; jr += NR) {
     const float* panel = packed_b + (jr / NR) * k * NR;
     for (int64_t ir = 0; ir < m; ir += MR) {

@@ -1,6 +1,8 @@
 // conv2d forward + backward (dX and dW), batch 1, float: the four shapes of the issue, NCHW
 // (conv2d) and channels-last (conv2d_nhwc, the backbone's layout: the *Nhwc rows).
-// Args: Cin, Cout, H (= W), stride. GFLOP/s counts 3 GEMM-equivalents (forward, dX, dW).
+// Args: Cin, Cout, H (= W), stride. GFLOP/s counts 3 GEMM-equivalents (forward, dX, dW) of the
+// direct convolution: a direct-equivalent rate where Winograd runs (3x3 stride 1), which can
+// exceed the machine's peak; PNP_CONV=direct times the direct GEMMs.
 #include <benchmark/benchmark.h>
 
 #include "autograd/autograd.h"

@@ -11,7 +11,9 @@ both memory formats (NCHW and channels_last) and torch_ms is the faster; the con
 run ours in both too (conv2d and conv2d_nhwc) and ours_ms is our faster (the backbone runs
 channels-last inside, Note [Channels-last backbone], so its rows have one); the online-frame cases
 have no PyTorch counterpart (ours alone). GFLOP/s counts 2*M*N*K per GEMM and, for a convolution,
-three GEMM-sized products (forward, dX, dW).
+three GEMM-sized products (forward, dX, dW): the direct convolution's arithmetic on both sides,
+so where ours runs Winograd (3x3 stride 1, Note [Winograd convolution]) its figure is a
+direct-equivalent rate and can exceed the machine's peak.
 
 OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are removed from the environment of this command (they
 force OpenBLAS onto its AVX2 kernel on these machines); the machine state goes to stderr.

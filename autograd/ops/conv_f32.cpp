@@ -67,8 +67,8 @@ __attribute__((target("avx2"))) void take_even_8(const float* src, float* dst) {
   _mm256_store_ps(dst, _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(mixed), 0xD8)));
 }
 
-// The padded copy for taps read over a grid_h x grid_w output grid. Slack past the last plane
-// (zeros): the weight gradient's padding columns may run past a plane's last row.
+// The padded copy for taps read over a grid_h x grid_w output grid, with a margin of zeros past
+// the last plane (the in-place reads stay inside the planes: a guard, not a need).
 NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
                          const std::vector<TapShift>& taps, int64_t grid_h, int64_t grid_w) {
   int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
@@ -82,10 +82,10 @@ NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int6
   op.hp = std::max(hs, grid_h + dy_max) + op.top;
   op.wp = std::max(std::max(ws, grid_w + dx_max) + op.left, grid_w);
   const bool one_tap = dy_min == 0 && dy_max == 0 && dx_min == 0 && dx_max == 0;
-  if (src_nhwc && one_tap && sh == 1 && sw == 1 && grid_h == src_h && grid_w == src_w) {
-    // One tap at no shift over the whole image (a 1x1 convolution at stride 1, or dY itself):
-    // the padded copy would equal the source, and no read runs past it (hp, wp = the image, no
-    // padding columns; rows past the last are clamped).
+  if (src_nhwc && one_tap && sh == 1 && sw == 1 && op.hp == src_h && op.wp == src_w) {
+    // One tap at no shift inside the image (a 1x1 convolution without padding, at any stride on
+    // the full-resolution grid, or dY itself): the padded copy would equal the source, and no
+    // read runs past it (hp, wp = the image, no padding columns; rows past the last are clamped).
     op.view = src;
     return op;
   }

@@ -16,11 +16,11 @@
 //     over the tiles in a fixed order of blocks.
 //   Tiles go in blocks (kTilesPerBlock) so a block's V and M stay in L2; the transforms are
 //   vectorised over 16 channels of the NHWC pixels. The forward and dX split the blocks over
-//   threads; dW splits the 16 positions (two units of two rows of the 4x4) over threads, each summing all
-//   tiles in order: no result depends on the thread count. The arithmetic differs from the
-//   direct GEMMs in its last bits; against double its float error was no larger than the direct
-//   path's on the tested shapes (its sums are shorter: K = C, then 16 terms, against K = 9 C),
-//   tests/autograd/test_winograd.cpp. PNP_CONV=direct turns this path off.
+//   threads; dW splits the 16 positions (two units of two rows of the 4x4) over threads, each
+//   summing all tiles in order: no result depends on the thread count. The arithmetic differs
+//   from the direct GEMMs in its last bits; against double its float error was below the direct
+//   path's on most tested shapes and at most 1.3x it (its sums are shorter: K = C, then 16 terms,
+//   against K = 9 C), tests/autograd/test_winograd.cpp. PNP_CONV=direct turns this path off.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -270,7 +270,7 @@ __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, co
 
 // n images [c, hw] <-> [hw, c] (the NCHW operands of conv2d go through the NHWC kernels on copies).
 Tensor<float> to_nhwc(const float* src, int64_t n, int64_t c, int64_t hw) {
-  Tensor<float> dst = Tensor<float>::empty({n * hw * c});
+  Tensor<float> dst = Tensor<float>::empty({n * hw * c});  // [n, hw, c]
   float* out = dst.data();
 #pragma omp parallel for collapse(2) if (n * hw * c > (1 << 15))
   for (int64_t image = 0; image < n; ++image)
@@ -290,9 +290,9 @@ void to_nchw(const float* src, int64_t n, int64_t c, int64_t hw, float* dst) {
 void set_conv2d_winograd(bool enabled) { winograd_enabled = enabled; }
 
 bool conv2d_winograd_applies(const ConvGeometry& g) {
-  return winograd_enabled && sgemm_kernel_available() && g.kh == 3 && g.kw == 3 && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 &&
-         g.groups == 1 && g.c % 16 == 0 && g.f % 16 == 0 && g.c >= 32 && g.f >= 32 && g.ho >= 2 && g.wo >= 2 && g.h >= 2 && g.w >= 2 &&
-         g.ho * g.wo >= 256;
+  return winograd_enabled && sgemm_kernel_available() && g.n > 0 && g.kh == 3 && g.kw == 3 && g.sh == 1 && g.sw == 1 && g.dh == 1 &&
+         g.dw == 1 && g.groups == 1 && g.c % 16 == 0 && g.f % 16 == 0 && g.c >= 32 && g.f >= 32 && g.ho >= 2 && g.wo >= 2 && g.h >= 2 &&
+         g.w >= 2 && g.ho * g.wo >= 256;
 }
 
 namespace {
@@ -347,8 +347,8 @@ void weight_gradient_nhwc(const ConvGeometry& g, const float* x, const float* dy
 
 void conv2d_winograd_forward(const ConvGeometry& g, const float* x, const float* w, const float* bias, float* y) {
   if (g.nhwc) return forward_nhwc(g, x, w, bias, y);
-  const Tensor<float> xn = to_nhwc(x, g.n, g.c, g.h * g.w);
-  Tensor<float> yn = Tensor<float>::empty({g.n * g.ho * g.wo * g.f});
+  const Tensor<float> xn = to_nhwc(x, g.n, g.c, g.h * g.w);            // [n, h, w, c]
+  Tensor<float> yn = Tensor<float>::empty({g.n * g.ho * g.wo * g.f});  // [n, ho, wo, f]
   forward_nhwc(g, xn.data(), w, bias, yn.data());
   to_nchw(yn.data(), g.n, g.f, g.ho * g.wo, y);
 }
@@ -359,10 +359,10 @@ void conv2d_winograd_backward(const ConvGeometry& g, const float* x, const float
     if (dx) input_gradient_nhwc(g, w, dy, dx);
     return;
   }
-  const Tensor<float> dyn = to_nhwc(dy, g.n, g.f, g.ho * g.wo);
+  const Tensor<float> dyn = to_nhwc(dy, g.n, g.f, g.ho * g.wo);  // [n, ho, wo, f]
   if (dw) weight_gradient_nhwc(g, to_nhwc(x, g.n, g.c, g.h * g.w).data(), dyn.data(), dw);
   if (dx) {
-    Tensor<float> dxn = Tensor<float>::empty({g.n * g.h * g.w * g.c});
+    Tensor<float> dxn = Tensor<float>::empty({g.n * g.h * g.w * g.c});  // [n, h, w, c]
     input_gradient_nhwc(g, w, dyn.data(), dxn.data());
     to_nchw(dxn.data(), g.n, g.c, g.h * g.w, dx);
   }

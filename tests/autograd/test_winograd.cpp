@@ -27,7 +27,9 @@ std::vector<Case> cases() {
           {"odd sizes, edge tiles", {1, 32, 17, 19}, {48, 32, 3, 3}, 1},
           {"no padding", {1, 48, 19, 18}, {32, 48, 3, 3}, 0},
           {"padding 2", {1, 32, 15, 16}, {32, 32, 3, 3}, 2},
-          {"batch 2, 64 -> 80", {2, 64, 18, 17}, {80, 64, 3, 3}, 1}};
+          {"padding 3 (dX at padding -1)", {1, 32, 16, 17}, {32, 32, 3, 3}, 3},
+          {"batch 2, 64 -> 80", {2, 64, 18, 17}, {80, 64, 3, 3}, 1},
+          {"many blocks of tiles, a partial last one", {1, 64, 45, 51}, {48, 64, 3, 3}, 1}};
 }
 
 template <class S>
@@ -66,10 +68,14 @@ struct WinogradSwitch {
   ~WinogradSwitch() { set_conv2d_winograd(true); }
 };
 
-ConvGeometry geometry(int64_t c, int64_t f, int64_t h, int64_t w, int64_t k, int64_t stride) {
-  ConvGeometry g{1, c, h, w, f, k, k, (h - 1) / stride + 1, (w - 1) / stride + 1, stride, stride, k / 2, k / 2, 1, 1, 1, c, f};
+ConvGeometry geometry(int64_t c, int64_t f, int64_t h, int64_t w, int64_t k, int64_t stride, int64_t pad = -1, int64_t n = 1) {
+  if (pad < 0) pad = k / 2;
+  const int64_t ho = (h + 2 * pad - k) / stride + 1, wo = (w + 2 * pad - k) / stride + 1;
+  ConvGeometry g{n, c, h, w, f, k, k, ho, wo, stride, stride, pad, pad, 1, 1, 1, c, f};
   return g;
 }
+
+ConvGeometry geometry(const Case& c) { return geometry(c.x[1], c.w[0], c.x[2], c.x[3], 3, 1, c.padding, c.x[0]); }
 
 }  // namespace
 
@@ -85,6 +91,8 @@ TEST(Winograd, TakesTheStrideOneThreeByThreeConvolutions) {
   ConvGeometry dilated = geometry(64, 64, 40, 40, 3, 1);
   dilated.dh = dilated.dw = 2;
   EXPECT_FALSE(conv2d_winograd_applies(dilated));
+  EXPECT_FALSE(conv2d_winograd_applies(geometry(64, 64, 40, 40, 3, 1, 1, 0))) << "an empty batch";
+  for (const Case& c : cases()) EXPECT_TRUE(conv2d_winograd_applies(geometry(c))) << c.name;
   const WinogradSwitch off(false);
   EXPECT_FALSE(conv2d_winograd_applies(geometry(128, 128, 80, 80, 3, 1))) << "turned off";
 }
@@ -100,8 +108,11 @@ TEST(Winograd, MatchesDoubleWithinAFewTimesTheDirectError) {
       const WinogradSwitch off(false);
       direct = run<float>(c, true);
     }
+    ASSERT_TRUE(conv2d_winograd_applies(geometry(c))) << "the case must take the Winograd path";
     for (bool nhwc : {true, false}) {
       const std::vector<Tensor<double>> wino = run<float>(c, nhwc);
+      EXPECT_GT(max_abs_diff(wino[0], direct[0]), 0.0) << "y: the same bits as the direct path, so Winograd did not run";
+      EXPECT_GT(max_abs_diff(wino[2], direct[2]), 0.0) << "dw: the same bits as the direct path, so Winograd did not run";
       for (size_t k = 0; k < 4; ++k) {
         const double scale = max_abs_diff(exact[k], Tensor<double>::zeros(exact[k].shape()));
         const double err = max_abs_diff(wino[k], exact[k]), direct_err = max_abs_diff(direct[k], exact[k]);
