@@ -336,7 +336,9 @@ void input_gradient(const ConvGeometry& g, const float* w, const float* dy, floa
       phases.push_back(std::move(ph));
     }
   const bool whole = phases.size() == 1 && phases[0].gu == g.h && phases[0].gv == g.w;
-  if (!whole) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
+  // Each phase writes all its pixels; a phase no tap reaches (not in `phases`) stays 0.
+  const bool every_phase = int64_t(phases.size()) == std::min(g.sh, g.h) * std::min(g.sw, g.w);
+  if (!every_phase) std::memset(dx, 0, size_t(g.cg * g.h * g.w) * sizeof(float));
   if (phases.empty()) return;
   const NhwcOperand op = nhwc_operand(dy, g.nhwc, g.fg, g.ho, g.wo, 1, 1, shifts, grid_h, grid_w);  // [hp, wp, fg]
   Tensor<float> out;  // [gu gv, cg] of the largest phase, from the tensor cache
