@@ -47,11 +47,19 @@ thread_local PackBuffers pack_buffers;
 // with kAInPlace read where it lies (a_rows[r][a_offsets[p]], GemmAInPlace): the same products in
 // the same order either way.
 // c_rows, when given, holds where each row of the tile starts instead of c + r ldc.
-template <bool kAInPlace>
+// With kPackB, B's rows are read from a row-major source (32 contiguous values a row, ld apart)
+// instead of bp, and written packed to bp (the panel's first micro-kernel packs it while it
+// computes, so the source's memory latency overlaps the FMAs; the same values, the same bits).
+struct BRows {
+  const float* src = nullptr;
+  int64_t ld = 0;
+};
+constexpr int64_t kPrefetchRows = 24;  // how far ahead of its reads the packing kernel prefetches B's rows
+template <bool kAInPlace, bool kPackB = false>
 __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* __restrict ap, const float* const* a_rows,
                                                        const int64_t* __restrict a_offsets, const float* __restrict bp, float* c,
                                                        int64_t ldc, float alpha, float beta, int64_t m_valid, int64_t n_valid,
-                                                       float* const* c_rows = nullptr) {
+                                                       float* const* c_rows = nullptr, BRows b_rows = {}) {
   __m512 acc[MR][2];
 #pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
@@ -61,8 +69,19 @@ __attribute__((target("avx512f"))) void micro_kernel_t(int64_t kc, const float* 
 #pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) rows[r] = kAInPlace ? a_rows[r] : ap + r;
   for (int64_t p = 0; p < kc; ++p) {
-    const __m512 b0 = _mm512_load_ps(bp);
-    const __m512 b1 = _mm512_load_ps(bp + 16);
+    __m512 b0, b1;
+    if (kPackB) {
+      const float* row = b_rows.src + p * b_rows.ld;
+      _mm_prefetch(reinterpret_cast<const char*>(row + kPrefetchRows * b_rows.ld), _MM_HINT_T0);
+      _mm_prefetch(reinterpret_cast<const char*>(row + kPrefetchRows * b_rows.ld + 16), _MM_HINT_T0);
+      b0 = _mm512_loadu_ps(row);
+      b1 = _mm512_loadu_ps(row + 16);
+      _mm512_store_ps(const_cast<float*>(bp), b0);
+      _mm512_store_ps(const_cast<float*>(bp) + 16, b1);
+    } else {
+      b0 = _mm512_load_ps(bp);
+      b1 = _mm512_load_ps(bp + 16);
+    }
     const int64_t o = kAInPlace ? a_offsets[p] : p * MR;
 #pragma GCC unroll 8
     for (int r = 0; r < MR; ++r) {
@@ -117,10 +136,17 @@ const float* in_place_row(const GemmAInPlace& a, int64_t i, int64_t m) {
   return a.base + at * a.stride;
 }
 
+// A row-major, untransposed B where it lies (sgemm_packed's): its full 32-wide panels are
+// packed by the first micro-kernel that reads them (BRows) instead of in a pass of their own.
+struct GemmBSource {
+  const float* b = nullptr;
+  int64_t ldb = 0;
+};
+
 // The whole blocked algorithm over rows [m_begin, m_end) of m and columns [n_begin, n_end).
 // `packed_b`: B already packed whole (one block: n <= NC, k <= the block), or null.
 void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, int64_t n_end, int64_t k, float alpha, const GemmA& a,
-                  const GemmPackB& pack_b, const float* packed_b, float beta, float* c, int64_t ldc) {
+                  const GemmPackB& pack_b, const float* packed_b, float beta, float* c, int64_t ldc, const GemmBSource* source) {
   PackBuffers& buffers = pack_buffers;
   for (int64_t jc = n_begin; jc < n_end; jc += NC) {
     const int64_t nc = std::min(NC, n_end - jc);
@@ -129,9 +155,14 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, in
     for (int64_t pc = 0; pc < k; pc += block_k) {
       const int64_t kc = std::min(block_k, k - pc);
       const float* bp = packed_b;
+      // Fused: full panels packed by the first A micro-panel's kernel, a partial last one here.
+      const bool fused = !bp && source && a.pack;
       if (!bp) {
         float* own = buffers.b_data(size_t(kc * nc_padded));
-        pack_b(pc, kc, jc, nc, own);
+        if (!fused)
+          pack_b(pc, kc, jc, nc, own);
+        else if (nc % NR != 0)
+          pack_b(pc, kc, jc + nc / NR * NR, nc % NR, own + (nc / NR) * kc * NR);
         bp = own;
       }
       const float block_beta = pc == 0 ? beta : 1.0f;
@@ -148,7 +179,10 @@ void driver_range(int64_t m_begin, int64_t m_end, int64_t m, int64_t n_begin, in
           for (int64_t ir = 0; ir < mc; ir += MR) {
             float* c_tile = c + (ic + ir) * ldc + jc + jr;
             const int64_t rows = std::min(MR, mc - ir), cols = std::min(NR, nc - jr);
-            if (a.pack) {
+            if (fused && ic == m_begin && ir == 0 && cols == NR) {
+              micro_kernel_t<false, true>(kc, ap, nullptr, nullptr, b_panel, c_tile, ldc, alpha, block_beta, rows, cols, nullptr,
+                                          BRows{source->b + pc * source->ldb + jc + jr, source->ldb});
+            } else if (a.pack) {
               micro_kernel(kc, ap + (ir / MR) * kc * MR, b_panel, c_tile, ldc, alpha, block_beta, rows, cols);
             } else {
               const float* a_rows[MR];
@@ -180,7 +214,7 @@ bool sgemm_kernel_available() {
 namespace {
 
 void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_a, const GemmPackB& pack_b, float beta, float* c,
-                int64_t ldc) {
+                int64_t ldc, const GemmBSource* source = nullptr) {
   if (m <= 0 || n <= 0) return;
   const double flops = 2.0 * double(m) * double(n) * double(k);
   const int threads = flops < 2e6 ? 1 : omp_get_max_threads();
@@ -198,7 +232,7 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
     packed_b = dst;
   }
   if (threads <= 1) {
-    driver_range(0, m, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc);
+    driver_range(0, m, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc, source);
     return;
   }
   // Split the larger side into chunks of whole micro-tiles, handed out dynamically so a thread
@@ -217,9 +251,9 @@ void run_driver(int64_t m, int64_t n, int64_t k, float alpha, const GemmA& pack_
     const int64_t end = std::min(extent, tiles * (chunk + 1) / chunks * unit);
     if (begin >= end) continue;
     if (split_n)
-      driver_range(0, m, m, begin, end, k, alpha, pack_a, pack_b, packed_b ? packed_b + begin * k : nullptr, beta, c, ldc);
+      driver_range(0, m, m, begin, end, k, alpha, pack_a, pack_b, packed_b ? packed_b + begin * k : nullptr, beta, c, ldc, source);
     else
-      driver_range(begin, end, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc);
+      driver_range(begin, end, m, 0, n, k, alpha, pack_a, pack_b, packed_b, beta, c, ldc, source);
   }
 }
 
@@ -346,11 +380,14 @@ void gemm_pack_b_rowmajor(const float* b, int64_t ldb, bool trans, int64_t k0, i
 
 void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, float alpha, const float* a, int64_t lda, const float* b,
                   int64_t ldb, float beta, float* c, int64_t ldc) {
-  sgemm_driver(
-      m, n, k, alpha,
-      [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) { gemm_pack_a_rowmajor(a, lda, trans_a, m0, mc, k0, kc, dst); },
-      [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) { gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst); }, beta,
-      c, ldc);
+  const GemmPackA pack_a = [=](int64_t m0, int64_t mc, int64_t k0, int64_t kc, float* dst) {
+    gemm_pack_a_rowmajor(a, lda, trans_a, m0, mc, k0, kc, dst);
+  };
+  const GemmPackB pack_b = [=](int64_t k0, int64_t kc, int64_t n0, int64_t nc, float* dst) {
+    gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst);
+  };
+  const GemmBSource source{b, ldb};
+  run_driver(m, n, k, alpha, GemmA{&pack_a, {}}, pack_b, beta, c, ldc, trans_b || !sgemm_kernel_available() ? nullptr : &source);
 }
 
 }  // namespace pnp

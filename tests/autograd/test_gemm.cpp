@@ -69,6 +69,10 @@ TEST(Gemm, AlphaBeta) {
 TEST(Gemm, LargeThreaded) {
   check_case(false, false, 200, 300, 600, 1.0f, 0.0f);
   check_case(true, true, 300, 200, 513, 1.0f, 0.0f);
+  // M split over threads in several MC blocks, N a partial last panel, K several blocks: B's full
+  // panels packed by the first micro-kernel of each block, the partial one by the packer.
+  check_case(false, false, 1000, 70, 600, 1.0f, 0.0f);
+  check_case(false, false, 130, 3200, 300, 0.5f, 1.0f);
 }
 
 TEST(Gemm, DoubleGoesThroughEigen) {
