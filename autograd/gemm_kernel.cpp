@@ -387,7 +387,7 @@ void sgemm_packed(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, f
     gemm_pack_b_rowmajor(b, ldb, trans_b, k0, kc, n0, nc, dst);
   };
   const GemmBSource source{b, ldb};
-  run_driver(m, n, k, alpha, GemmA{&pack_a, {}}, pack_b, beta, c, ldc, trans_b || !sgemm_kernel_available() ? nullptr : &source);
+  run_driver(m, n, k, alpha, GemmA{&pack_a, {}}, pack_b, beta, c, ldc, trans_b ? nullptr : &source);
 }
 
 }  // namespace pnp

@@ -12,9 +12,6 @@
 
 namespace pnp {
 
-namespace {
-
-// dst[n, j, i] = src[n, i, j] for each of n images of [rows, cols], in 16 x 16 tiles.
 template <class T>
 void transpose_images(const T* src, int64_t images, int64_t rows, int64_t cols, T* dst) {
   constexpr int64_t B = 16;
@@ -28,6 +25,11 @@ void transpose_images(const T* src, int64_t images, int64_t rows, int64_t cols, 
       for (int64_t i = i0; i < std::min(rows, i0 + B); ++i) d[j * rows + i] = s[i * cols + j];
   }
 }
+
+template void transpose_images(const float*, int64_t, int64_t, int64_t, float*);
+template void transpose_images(const double*, int64_t, int64_t, int64_t, double*);
+
+namespace {
 
 // [N, A, B] -> [N, B, A] of a 4-d tensor viewed as images of A x B: nchw_to_nhwc has A = C,
 // B = H W; nhwc_to_nchw has A = H W, B = C.

@@ -30,6 +30,10 @@ namespace pnp {
 
 template <class T>
 Var<T> nchw_to_nhwc(const Var<T>& x);
+// dst[n, j, i] = src[n, i, j] for each of n images of [rows, cols], in 16 x 16 tiles: the copy
+// under the layout changes, for kernels that hold raw buffers.
+template <class T>
+void transpose_images(const T* src, int64_t images, int64_t rows, int64_t cols, T* dst);
 // The same copies of plain tensors (no tape), for kernels that need the other layout.
 template <class T>
 Tensor<T> nchw_to_nhwc_tensor(const Tensor<T>& x);

@@ -37,8 +37,6 @@ namespace pnp {
 
 namespace {
 
-constexpr int64_t MR = kGemmMR;
-
 int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
 // One tap of a shifted operand: output grid pixel (u, v) reads pixel (u + dy, v + dx) of stride
@@ -52,7 +50,7 @@ struct TapShift {
 // pixels whose pixel (y, x) holds src[c, (y - top) sh + rh, (x - left) sw + rw] (0 outside the
 // source) at ((phase hp + y) wp + x) channels + c.
 struct NhwcOperand {
-  Tensor<float> buffer;         // [phases hp wp + slack, channels]
+  Tensor<float> buffer;         // [phases hp wp, channels]
   const float* view = nullptr;  // instead of buffer: an NHWC source already laid out so (no padding, one phase)
   int64_t hp = 0, wp = 0, top = 0, left = 0;
   int64_t pixel_offset(const TapShift& t) const { return t.phase * hp * wp + (t.dy + top) * wp + (t.dx + left); }
@@ -67,8 +65,8 @@ __attribute__((target("avx2"))) void take_even_8(const float* src, float* dst) {
   _mm256_store_ps(dst, _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(mixed), 0xD8)));
 }
 
-// The padded copy for taps read over a grid_h x grid_w output grid, with a margin of zeros past
-// the last plane (the in-place reads stay inside the planes: a guard, not a need).
+// The padded copy for taps read over a grid_h x grid_w output grid (every in-place read stays
+// inside its plane: rows past the last output pixel are clamped to it).
 NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int64_t src_h, int64_t src_w, int64_t sh, int64_t sw,
                          const std::vector<TapShift>& taps, int64_t grid_h, int64_t grid_w) {
   int64_t dy_min = 0, dy_max = 0, dx_min = 0, dx_max = 0;
@@ -89,10 +87,9 @@ NhwcOperand nhwc_operand(const float* src, bool src_nhwc, int64_t channels, int6
     op.view = src;
     return op;
   }
-  const int64_t phases = sh * sw, pixels = phases * op.hp * op.wp, slack = op.wp + 2 * MR;
-  op.buffer = Tensor<float>::empty({(pixels + slack) * channels});
+  const int64_t phases = sh * sw, pixels = phases * op.hp * op.wp;
+  op.buffer = Tensor<float>::empty({pixels * channels});
   float* dst = op.buffer.data();
-  std::memset(dst + pixels * channels, 0, size_t(slack * channels) * sizeof(float));
   const int64_t rows = phases * op.hp;
 #pragma omp parallel for if (pixels * channels > (1 << 15))
   for (int64_t row = 0; row < rows; ++row) {

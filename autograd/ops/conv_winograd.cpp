@@ -29,6 +29,7 @@
 #include <string>
 
 #include "autograd/gemm_kernel.h"
+#include "autograd/ops/channels_last.h"
 #include "autograd/ops/conv_kernels.h"
 #include "autograd/tensor.h"
 
@@ -64,8 +65,8 @@ struct TileGrid {
 
 // d[r][s] = the 16 channels from c0 of input pixel (y0 + r, x0 + s), 0 outside the image.
 template <bool kBorder>
-__attribute__((target("avx512f"))) inline void load_patch(const float* x, const TileGrid& g, int64_t ty, int64_t tx, int64_t c0,
-                                                          __m512 d[4][4]) {
+__attribute__((target("avx512f"))) inline void load_patch_t(const float* x, const TileGrid& g, int64_t ty, int64_t tx, int64_t c0,
+                                                            __m512 d[4][4]) {
   const int64_t y0 = 2 * ty - g.pad_h, x0 = 2 * tx - g.pad_w;
   for (int r = 0; r < 4; ++r)
     for (int s = 0; s < 4; ++s) {
@@ -77,34 +78,37 @@ __attribute__((target("avx512f"))) inline void load_patch(const float* x, const 
     }
 }
 
-// Row i of B^T d: t[s] for the four columns s.
-__attribute__((target("avx512f"))) inline void bt_row(const __m512 d[4][4], int i, __m512 t[4]) {
-  for (int s = 0; s < 4; ++s) {
-    switch (i) {
-      case 0:
-        t[s] = _mm512_sub_ps(d[0][s], d[2][s]);
-        break;
-      case 1:
-        t[s] = _mm512_add_ps(d[1][s], d[2][s]);
-        break;
-      case 2:
-        t[s] = _mm512_sub_ps(d[2][s], d[1][s]);
-        break;
-      default:
-        t[s] = _mm512_sub_ps(d[1][s], d[3][s]);
-        break;
-    }
+// The same, without bounds checks for a tile whose patch lies inside the image.
+__attribute__((target("avx512f"))) inline void load_patch(const float* x, const TileGrid& g, int64_t ty, int64_t tx, int64_t c0,
+                                                          bool interior, __m512 d[4][4]) {
+  if (interior)
+    load_patch_t<false>(x, g, ty, tx, c0, d);
+  else
+    load_patch_t<true>(x, g, ty, tx, c0, d);
+}
+
+// (B^T x)_i for a column x of four vectors, B^T = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1].
+__attribute__((target("avx512f"))) inline __m512 bt_times(const __m512 x[4], int i) {
+  switch (i) {
+    case 0:
+      return _mm512_sub_ps(x[0], x[2]);
+    case 1:
+      return _mm512_add_ps(x[1], x[2]);
+    case 2:
+      return _mm512_sub_ps(x[2], x[1]);
+    default:
+      return _mm512_sub_ps(x[1], x[3]);
   }
 }
 
 // Row i of V = B^T d B: v[j] = V[i][j].
 __attribute__((target("avx512f"))) inline void input_transform_row(const __m512 d[4][4], int i, __m512 v[4]) {
-  __m512 t[4];
-  bt_row(d, i, t);
-  v[0] = _mm512_sub_ps(t[0], t[2]);
-  v[1] = _mm512_add_ps(t[1], t[2]);
-  v[2] = _mm512_sub_ps(t[2], t[1]);
-  v[3] = _mm512_sub_ps(t[1], t[3]);
+  __m512 t[4];  // row i of B^T d
+  for (int s = 0; s < 4; ++s) {
+    const __m512 column[4] = {d[0][s], d[1][s], d[2][s], d[3][s]};
+    t[s] = bt_times(column, i);
+  }
+  for (int j = 0; j < 4; ++j) v[j] = bt_times(t, j);
 }
 
 // U_e[i, o] = (G k G^T)_e for kernel k[o][i] (3 x 3), packed as the GEMM's right operand:
@@ -143,10 +147,7 @@ __attribute__((target("avx512f"))) void correlate_block(const float* x, const Ti
     const bool interior = g.interior(ty, tx);
     for (int64_t c0 = 0; c0 < g.c; c0 += 16) {
       __m512 d[4][4];
-      if (interior)
-        load_patch<false>(x, g, ty, tx, c0, d);
-      else
-        load_patch<true>(x, g, ty, tx, c0, d);
+      load_patch(x, g, ty, tx, c0, interior, d);
       for (int i = 0; i < 4; ++i) {
         __m512 row[4];
         input_transform_row(d, i, row);
@@ -199,29 +200,24 @@ void correlate(const float* x, int64_t n, const TileGrid& g, const Tensor<float>
   }
 }
 
+// (A x)_i for a column x of two vectors, A = [1 0; 1 1; 1 -1; 0 -1] (A^T's transpose).
+__attribute__((target("avx512f"))) inline __m512 a_times(__m512 x0, __m512 x1, int i) {
+  switch (i) {
+    case 0:
+      return x0;
+    case 1:
+      return _mm512_add_ps(x0, x1);
+    case 2:
+      return _mm512_sub_ps(x0, x1);
+    default:
+      return _mm512_sub_ps(_mm512_setzero_ps(), x1);
+  }
+}
+
 // Row i of Z = A dY A^T for the 2x2 dY tile q (zero outside the output): z[j] = Z[i][j].
 __attribute__((target("avx512f"))) inline void output_gradient_row(const __m512 q[2][2], int i, __m512 z[4]) {
-  __m512 r[2];  // row i of A dY, A = [1 0; 1 1; 1 -1; 0 -1]
-  for (int s = 0; s < 2; ++s) {
-    switch (i) {
-      case 0:
-        r[s] = q[0][s];
-        break;
-      case 1:
-        r[s] = _mm512_add_ps(q[0][s], q[1][s]);
-        break;
-      case 2:
-        r[s] = _mm512_sub_ps(q[0][s], q[1][s]);
-        break;
-      default:
-        r[s] = _mm512_sub_ps(_mm512_setzero_ps(), q[1][s]);
-        break;
-    }
-  }
-  z[0] = r[0];
-  z[1] = _mm512_add_ps(r[0], r[1]);
-  z[2] = _mm512_sub_ps(r[0], r[1]);
-  z[3] = _mm512_sub_ps(_mm512_setzero_ps(), r[1]);
+  const __m512 r0 = a_times(q[0][0], q[1][0], i), r1 = a_times(q[0][1], q[1][1], i);  // row i of A dY
+  for (int j = 0; j < 4; ++j) z[j] = a_times(r0, r1, j);
 }
 
 // Mw_e[f, c] (+)= sum over one block's tiles of Z_e[t, f] V_e[t, c] for the positions e = (i, j)
@@ -248,10 +244,7 @@ __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, co
     }
     for (int64_t c0 = 0; c0 < g.c; c0 += 16) {
       __m512 d[4][4];
-      if (interior)
-        load_patch<false>(x, g, ty, tx, c0, d);
-      else
-        load_patch<true>(x, g, ty, tx, c0, d);
+      load_patch(x, g, ty, tx, c0, interior, d);
       for (int i = 0; i < kRowsPerUnit; ++i) {
         __m512 row[4];
         input_transform_row(d, i0 + i, row);
@@ -268,21 +261,11 @@ __attribute__((target("avx512f"))) void weight_gradient_block(const float* x, co
   }
 }
 
-// n images [c, hw] <-> [hw, c] (the NCHW operands of conv2d go through the NHWC kernels on copies).
+// n images [c, hw] -> [hw, c] (the NCHW operands of conv2d go through the NHWC kernels on copies).
 Tensor<float> to_nhwc(const float* src, int64_t n, int64_t c, int64_t hw) {
   Tensor<float> dst = Tensor<float>::empty({n * hw * c});  // [n, hw, c]
-  float* out = dst.data();
-#pragma omp parallel for collapse(2) if (n * hw * c > (1 << 15))
-  for (int64_t image = 0; image < n; ++image)
-    for (int64_t p = 0; p < hw; ++p)
-      for (int64_t k = 0; k < c; ++k) out[(image * hw + p) * c + k] = src[(image * c + k) * hw + p];
+  transpose_images(src, n, c, hw, dst.data());
   return dst;
-}
-void to_nchw(const float* src, int64_t n, int64_t c, int64_t hw, float* dst) {
-#pragma omp parallel for collapse(2) if (n * hw * c > (1 << 15))
-  for (int64_t image = 0; image < n; ++image)
-    for (int64_t k = 0; k < c; ++k)
-      for (int64_t p = 0; p < hw; ++p) dst[(image * c + k) * hw + p] = src[(image * hw + p) * c + k];
 }
 
 }  // namespace
@@ -350,7 +333,7 @@ void conv2d_winograd_forward(const ConvGeometry& g, const float* x, const float*
   const Tensor<float> xn = to_nhwc(x, g.n, g.c, g.h * g.w);            // [n, h, w, c]
   Tensor<float> yn = Tensor<float>::empty({g.n * g.ho * g.wo * g.f});  // [n, ho, wo, f]
   forward_nhwc(g, xn.data(), w, bias, yn.data());
-  to_nchw(yn.data(), g.n, g.f, g.ho * g.wo, y);
+  transpose_images(yn.data(), g.n, g.ho * g.wo, g.f, y);
 }
 
 void conv2d_winograd_backward(const ConvGeometry& g, const float* x, const float* w, const float* dy, float* dx, float* dw) {
@@ -364,7 +347,7 @@ void conv2d_winograd_backward(const ConvGeometry& g, const float* x, const float
   if (dx) {
     Tensor<float> dxn = Tensor<float>::empty({g.n * g.h * g.w * g.c});  // [n, h, w, c]
     input_gradient_nhwc(g, w, dyn.data(), dxn.data());
-    to_nchw(dxn.data(), g.n, g.c, g.h * g.w, dx);
+    transpose_images(dxn.data(), g.n, g.h * g.w, g.c, dx);
   }
 }
 
