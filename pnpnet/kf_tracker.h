@@ -56,6 +56,7 @@ struct TrackOutput {
   int64_t detection = -1;
   bool velocity_estimated = false;              // false for a track seen once: its velocity is the filter's 0 prior
   std::vector<std::array<double, 2>> forecast;  // global centres at +step, +2 step, ... (PnPNet's); empty: constant velocity
+  double detection_score = 0;                   // the score of the observation that updated it this frame (0 when coasted)
 };
 
 class KalmanTracker {

@@ -390,6 +390,8 @@ Var<T> OnlineTracker<T>::sot_loss(const std::vector<int64_t>& unmatched, const s
         const double d = std::hypot(grid_.centre_x(c.column) - gt->x, grid_.centre_y(c.row) - gt->y);
         if (best < 0 || d < best_d) best = int64_t(k), best_d = d;
       }
+      // Only a cell on the object is a positive: an object outside the searched disc has none.
+      if (best >= 0 && best_d > 0.5 * std::hypot(grid_.cell_x, grid_.cell_y)) best = -1;
       pos.push_back(best);
     }
     return pos;
@@ -406,8 +408,8 @@ template <class T>
 void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit,
                                      const std::vector<Row>& ids, const Association& a) {
   const TrackerFrame& info = memory_.back().info;
-  auto waypoint = [&](const Var<T>& ego_xy, const Var<T>& logit, BevBox box, bool sot) {
-    Waypoint<T> w{frame_, info.timestamp_us, info.to_world.apply(ego_xy), logit, box, sot};
+  auto waypoint = [&](const Var<T>& ego_xy, const Var<T>& logit, BevBox box, bool sot, Row identity) {
+    Waypoint<T> w{frame_, info.timestamp_us, info.to_world.apply(ego_xy), logit, box, sot, identity};
     w.box.x = double(w.position.value().data()[0]), w.box.y = double(w.position.value().data()[1]);
     return w;
   };
@@ -417,12 +419,12 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     const int64_t i = a.track_matched[j];
     if (i >= 0) {
       const IndexTensor at = IndexTensor::from_data({1}, {i});
-      t.waypoints.push_back(
-          waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[size_t(i)].box), false));
+      t.waypoints.push_back(waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[size_t(i)].box),
+                                     false, ids[size_t(i)]));
       t.sot_run = 0;
       t.identity = ids[size_t(i)];
     } else if (a.sot_continued[j].defined()) {
-      t.waypoints.push_back(waypoint(a.sot_continued[j], a.sot_logit[j], t.waypoints.back().box, true));
+      t.waypoints.push_back(waypoint(a.sot_continued[j], a.sot_logit[j], t.waypoints.back().box, true, t.identity));
       if (++t.sot_run > config_.max_sot_frames) continue;  // ends: too long on single-object tracking alone
     } else if (!config_.single_object_tracking) {          // waits for a later match while its last position is in the feature memory
       if (++t.sot_run <= config_.max_sot_frames && t.waypoints.back().frame > frame_ - config_.feature_memory)
@@ -443,7 +445,8 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
     t.length = 1;
     t.score = dets[i].score;
     const IndexTensor at = IndexTensor::from_data({1}, {int64_t(i)});
-    t.waypoints.push_back(waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[i].box), false));
+    t.waypoints.push_back(
+        waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[i].box), false, ids[i]));
     next.push_back(std::move(t));
   }
   for (OnlineTrack<T>& t : next)

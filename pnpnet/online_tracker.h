@@ -29,6 +29,11 @@
 //     velocity 0 (the spec's newborn); the pair score sees the displacement instead.
 //   * a detection with no ground truth within the identity gate takes part in no affinity term;
 //     a track carries the identity of its latest matched detection (none when that one had none).
+//   * each waypoint keeps the identity of its own observation (an SOT waypoint the track's at that
+//     frame): refine_reg pulls a waypoint to the object it stood for at its frame, so a switch does
+//     not teach moving the track's past onto the new object's;
+//   * the SOT loss has a positive only when a candidate cell lies on the object (its centre within
+//     half a cell's diagonal of the object's): an object outside the searched disc teaches nothing.
 //   * with tracking.gate_pairs, a detection whose identity's track lies beyond the gate has no
 //     pair with that track (it could not be matched to it online either): its positive is then
 //     the newborn column (decision).
@@ -102,7 +107,8 @@ struct TrackReport {
   int64_t id = 0;
   int32_t class_index = 0;
   BevBox box_ego, box_world;
-  double score = 0;
+  double score = 0;               // the track's (re-)score, sigmoid of its new logit
+  double detection_score = 0;     // the header's score at this frame's observation (the detection's, or the SOT cell's)
   int64_t length = 0;             // frames since birth
   bool from_sot = false;          // continued by single-object tracking at this frame
   double vx_ego = 0, vy_ego = 0;  // finite difference of its last two positions over their time apart, m/s (0 for a newborn)
@@ -117,6 +123,7 @@ struct Waypoint {
   Var<T> logit;              // [1] the header's score logit at the observation's cell (the base of the track's score)
   BevBox box;                // world; x, y are the position's value
   bool from_sot = false;
+  Row identity = kNone;  // training: the object this observation stood for (the track's identity at this frame)
 };
 
 template <class T>

@@ -163,6 +163,7 @@ std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>& forecast) const
     const OnlineTrack<T>& t = tracks_[k];
     TrackReport r;
     r.id = t.id, r.class_index = t.class_index, r.score = t.score, r.length = t.length, r.from_sot = t.waypoints.back().from_sot;
+    r.detection_score = 1.0 / (1.0 + std::exp(-double(t.waypoints.back().logit.value().data()[0])));
     r.box_world = t.waypoints.back().box;
     r.box_ego = to_ego.apply(r.box_world);
     if (t.waypoints.size() >= 2 && info.dt_s > 0) {
@@ -218,7 +219,7 @@ void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) 
     const int64_t n = std::min<int64_t>(T0, int64_t(t.waypoints.size()));
     for (int64_t k = 0; k < n; ++k) {
       const Waypoint<T>& wp = t.waypoints[t.waypoints.size() - 1 - size_t(k)];
-      const BoxLabel* gt = truth(wp.frame, t.identity);
+      const BoxLabel* gt = truth(wp.frame, wp.identity);  // the object it stood for then, not the track's current one
       if (!gt) continue;
       const MemoryFrame<T>* at = nullptr;
       for (const MemoryFrame<T>& m : memory_)

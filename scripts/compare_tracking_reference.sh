@@ -2,7 +2,7 @@
 # Cross-checks pnp_eval's tracking metrics against the numpy re-implementation of the devkit
 # (scripts/nusc_track_reference.py) on generated results files (scripts/make_tracking_results.py:
 # the ground truth, and files with ties, gaps, switches, fragments, false tracks, unreachable
-# recalls), with the devkit's interpolation and the corrected one. Prints the largest difference
+# recalls), with the devkit's interpolation and the corrected one, and HOTA (its --hota). Prints the largest difference
 # per file; exits non-zero above 1e-9. Run by hand (Debian's python3-numpy and python3-scipy:
 # scripts/setup.sh --with-torch); the tests never run it.
 #   scripts/compare_tracking_reference.sh [DATAROOT] [VERSION] [SPLIT]   (default: datasets/synth v1.0-synth synth_val)
@@ -19,13 +19,14 @@ for case in gt:1 gtvis:1 mixed:1 mixed:2 lowrecall:3 tiny:4 nasty:5; do
   for flag in "" --fixed-interpolation; do
     build/bin/pnp_eval --results "$work/r.json" --dataroot "$root" --version "$version" --split "$split" --out "$work/ours" $flag >/dev/null
     /usr/bin/python3 scripts/nusc_track_reference.py --dataroot "$root" --version "$version" --split "$split" --results "$work/r.json" \
-      $flag >"$work/reference.json"
+      $flag --hota >"$work/reference.json"
     diff=$(/usr/bin/python3 - "$work/ours/metrics.json" "$work/reference.json" <<'PY'
 import json, math, sys
-ours = json.load(open(sys.argv[1]))["nusc_tracking"]
-ref = json.load(open(sys.argv[2]))["nusc_tracking"]
+ours_all, ref_all = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
 worst = 0.0
-for c in ref:
+for section in ("nusc_tracking", "hota"):
+  ours, ref = ours_all[section], ref_all[section]
+  for c in ref:
     for k, v in ref[c].items():
         x = ours[c][k]
         if v is None or (isinstance(v, float) and math.isnan(v)):

@@ -5,12 +5,14 @@ code to cross-check pnp_eval's tracking metrics on the same results file. Standa
 dataset's JSON tables directly, no devkit, no project imports; numpy and scipy only.
 
   /usr/bin/python3 scripts/nusc_track_reference.py --dataroot D --version V --split S --results R.json
-        [--classes car,pedestrian] [--fixed-interpolation] [--exact-distance]
+        [--classes car,pedestrian] [--fixed-interpolation] [--exact-distance] [--hota]
 
 prints {"nusc_tracking": {CLASS: {"amota", "amotp", "recall", "motar", "mota", "motp", "mt", "ml",
 "faf", "tp", "fp", "fn", "ids", "frag", "tid", "lgd"}}} (the devkit's label_metrics: amotp/motp in
 metres, faf in false alarms per 100 frames, tid/lgd in seconds, counts as floats, NaN where the
-devkit has NaN) for the classes asked, by default every tracking class named in the results.
+devkit has NaN) for the classes asked, by default every tracking class named in the results. With
+--hota the output also has a top-level "hota": {CLASS: {"hota", "deta", "assa", "loca", "detre", "detpr",
+"assre", "asspr", "hota0", "loca0", "tp", "fn", "fp"}} (see HOTA below); without it the output is as before.
 
 What it re-implements (devkit paths under python-sdk/nuscenes/):
 - eval/tracking/evaluate.py TrackingEval.__init__ / evaluate: which split path is taken
@@ -57,6 +59,27 @@ What it re-implements (devkit paths under python-sdk/nuscenes/):
   are left out, as events_to_df_map's noraw does) and metrics.py num_frames, num_matches,
   num_switches, num_false_positives, num_misses, num_objects, recall, track_ratios, mostly_tracked,
   mostly_lost.
+
+HOTA (--hota): TrackEval's trackeval/metrics/hota.py (github:JonathonLuiten/TrackEval, Luiten et al., IJCV
+2020), written from its rules, on the boxes the AMOTA evaluation above sees: after the devkit's loading
+(range, points and bicycle-rack filters, track-mean scores, interpolation over keyframes), per class and
+per scene the keyframes in time order, every prediction box of the class taken regardless of its score
+(HOTA has no threshold), gt ids the instance tokens, prediction ids the tracking_ids (a tracking_id twice
+in one sample of a class is refused, as TrackEval refuses it). Similarity (a decision: TrackEval's
+distance similarity, zero_distance 2 m, so that sim >= alpha means d <= 2 (1 - alpha), the devkit's 2 m
+gate as alpha -> 0): sim = max(0, 1 - d / 2), d = sqrt(dx^2 + dy^2) of the x-y centres by direct
+differences (not sklearn's expanded form; --exact-distance does not touch HOTA). Per scene: alphas
+np.arange(0.05, 0.99, 0.05) (19 values, not exactly k/20); a first pass accumulating the frame-normalised
+similarity sim / (row sum + column sum - sim) (0 where that denominator is <= eps) into the global
+alignment potential / (gt count + pred count - potential); a second pass matching each frame by
+Hungarian on -(alignment * sim), a pair a TP at alpha when sim >= alpha - eps; AssA / AssRe / AssPr from
+the per-pair match counts over max(1, TP); LocA = max(1e-10, sum sim) / max(1e-10, TP) (so 1 at an
+alpha without TP); a scene without predictions or without gt of the class: every box FN or FP, LocA 1.
+Over scenes as TrackEval's combine_sequences: TP, FN, FP summed, AssA, AssRe, AssPr and LocA weighted by
+TP, DetA, DetRe, DetPr, HOTA recomputed per alpha; reported: means over the 19 alphas, hota0 / loca0 at
+alpha 0.05, tp / fn / fp the integer counts at alpha 0.5. Classes are reported one by one (no class
+average). Cross-checked by hand against TrackEval's code (largest difference 4.4e-16);
+scripts/make_hota_reference.py writes hand-made cases from these functions.
 
 Not reproduced (no metric depends on them): size, rotation (slerp) and velocity of interpolated
 boxes, GT velocities; the lap solvers lapsolver/lap, which motmetrics prefers over scipy when they
@@ -506,6 +529,131 @@ def evaluate_class(tracks_gt, tracks_pred, cname, exact):
     return out
 
 
+# --------------------------------------------------------------------------------------------- HOTA
+# TrackEval's HOTA (trackeval/metrics/hota.py), written from its rules; see the module docstring.
+
+HOTA_ALPHAS = np.arange(0.05, 0.99, 0.05)  # 19 values, 0.05 ... 0.95, as numpy's arange makes them
+HOTA_EPS = np.finfo(float).eps
+HOTA_ZERO_DISTANCE = 2.0
+HOTA_KEYS = ["hota", "deta", "assa", "loca", "detre", "detpr", "assre", "asspr", "hota0", "loca0", "tp", "fn", "fp"]
+
+
+def hota_similarity(gt_xy, pred_xy):
+    """max(0, 1 - d / 2) for every (gt, pred) pair, d = sqrt(dx^2 + dy^2) by direct differences."""
+    gt_xy = np.asarray(gt_xy, dtype=float).reshape(-1, 2)
+    pred_xy = np.asarray(pred_xy, dtype=float).reshape(-1, 2)
+    diff = gt_xy[:, None, :] - pred_xy[None, :, :]
+    d = np.sqrt((diff * diff).sum(axis=2))
+    return np.maximum(0.0, 1.0 - d / HOTA_ZERO_DISTANCE)
+
+
+def hota_sequence(frames):
+    """One sequence's HOTA sums. frames: list (time order) of (gt_ids, gt_xy, pred_ids, pred_xy); ids are
+    any hashables, unique within a frame and side. Returns per-alpha arrays tp, fn, fp and the sequence's
+    assa, assre, asspr, loca (before combining)."""
+    n = len(HOTA_ALPHAS)
+    out = {k: np.zeros(n) for k in ("tp", "fn", "fp", "assa", "assre", "asspr")}
+    out["loca"] = np.ones(n)
+    gidx, pidx, per_frame = {}, {}, []
+    for gt_ids, gt_xy, pred_ids, pred_xy in frames:
+        for side, ids in ((gidx, gt_ids), (pidx, pred_ids)):
+            if len(set(ids)) != len(ids):
+                raise ValueError("an id occurs twice in one frame (TrackEval refuses this)")
+        g = np.array([gidx.setdefault(i, len(gidx)) for i in gt_ids], dtype=np.int64)
+        p = np.array([pidx.setdefault(i, len(pidx)) for i in pred_ids], dtype=np.int64)
+        per_frame.append((g, p, hota_similarity(gt_xy, pred_xy)))
+    n_gt_dets = sum(len(g) for g, _, _ in per_frame)
+    n_pred_dets = sum(len(p) for _, p, _ in per_frame)
+    if n_pred_dets == 0 or n_gt_dets == 0:  # nothing can match; LocA stays 1
+        out["fn"][:] = n_gt_dets
+        out["fp"][:] = n_pred_dets
+        return out
+    gt_count = np.zeros(len(gidx))
+    pred_count = np.zeros(len(pidx))
+    potential = np.zeros((len(gidx), len(pidx)))
+    for g, p, sim in per_frame:  # first pass: soft, frame-normalised co-occurrence of ids
+        gt_count[g] += 1
+        pred_count[p] += 1
+        if sim.size:
+            denom = sim.sum(axis=1)[:, None] + sim.sum(axis=0)[None, :] - sim
+            ok = denom > HOTA_EPS
+            share = np.zeros_like(sim)
+            share[ok] = sim[ok] / denom[ok]
+            potential[np.ix_(g, p)] += share
+    alignment = potential / (gt_count[:, None] + pred_count[None, :] - potential)
+    pair_g, pair_p, pair_s = [], [], []  # second pass: the frame's matched pairs and their similarity
+    for g, p, sim in per_frame:
+        if not sim.size:
+            continue
+        rows, cols = scipy_lsa(-(alignment[np.ix_(g, p)] * sim))
+        pair_g.append(g[rows])
+        pair_p.append(p[cols])
+        pair_s.append(sim[rows, cols])
+    pair_g, pair_p, pair_s = (np.concatenate(v) if v else np.zeros(0) for v in (pair_g, pair_p, pair_s))
+    pair_g, pair_p = pair_g.astype(np.int64), pair_p.astype(np.int64)
+    for a, alpha in enumerate(HOTA_ALPHAS):
+        hit = pair_s >= alpha - HOTA_EPS
+        tp = int(hit.sum())
+        out["tp"][a], out["fn"][a], out["fp"][a] = tp, n_gt_dets - tp, n_pred_dets - tp
+        out["loca"][a] = max(1e-10, float(pair_s[hit].sum())) / max(1e-10, tp)
+        if tp == 0:
+            continue
+        keys, m = np.unique(pair_g[hit] * len(pidx) + pair_p[hit], return_counts=True)
+        m = m.astype(float)
+        gc, pc = gt_count[keys // len(pidx)], pred_count[keys % len(pidx)]
+        out["assa"][a] = float(np.sum(m * m / np.maximum(1.0, gc + pc - m))) / tp
+        out["assre"][a] = float(np.sum(m * m / np.maximum(1.0, gc))) / tp
+        out["asspr"][a] = float(np.sum(m * m / np.maximum(1.0, pc))) / tp
+    return out
+
+
+def hota_combine(seqs):
+    """Sequences' sums into one result: counts summed, AssA/AssRe/AssPr/LocA weighted by TP, the
+    detection scores and HOTA recomputed. Returns per-alpha arrays (plus deta, detre, detpr, hota)."""
+    n = len(HOTA_ALPHAS)
+    res = {k: np.zeros(n) for k in ("tp", "fn", "fp")}
+    for s in seqs:
+        for k in ("tp", "fn", "fp"):
+            res[k] = res[k] + s[k]
+    for k in ("assa", "assre", "asspr"):
+        res[k] = sum((s[k] * s["tp"] for s in seqs), np.zeros(n)) / np.maximum(1.0, res["tp"])
+    res["loca"] = np.maximum(1e-10, sum((s["loca"] * s["tp"] for s in seqs), np.zeros(n))) / \
+        np.maximum(1e-10, res["tp"])
+    res["detre"] = res["tp"] / np.maximum(1.0, res["tp"] + res["fn"])
+    res["detpr"] = res["tp"] / np.maximum(1.0, res["tp"] + res["fp"])
+    res["deta"] = res["tp"] / np.maximum(1.0, res["tp"] + res["fn"] + res["fp"])
+    res["hota"] = np.sqrt(res["deta"] * res["assa"])
+    return res
+
+
+def hota_summary(res):
+    """The reported numbers: means over the 19 alphas, hota0/loca0 at alpha 0.05, counts at alpha 0.5."""
+    out = {k: float(np.mean(res[k])) for k in ("hota", "deta", "assa", "loca", "detre", "detpr", "assre", "asspr")}
+    out["hota0"], out["loca0"] = float(res["hota"][0]), float(res["loca"][0])
+    half = int(np.argmin(np.abs(HOTA_ALPHAS - 0.5)))  # index 9
+    for k in ("tp", "fn", "fp"):
+        out[k] = int(res[k][half])
+    return {k: out[k] for k in HOTA_KEYS}
+
+
+def hota_class(tracks_gt, tracks_pred, cname):
+    """HOTA of one class over the scenes: per scene the keyframes in the AMOTA evaluation's order, every
+    box of the class (no score threshold), gt ids instance tokens, prediction ids tracking_ids."""
+    seqs = []
+    for st, gt_frames in tracks_gt.items():
+        pred_frames = tracks_pred.get(st, {})
+        frames = []
+        for ts, gt_boxes in gt_frames.items():
+            fg = [b for b in gt_boxes if b.name == cname]
+            fp = [b for b in pred_frames.get(ts, []) if b.name == cname]
+            if len({b.tid for b in fp}) != len(fp):
+                fail("HOTA: tracking_id repeated within one sample for class %s (scene %s); TrackEval refuses "
+                     "duplicate ids" % (cname, st))
+            frames.append(([b.tid for b in fg], [b.t[:2] for b in fg], [b.tid for b in fp], [b.t[:2] for b in fp]))
+        seqs.append(hota_sequence(frames))
+    return hota_summary(hota_combine(seqs))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for k in ("dataroot", "version", "split", "results"):
@@ -515,6 +663,8 @@ def main():
                     help="weight the right box by (t - t_left)/(t_right - t_left) instead of the devkit's inverse")
     ap.add_argument("--exact-distance", action="store_true",
                     help="direct x-y differences instead of sklearn's expanded-square distances")
+    ap.add_argument("--hota", action="store_true",
+                    help="also TrackEval's HOTA per class, under the top-level key \"hota\"")
     a = ap.parse_args()
     db = Db(a.dataroot, a.version)
     split_scenes, predefined = split_scene_names(db, a.dataroot, a.version, a.split)
@@ -534,7 +684,10 @@ def main():
     tracks_gt = create_tracks(db, gt, split_scenes, True, a.fixed_interpolation)
     tracks_pred = create_tracks(db, pred, split_scenes, False, a.fixed_interpolation)
     result = {c: evaluate_class(tracks_gt, tracks_pred, c, a.exact_distance) for c in sorted(classes)}
-    print(json.dumps({"nusc_tracking": result}))
+    out = {"nusc_tracking": result}
+    if a.hota:
+        out["hota"] = {c: hota_class(tracks_gt, tracks_pred, c) for c in sorted(classes)}
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":

@@ -28,6 +28,8 @@ void MotAccumulator::update(const std::vector<int64_t>& objects, const std::vect
   std::vector<Event> event(n, Event::Miss);
   std::vector<double> distance(n, kNaN);
   last_matches_.clear();
+  last_object_hypothesis_.assign(n, -1);
+  last_switched_from_.assign(n, -1);
   // 1. Carry forward: an object takes its last matched hypothesis again where it may.
   if (n * m > 0)
     for (size_t i = 0; i < n; ++i) {
@@ -39,6 +41,7 @@ void MotAccumulator::update(const std::vector<int64_t>& objects, const std::vect
       object_done[i] = hypothesis_done[j] = 1;
       event[i] = Event::Match, distance[i] = distances[i * m + j];
       last_matches_.push_back(hypotheses[j]);
+      last_object_hypothesis_[i] = int64_t(j);
     }
   // 2. The rest by least total distance, over the objects and hypotheses that still have a pair
   // within the gate (a compact problem: most frames leave few after step 1).
@@ -70,6 +73,8 @@ void MotAccumulator::update(const std::vector<int64_t>& objects, const std::vect
       const bool is_switch = it != matched_to_.end() && it->second != hypotheses[j];
       object_done[i] = hypothesis_done[j] = 1;
       event[i] = is_switch ? Event::Switch : Event::Match, distance[i] = distances[i * m + j];
+      last_object_hypothesis_[i] = int64_t(j);
+      if (is_switch) last_switched_from_[i] = it->second;
       matched_to_[objects[i]] = hypotheses[j];
       if (!is_switch) last_matches_.push_back(hypotheses[j]);
     }

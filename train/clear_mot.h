@@ -39,6 +39,10 @@ class MotAccumulator {
   // The events of the last update: the hypothesis ids of its MATCH events (for the devkit's
   // threshold scores).
   const std::vector<int64_t>& last_matches() const { return last_matches_; }
+  // Every object's event of the last update: [N] the index into the hypotheses of its MATCH or
+  // SWITCH (-1: a MISS) and, for a SWITCH, the hypothesis id it was matched to before (else -1).
+  const std::vector<int64_t>& last_object_hypothesis() const { return last_object_hypothesis_; }
+  const std::vector<int64_t>& last_switched_from() const { return last_switched_from_; }
   MotMetrics metrics() const;
 
  private:
@@ -50,7 +54,7 @@ class MotAccumulator {
   std::unordered_map<int64_t, int64_t> matched_to_;        // object -> hypothesis of its last match (this scene)
   std::unordered_map<int64_t, std::size_t> object_index_;  // object id (this scene) -> into objects_
   std::vector<ObjectEvents> objects_;                      // every object of every scene
-  std::vector<int64_t> last_matches_;
+  std::vector<int64_t> last_matches_, last_object_hypothesis_, last_switched_from_;
   int64_t frame_ = 0;  // frames so far, all scenes
   int64_t matches_ = 0, switches_ = 0, false_positives_ = 0, misses_ = 0;
   double distance_sum_ = 0;  // over MATCH and SWITCH events

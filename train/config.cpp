@@ -46,7 +46,7 @@ PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
                 augment, init_from, init_modules, detector_steps, batch_clips, memory_frames, tape_frames, collective_timeout_s,
                 exchange_bucket_floats)
-PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks)
+PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks, track_score)
 PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracking, tracking_loss, tracker, train, results)
 
 Json default_config() { return Json(RunConfig{}); }
@@ -177,6 +177,8 @@ void validate(const RunConfig& c, const std::string& where) {
   PNP_CHECK(c.predict.step_s > 0 && waypoints >= 1 && std::abs(waypoints - std::round(waypoints)) < 1e-9, where,
             ": 'predict.horizon_s' must be a whole number (>= 1) of 'predict.step_s'");
   for (const auto& [name, height] : c.results.box_height_m) PNP_CHECK(height > 0, where, ": 'results.box_height_m.", name, "' must be > 0");
+  PNP_CHECK(c.results.track_score == "tracker" || c.results.track_score == "detection" || c.results.track_score == "fused", where,
+            ": 'results.track_score' must be \"tracker\", \"detection\" or \"fused\", got \"", c.results.track_score, "\"");
   try {
     c.tracker.validate();  // its messages name the keys ('tracker.gate_m')
   } catch (const Error& e) {

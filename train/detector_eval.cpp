@@ -10,6 +10,7 @@
 #include "autograd/profiler.h"
 #include "autograd/progress.h"
 #include "autograd/tape.h"
+#include "data/devkit_names.h"
 #include "data/splits.h"
 #include "layers/checkpoint.h"
 #include "pnpnet/online_tracker.h"
@@ -19,6 +20,7 @@
 #include "train/nusc_eval.h"
 #include "train/nusc_tracking.h"
 #include "train/plot.h"
+#include "train/tracking_breakdown.h"
 
 namespace pnp {
 
@@ -114,8 +116,24 @@ struct SplitOutputs {
   TrackingResults tracks;
   std::vector<std::vector<ForecastBox>> predictions;  // [class] every frame's system boxes
   std::vector<std::vector<FutureTruth>> truth;        // [class]
+  std::vector<ScoredTrackBox> scored;                 // every track's box at the keyframes, submitted or not
   int64_t frames = 0;
 };
+
+// Note [Submitted track score]: the score a tracking submission's box carries.
+double submitted_score(const TrackOutput& t, const std::string& policy) {
+  if (policy == "detection") return t.detection_score;
+  if (policy == "fused") return 1 - (1 - t.detection_score) * (1 - t.state.score);
+  return t.state.score;
+}
+
+// Whether a track's box at a keyframe is a true one: a ground-truth box of its class with LiDAR
+// points within `distance_m` of its centre (the devkit's 2 m), in ego coordinates.
+bool on_visible_object(const BevBox& ego_box, int32_t class_index, const std::vector<BoxLabel>& labels, double distance_m) {
+  for (const BoxLabel& b : labels)
+    if (b.class_index == class_index && b.has_points && std::hypot(b.x - ego_box.x, b.y - ego_box.y) < distance_m) return true;
+  return false;
+}
 
 // One frame's outputs: the system boxes (tracks with forecasts, or detections), and at keyframes
 // the submission boxes.
@@ -166,12 +184,18 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
   auto& track_boxes = out.tracks.boxes[token];
   for (const TrackOutput& t : *tracks) {
     const std::string& name = rc.model.classes[size_t(t.class_index)];
-    if (!is_tracking_name(name) || (!t.state.observed && !rc.results.submit_coasted_tracks)) continue;
+    if (!is_tracking_name(name)) continue;
+    const BevBox ego = to_ego(t.state.box, global_to_ego);
+    if (std::hypot(ego.x, ego.y) < class_range_m(name))
+      out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
+                            on_visible_object(ego, t.class_index, frame.labels, 2.0)});
+    if (!t.state.observed && !rc.results.submit_coasted_tracks) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
     TrackingBox b;
     b.translation = r.translation, b.size = r.size, b.rotation = r.rotation, b.velocity = r.velocity;
-    b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name, b.tracking_score = t.state.score;
+    b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name;
+    b.tracking_score = submitted_score(t, rc.results.track_score);
     track_boxes.push_back(b);
   }
 }
@@ -188,6 +212,7 @@ void pnpnet_frame(OnlinePnPNet<float>& pnpnet, const ClipFrame& frame, bool firs
     t.track_id = r.id, t.class_index = r.class_index, t.detection = int64_t(detections.size());
     t.state.timestamp_us = info.timestamp_us, t.state.box = r.box_world, t.state.score = r.score;
     t.state.observed = !r.from_sot;  // SOT frames are submitted as the KF's coasted ones are (results.submit_coasted_tracks)
+    t.detection_score = r.detection_score;
     const double c = info.to_world.cos_yaw, s = info.to_world.sin_yaw;  // ego axes -> global axes
     t.state.vx = c * r.vx_ego - s * r.vy_ego, t.state.vy = s * r.vx_ego + c * r.vy_ego;
     t.velocity_estimated = r.length >= 2;
@@ -276,6 +301,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
         std::vector<GlobalDetection> global;
         for (const Detection& d : detections) global.push_back({d.class_index, to_global(d.box, frame.ego_to_global), d.score});
         tracks = tracker.step(global, frame.frame.timestamp);
+        for (TrackOutput& t : tracks) t.detection_score = t.detection >= 0 ? detections[size_t(t.detection)].score : 0.0;
       } else if (rc.model.kind == "wo_track" && model) {
         detections = forecast_detections(static_cast<WoTrackNet<float>&>(*model), frame, rc, forecasts);
       } else {
@@ -303,7 +329,11 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
     tracking.classes.clear();
     for (const std::string& name : rc.model.classes)
       if (is_tracking_name(name)) tracking.classes.push_back(name);
-    metrics["nusc_tracking"] = evaluate_tracking_results(ns, split, scenes, out.tracks, tracking)["nusc_tracking"];
+    const Json scored = evaluate_tracking_results(ns, split, scenes, out.tracks, tracking);
+    for (const char* key : {"nusc_tracking", "hota", "tracking_breakdown"}) metrics[key] = scored[key];
+    for (size_t c = 0; c < classes; ++c)
+      if (is_tracking_name(rc.model.classes[c]))
+        metrics["score_separation"][rc.model.classes[c]] = score_separation(out.scored, int32_t(c));
   }
   ForecastMetricsConfig forecast;
   forecast.step_s = rc.predict.step_s;

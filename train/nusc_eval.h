@@ -75,6 +75,11 @@ struct ResultsConfig {
   double moving_speed_mps = 0.2;
   // Tracking submissions: also the boxes of frames a track coasted through (train/detector_eval.h).
   bool submit_coasted_tracks = false;
+  // Note [Submitted track score] (train/detector_eval.h): the score a tracking submission's box
+  // carries: "tracker" (the tracker's own: PnPNet's re-score, the KF's detection score decayed
+  // while coasting), "detection" (the score of the observation that updated the track this frame:
+  // the detector's, or PnPNet's header at its matched or SOT cell) or "fused" (1 - (1 - s_det)(1 - s_tracker)).
+  std::string track_score = "tracker";
 };
 
 // The attribute of a box of class `name` moving at `speed_mps` (Note [Honest results files]).

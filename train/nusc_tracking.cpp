@@ -33,7 +33,10 @@
 #include "data/frames.h"
 #include "train/clear_mot.h"
 #include "train/detection_metrics.h"
+#include "train/hota.h"
 #include "train/nusc_eval.h"
+#include "train/nusc_tracking_frames.h"
+#include "train/tracking_breakdown.h"
 
 namespace pnp {
 
@@ -55,18 +58,14 @@ std::array<double, N> numbers(const json& box, const char* field, const std::str
   return out;
 }
 
-// A box as the metrics see it: its centre, score, track id (interned) and tracking class.
-struct MetricBox {
-  double x = 0, y = 0, score = -1;
-  int64_t id = 0;
-  int32_t cls = 0;  // into tracking_names()
-};
-using Frames = std::vector<std::vector<MetricBox>>;  // a scene's keyframes in time order
+}  // namespace
 
 int32_t tracking_class(const std::string& name) {
   const auto& names = tracking_names();
   return int32_t(std::find(names.begin(), names.end(), name) - names.begin());
 }
+
+namespace {
 
 // The devkit's ego distance: sqrt of the summed squares of translation - ego (add_center_dist).
 double ego_distance(const std::array<double, 3>& t, const Eigen::Vector3d& ego) {
@@ -75,7 +74,7 @@ double ego_distance(const std::array<double, 3>& t, const Eigen::Vector3d& ego) 
 }
 
 // The devkit's create_tracks for one scene: every prediction's score replaced by its track's mean.
-void average_track_scores(Frames& frames) {
+void average_track_scores(MetricFrames& frames) {
   std::unordered_map<int64_t, std::vector<double>> scores;
   std::vector<int64_t> order;
   for (const auto& frame : frames)
@@ -92,7 +91,7 @@ void average_track_scores(Frames& frames) {
 
 // The devkit's interpolate_tracks: every keyframe a track misses between its first and last box
 // gets a box interpolated from its neighbours (weights inverted as the devkit has them, unless fixed).
-void interpolate_tracks(Frames& frames, const std::vector<int64_t>& timestamps, bool fixed) {
+void interpolate_tracks(MetricFrames& frames, const std::vector<int64_t>& timestamps, bool fixed) {
   struct Track {
     std::vector<size_t> frame;  // the frames of its boxes (sorted)
     std::vector<MetricBox> box;
@@ -121,12 +120,8 @@ void interpolate_tracks(Frames& frames, const std::vector<int64_t>& timestamps, 
     }
 }
 
-struct SceneTracks {
-  std::vector<int64_t> timestamps;
-  Frames gt, pred;
-};
+}  // namespace
 
-// Ground truth and predictions of every scene, filtered, scored and interpolated as the devkit does.
 std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>& scenes, const TrackingResults& results,
                                      const TrackingEvalConfig& config) {
   const NuScenesTables& t = ns.tables();
@@ -134,6 +129,7 @@ std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>&
   std::vector<SceneTracks> out;
   for (Row scene : scenes) {
     SceneTracks st;
+    st.name = t.scene[size_t(scene)].name;
     for (Row sample : ns.scene_samples(scene)) {
       st.timestamps.push_back(t.sample[size_t(sample)].timestamp);
       const Row lidar = ns.keyframe_of(sample, "LIDAR_TOP");
@@ -141,11 +137,16 @@ std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>&
       const Eigen::Vector3d ego = ego_to_global(ns, lidar).translation;
       const BikeRacks racks(ns, sample);
       auto& gt = st.gt.emplace_back();
+      auto& hidden = st.hidden.emplace_back();
       for (Row a : ns.sample_annotations(sample)) {
         const SampleAnnotationRow& ann = t.sample_annotation[size_t(a)];
         const std::string name = detection_name(t.category[size_t(t.instance[size_t(ann.instance)].category)].name);
         if (!is_tracking_name(name) || ego_distance(ann.translation, ego) >= class_range_m(name)) continue;
-        if (ann.num_lidar_pts + ann.num_radar_pts == 0 || racks.filters(name, ann.translation)) continue;
+        if (racks.filters(name, ann.translation)) continue;
+        if (ann.num_lidar_pts + ann.num_radar_pts == 0) {
+          hidden.push_back({ann.translation[0], ann.translation[1], -1.0, int64_t(ann.instance), tracking_class(name)});
+          continue;
+        }
         gt.push_back({ann.translation[0], ann.translation[1], -1.0, int64_t(ann.instance), tracking_class(name)});
       }
       auto& pred = st.pred.emplace_back();
@@ -164,6 +165,15 @@ std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>&
   }
   return out;
 }
+
+double devkit_distance(const MetricBox& g, const MetricBox& p) {
+  double d2 = -2 * (g.x * p.x + g.y * p.y);
+  d2 += g.x * g.x + g.y * g.y;
+  d2 += p.x * p.x + p.y * p.y;
+  return std::sqrt(std::max(d2, 0.0));
+}
+
+namespace {
 
 // One pass of CLEAR-MOT matching over every scene for one class; `threshold` NaN = every box, and
 // then `match_scores` collects the scores of the boxes of MATCHed hypotheses (compute_thresholds).
@@ -187,11 +197,7 @@ MotMetrics accumulate(const std::vector<SceneTracks>& scenes, int32_t cls, doubl
       for (const MetricBox* b : pred) hypotheses.push_back(b->id);
       for (const MetricBox* g : gt)
         for (const MetricBox* p : pred) {
-          // sklearn's euclidean_distances: -2 g.p + |g|^2 + |p|^2, clipped at 0, square root.
-          double d2 = -2 * (g->x * p->x + g->y * p->y);
-          d2 += g->x * g->x + g->y * g->y;
-          d2 += p->x * p->x + p->y * p->y;
-          const double d = std::sqrt(std::max(d2, 0.0));
+          const double d = devkit_distance(*g, *p);
           distances.push_back(d >= max_distance ? kNaN : d);
         }
       acc.update(objects, hypotheses, distances);
@@ -231,8 +237,15 @@ std::vector<double> score_thresholds(std::vector<double> scores, int64_t gt_boxe
 
 json value_or_null(double v) { return std::isnan(v) ? json(nullptr) : json(v); }
 
+// The score thresholds of a class's recall levels (NaN: unreached) and the level of the best MOTA (-1: none).
+struct ClassLevels {
+  std::vector<double> thresholds;
+  int64_t best = -1;
+};
+
 // The metrics of one class (the devkit's TrackingEvaluation.accumulate and TrackingEval.evaluate).
-json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& name, const TrackingEvalConfig& config) {
+json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& name, const TrackingEvalConfig& config,
+                    ClassLevels& levels) {
   const int32_t cls = tracking_class(name);
   int64_t gt_boxes = 0;
   std::unordered_set<int64_t> gt_tracks;
@@ -250,6 +263,7 @@ json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& n
   std::vector<double> scores;
   accumulate(scenes, cls, kNaN, config.match_distance_m, &scores);
   const std::vector<double> thresholds = score_thresholds(scores, gt_boxes, config);
+  levels.thresholds = thresholds;
   // Each distinct threshold once (in the list's ascending order), in parallel.
   std::vector<double> distinct;
   for (double th : thresholds)
@@ -277,12 +291,55 @@ json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& n
     if (level[i] && (best == level.size() || level[i]->mota > level[best]->mota)) best = i;  // nanargmax: the first maximum
   }
   const MotMetrics& m = *level[best];
+  levels.best = int64_t(best);
   out["amota"] = numpy_mean(motar), out["amotp"] = numpy_mean(motp);
   out["recall"] = value_or_null(m.recall), out["motar"] = value_or_null(m.motar), out["mota"] = value_or_null(m.mota);
   out["motp"] = value_or_null(m.motp), out["mt"] = m.mostly_tracked, out["ml"] = m.mostly_lost, out["faf"] = value_or_null(m.faf);
   out["tp"] = m.matches, out["fp"] = m.false_positives, out["fn"] = m.misses, out["ids"] = m.switches, out["frag"] = m.fragmentations;
   out["tid"] = value_or_null(m.tid), out["lgd"] = value_or_null(m.lgd), out["gt"] = m.objects;
   return out;
+}
+
+// Note [Tracking error causes] at the best-MOTA level and summed over the 40 levels (each reached
+// level once; a threshold several levels share counts for each of them).
+json error_breakdown(const std::vector<SceneTracks>& scenes, int32_t cls, const ClassLevels& levels, double max_distance) {
+  json out;
+  if (levels.best < 0) return out;
+  std::vector<double> distinct;
+  std::vector<ErrorCauses> causes;
+  ErrorCauses summed;
+  int64_t reached = 0;
+  for (double th : levels.thresholds) {
+    if (std::isnan(th)) continue;
+    size_t k = size_t(std::find(distinct.begin(), distinct.end(), th) - distinct.begin());
+    if (k == distinct.size()) distinct.push_back(th), causes.push_back(tracking_error_causes(scenes, cls, th, max_distance));
+    summed.add(causes[k]);
+    ++reached;
+  }
+  const double best = levels.thresholds[size_t(levels.best)];
+  out["best_mota"] = error_causes_json(causes[size_t(std::find(distinct.begin(), distinct.end(), best) - distinct.begin())]);
+  out["best_mota"]["threshold"] = best;
+  out["over_levels"] = error_causes_json(summed);
+  out["over_levels"]["levels"] = reached;
+  return out;
+}
+
+// A scene's keyframes of one class as HOTA reads them (Note [HOTA on nuScenes frames]).
+HotaSequence hota_frames(const SceneTracks& scene, int32_t cls) {
+  HotaSequence out(scene.gt.size());
+  for (size_t f = 0; f < scene.gt.size(); ++f) {
+    for (const MetricBox& b : scene.gt[f])
+      if (b.cls == cls) out[f].gt.push_back({b.id, b.x, b.y});
+    for (const MetricBox& b : scene.pred[f])
+      if (b.cls == cls) out[f].pred.push_back({b.id, b.x, b.y});
+  }
+  return out;
+}
+
+json hota_json(const HotaMetrics& m) {
+  return {{"hota", m.hota},    {"deta", m.det_a},   {"assa", m.ass_a},   {"loca", m.loc_a},  {"detre", m.det_re},
+          {"detpr", m.det_pr}, {"assre", m.ass_re}, {"asspr", m.ass_pr}, {"hota0", m.hota0}, {"loca0", m.loc_a0},
+          {"tp", m.tp},        {"fn", m.fn},        {"fp", m.fp}};
 }
 
 }  // namespace
@@ -417,6 +474,23 @@ std::string format_tracking_table(const json& metrics, const std::string& method
                   cell(m["fp"], "%.0f", 1).c_str(), cell(m["ids"], "%.0f", 1).c_str(), cell(m["frag"], "%.0f", 1).c_str(),
                   cell(m["tid"], "%.2f", 1).c_str(), cell(m["lgd"], "%.2f", 1).c_str());
     out += line;
+    if (metrics.contains("hota") && metrics["hota"].contains(name)) {
+      const json& h = metrics["hota"][name];
+      std::snprintf(line, sizeof line, "  HOTA %.1f%%  DetA %.1f%%  AssA %.1f%%  LocA %.1f%%  (Note [HOTA on nuScenes frames])\n",
+                    100 * h["hota"].get<double>(), 100 * h["deta"].get<double>(), 100 * h["assa"].get<double>(),
+                    100 * h["loca"].get<double>());
+      out += line;
+    }
+    if (metrics.contains("tracking_breakdown") && metrics["tracking_breakdown"].contains(name) &&
+        metrics["tracking_breakdown"][name].contains("best_mota")) {
+      const json& b = metrics["tracking_breakdown"][name]["best_mota"];
+      for (const char* kind : {"fp", "ids", "fn"}) {
+        std::string causes;
+        for (const auto& [cause, n] : b[kind].items())
+          if (cause != "total") causes += " " + cause + " " + std::to_string(n.get<int64_t>());
+        out += std::string("  ") + kind + " by cause at the best MOTA:" + causes + "\n";
+      }
+    }
   }
   return out;
 }
@@ -431,7 +505,14 @@ json evaluate_tracking_results(const NuScenes& ns, const std::string& split, con
   const std::vector<SceneTracks> tracks = load_tracks(ns, scenes, results, config);
   json out;
   out["split"] = split;
-  for (const std::string& name : config.classes) out["nusc_tracking"][name] = evaluate_class(tracks, name, config);
+  for (const std::string& name : config.classes) {
+    ClassLevels levels;
+    out["nusc_tracking"][name] = evaluate_class(tracks, name, config, levels);
+    out["tracking_breakdown"][name] = error_breakdown(tracks, tracking_class(name), levels, config.match_distance_m);
+    std::vector<HotaCounts> per_scene;
+    for (const SceneTracks& s : tracks) per_scene.push_back(hota_sequence(hota_frames(s, tracking_class(name)), config.match_distance_m));
+    out["hota"][name] = hota_json(hota_combine(per_scene));
+  }
   int64_t gt = 0, pred = 0;
   for (const SceneTracks& s : tracks)
     for (size_t f = 0; f < s.gt.size(); ++f) gt += int64_t(s.gt[f].size()), pred += int64_t(s.pred[f].size());

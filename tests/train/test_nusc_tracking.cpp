@@ -1,7 +1,9 @@
 // nuScenes tracking metrics on hand-made cases with known answers: the ground truth as results
 // scores AMOTA 1 with no switch; one track renamed half way is one ID switch; one box moved away
 // in the middle of a track is one fragmentation; a dropped box is interpolated back (as the devkit
-// does); bad submissions are refused naming what is wrong; numpy's pairwise mean bit for bit.
+// does); bad submissions are refused naming what is wrong; numpy's pairwise mean bit for bit; the
+// errors' causes (Note [Tracking error causes]) on a switch, a moved box, a duplicate and a false
+// track, each summing to the devkit's counts; HOTA 1 on the ground truth.
 // (scripts/nusc_track_reference.py re-implements the devkit in numpy; pnp_eval agrees with it, and
 // with the devkit itself, to 1e-15: the note of the tracking issue has the commands.) Writes a
 // dataset: labelled slow.
@@ -97,18 +99,34 @@ struct Fixture {
   NuScenes ns{dataset(), "v1.0-synth"};
   std::vector<Row> scenes = split_scenes(ns, "synth_val");
   TrackingResults truth = ground_truth(ns, scenes);
-  nlohmann::ordered_json car(const TrackingResults& r) const {
+  nlohmann::ordered_json all(const TrackingResults& r) const {
     TrackingEvalConfig config;
     config.classes = {"car", "pedestrian"};
-    return evaluate_tracking_results(ns, "synth_val", scenes, r, config)["nusc_tracking"]["car"];
+    return evaluate_tracking_results(ns, "synth_val", scenes, r, config);
   }
+  nlohmann::ordered_json car(const TrackingResults& r) const { return all(r)["nusc_tracking"]["car"]; }
 };
+
+// The car errors at the best-MOTA level by cause (Note [Tracking error causes]); each kind's causes
+// sum to the devkit's count at that level.
+nlohmann::ordered_json car_causes(const nlohmann::ordered_json& all) {
+  const auto& causes = all["tracking_breakdown"]["car"]["best_mota"];
+  const auto& m = all["nusc_tracking"]["car"];
+  EXPECT_EQ(causes["fp"]["total"], m["fp"]);
+  EXPECT_EQ(causes["ids"]["total"], m["ids"]);
+  EXPECT_EQ(causes["fn"]["total"], m["fn"]);
+  return causes;
+}
 
 }  // namespace
 
 TEST(NuscTracking, GroundTruthAsResultsScoresOne) {
   const Fixture f;
-  const auto m = f.car(f.truth);
+  const auto all = f.all(f.truth);
+  const auto causes = car_causes(all);
+  EXPECT_EQ(causes["fp"]["total"], 0);
+  for (const char* key : {"hota", "deta", "assa", "loca", "hota0"}) EXPECT_EQ(all["hota"]["car"][key].get<double>(), 1.0) << key;
+  const auto m = all["nusc_tracking"]["car"];
   EXPECT_EQ(m["amota"].get<double>(), 1.0);
   EXPECT_EQ(m["mota"].get<double>(), 1.0);
   EXPECT_EQ(m["recall"].get<double>(), 1.0);
@@ -137,7 +155,11 @@ TEST(NuscTracking, ATrackRenamedHalfWayIsOneSwitch) {
     for (TrackingBox& b : r.boxes.at(s))
       if (renaming && b.tracking_id == id) b.tracking_id = id + "_renamed";
   }
-  const auto m = f.car(r);
+  const auto all = f.all(r);
+  EXPECT_EQ(car_causes(all)["ids"]["reborn"], 1);  // the old id ends where the new one starts
+  EXPECT_LT(all["hota"]["car"]["assa"].get<double>(), 1.0);
+  EXPECT_EQ(all["hota"]["car"]["deta"].get<double>(), 1.0);
+  const auto m = all["nusc_tracking"]["car"];
   EXPECT_EQ(m["ids"].get<int64_t>(), 1);
   EXPECT_EQ(m["fp"].get<int64_t>(), 0);
   EXPECT_EQ(m["fn"].get<int64_t>(), 0);
@@ -151,6 +173,9 @@ TEST(NuscTracking, ABoxMovedAwayInATrackIsOneFragmentAndADroppedOneIsInterpolate
   ASSERT_FALSE(id.empty());
   TrackingResults moved = f.truth;
   box_of(moved, samples[2], id).translation[0] += 5.0;  // beyond the 2 m gate at one keyframe
+  const auto causes = car_causes(f.all(moved));
+  EXPECT_EQ(causes["fp"]["off_object"], 1);  // its object is there, 5 m away
+  EXPECT_EQ(causes["fn"]["track_lost"], 1);  // tracked before, not now
   const auto m = f.car(moved);
   EXPECT_EQ(m["frag"].get<int64_t>(), 1);
   EXPECT_EQ(m["ids"].get<int64_t>(), 0);
@@ -268,4 +293,23 @@ TEST(NuscTracking, NumpysPairwiseMeanBitForBit) {
     EXPECT_EQ(numpy_mean(c), constant) << n;
     EXPECT_EQ(numpy_mean(r), ramp) << n;
   }
+}
+
+TEST(NuscTracking, ADuplicateAndAFalseTrackAreToldApart) {
+  const Fixture f;
+  const auto [samples, id] = long_car_track(f.ns, f.truth);
+  ASSERT_FALSE(id.empty());
+  TrackingResults r = f.truth;
+  TrackingBox duplicate = box_of(r, samples[2], id);  // a second track 0.5 m off the car, one keyframe
+  duplicate.translation[0] += 0.5, duplicate.tracking_id = "duplicate";
+  r.boxes.at(samples[2]).push_back(duplicate);
+  TrackingBox ghost = duplicate;  // a track on nothing: at the ego's own position
+  const Eigen::Vector3d ego = ego_to_global(f.ns, f.ns.keyframe_of(f.ns.find("sample", samples[4]), "LIDAR_TOP")).translation;
+  ghost.translation = {ego.x(), ego.y(), ghost.translation[2]}, ghost.tracking_id = "ghost";
+  r.boxes.at(samples[4]).push_back(ghost);
+  const auto causes = car_causes(f.all(r));
+  EXPECT_EQ(causes["fp"]["duplicate"], 1);
+  EXPECT_EQ(causes["fp"]["false_track"], 1);
+  EXPECT_EQ(causes["fp"]["total"], 2);
+  EXPECT_EQ(causes["ids"]["total"], 0);
 }

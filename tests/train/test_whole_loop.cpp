@@ -7,6 +7,8 @@
 // record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories,
 // and with only the last backbone pass on the tape (train.tape_frames = 1) the header and the
 // tracking heads still get the whole loop's gradient. A fresh model forecasts constant velocity.
+// And the losses' rules: an SOT step has no positive for an object outside its disc, and waypoint
+// regression pulls each waypoint to the object it stood for at its own frame.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -210,4 +212,63 @@ TEST(OnlineTracker, WholeLoopAffinityReachesTheFirstFramesBackbonePass) {
   }
   EXPECT_GT(first_norm, 0.0);  // frame 1's pass gets a gradient from frame 3's affinity
   EXPECT_LT(worst, 1e-12);     // and keeping only the last pass drops exactly that part
+}
+
+// Note [Positions on the tape]: an object outside the disc single-object tracking searched gives
+// that track no SOT positive (before, the nearest cell was taught as if it lay on the object).
+TEST(OnlineTracker, AnObjectOutsideTheSotDiscGivesNoPositive) {
+  auto positives = [](const Scenario& s) {
+    Rng rng(1);
+    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+    DecisionLog log = recorded(model, s);
+    return log.decide(1, "sot_positive", [] { return std::vector<int64_t>{}; });  // track B's SOT step at frame 2
+  };
+  Scenario s = scenario();
+  const std::vector<int64_t> near = positives(s);
+  ASSERT_EQ(near.size(), 1u);
+  EXPECT_GE(near[0], 0);
+  for (BoxLabel& b : s.labels[1])
+    if (b.instance == 101) b.x += 6.0;  // B's ground truth 6 m away: beyond 110 km/h x 0.1 s
+  EXPECT_EQ(positives(s), std::vector<int64_t>{-1});
+}
+
+// Note [Positions on the tape]: after a switch (frame 3's detection of A taken for B), the
+// waypoint regression pulls each waypoint to the object it stood for at its own frame (frame 2's
+// to A), not every waypoint to the track's current identity.
+TEST(OnlineTracker, WaypointRegressionPullsEachWaypointToItsOwnObject) {
+  const Scenario s = scenario();
+  Rng rng(5);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  log.script(2, "identities", {101});
+  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+  for (size_t t = 0; t < 3; ++t) {
+    TrackerFrame f = s.frames[t];
+    f.labels = &s.labels[t];
+    tracker.step(model.forward_with_features(s.voxels[t], true), f, &log);
+  }
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  const auto& w = tracker.tracks().front().waypoints;
+  ASSERT_GE(w.size(), 2u);
+  EXPECT_EQ(w.back().identity, 101);
+  EXPECT_EQ(w[w.size() - 2].identity, 100);
+  const Pose2 to_ego = s.frames[2].to_world.inverse();
+  double sum = 0;
+  for (size_t k = w.size() - 2; k < w.size(); ++k) {  // the last T0 = 2 waypoints
+    const BoxLabel* gt = nullptr;
+    for (const BoxLabel& b : s.labels[size_t(w[k].frame)])
+      if (b.instance == w[k].identity) gt = &b;
+    ASSERT_NE(gt, nullptr);
+    const auto world = s.frames[size_t(w[k].frame)].to_world.apply(gt->x, gt->y);
+    const auto target = to_ego.apply(world[0], world[1]), at = to_ego.apply(w[k].box.x, w[k].box.y);
+    for (int d = 0; d < 2; ++d) {
+      const double e = std::abs(at[size_t(d)] - target[size_t(d)]);
+      sum += e < 1 ? 0.5 * e * e : e - 0.5;  // smooth l1, beta 1
+    }
+  }
+  double refine_reg = -1;
+  for (const auto& [name, term] : tracker.losses())
+    if (name == "refine_reg") refine_reg = term.item();
+  EXPECT_NEAR(refine_reg, sum / 4, 1e-12);
 }

@@ -1,0 +1,41 @@
+// The frames the nuScenes tracking evaluation scores (train/nusc_tracking.h), loaded once and
+// shared by its metrics: the devkit's CLEAR-MOT ones, HOTA (train/hota.h) and the error
+// breakdown (train/tracking_breakdown.h).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/nuscenes.h"
+#include "train/nusc_tracking.h"
+
+namespace pnp {
+
+// A box as the metrics see it: its centre, score, track id (interned) and tracking class.
+struct MetricBox {
+  double x = 0, y = 0, score = -1;
+  int64_t id = 0;
+  int32_t cls = 0;  // into tracking_names()
+};
+using MetricFrames = std::vector<std::vector<MetricBox>>;  // a scene's keyframes in time order
+
+struct SceneTracks {
+  std::string name;
+  std::vector<int64_t> timestamps;
+  MetricFrames gt, pred;  // filtered, scored and interpolated as the devkit does
+  // Annotations the devkit drops for having no LiDAR or radar point (in range, not in a rack; not
+  // interpolated): objects a tracker may still follow (the breakdown's "object without points").
+  MetricFrames hidden;
+};
+
+int32_t tracking_class(const std::string& name);  // into tracking_names()
+
+// Ground truth and predictions of every scene, filtered, scored and interpolated as the devkit does.
+std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>& scenes, const TrackingResults& results,
+                                     const TrackingEvalConfig& config);
+
+// sklearn's euclidean_distances of two centres, as the devkit computes them: sqrt(max(0, -2 g.p + |g|^2 + |p|^2)).
+double devkit_distance(const MetricBox& g, const MetricBox& p);
+
+}  // namespace pnp
