@@ -24,6 +24,29 @@ void TrackingLossConfig::validate() const {
   PNP_CHECK(margin >= 0, "'tracking_loss.margin' must be >= 0, got ", margin);
   for (double w : {detect, affinity, sot, refine_score, refine_reg, predict})
     PNP_CHECK(w >= 0 && std::isfinite(w), "'tracking_loss' weights must be finite and >= 0, got ", w);
+  PNP_CHECK(score_target == "iou" || score_target == "true_track", "'tracking_loss.score_target' must be \"iou\" or \"true_track\", got \"",
+            score_target, "\"");
+}
+
+void TrackerCounters::add(const TrackerCounters& o) {
+  frames += o.frames, births += o.births, matches += o.matches, sot_steps += o.sot_steps;
+  births_beside_unmatched_track += o.births_beside_unmatched_track, newborns_merged += o.newborns_merged;
+  ended_sot_limit += o.ended_sot_limit, ended_no_candidate += o.ended_no_candidate;
+  ended_nms_by_younger += o.ended_nms_by_younger, ended_nms_by_older += o.ended_nms_by_older, ended_top_m += o.ended_top_m;
+}
+
+std::vector<std::pair<std::string, int64_t>> TrackerCounters::items() const {
+  return {{"frames", frames},
+          {"births", births},
+          {"matches", matches},
+          {"sot_steps", sot_steps},
+          {"births_beside_unmatched_track", births_beside_unmatched_track},
+          {"newborns_merged", newborns_merged},
+          {"ended_sot_limit", ended_sot_limit},
+          {"ended_no_candidate", ended_no_candidate},
+          {"ended_nms_by_younger", ended_nms_by_younger},
+          {"ended_nms_by_older", ended_nms_by_older},
+          {"ended_top_m", ended_top_m}};
 }
 
 template <class T>
@@ -41,6 +64,7 @@ void OnlineTracker<T>::reset() {
   losses_.clear();
   frame_ = -1;
   next_id_ = 0;
+  counters_ = {};
 }
 
 template <class T>
@@ -52,6 +76,7 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
             " is not [1, 7 C, H, W]");
   classes_ = out.header.size(1) / (kBoxParams + 1);
   ++frame_;
+  ++counters_.frames;
   losses_.clear();
   training_ = frame.labels != nullptr && frame.with_losses;
   MemoryFrame<T> m{frame_, out.features, frame, {}};
@@ -80,7 +105,7 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   Association a = associate(dets, det_xy, f_det, h, last_xy, origin_xy, log);
   if (training_) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
   single_object_tracking(out.header, h, last_xy, origin_xy, a, log);
-  update_tracks(dets, det_xy, det_logit, ids, a);
+  update_tracks(dets, det_xy, det_logit, ids, a, log);
   return refine_and_forecast(log);
 }
 
@@ -405,8 +430,32 @@ Var<T> OnlineTracker<T>::sot_loss(const std::vector<int64_t>& unmatched, const s
 }
 
 template <class T>
+std::vector<int64_t> OnlineTracker<T>::newborn_merges(const std::vector<Detection>& dets, const Association& a,
+                                                      const std::vector<OnlineTrack<T>>& continued, DecisionLog& log) const {
+  if (!config_.merge_newborns) return std::vector<int64_t>(dets.size(), -1);
+  const Pose2& to_world = memory_.back().info.to_world;
+  return log.decide(frame_, "merge_newborns", [&] {
+    std::vector<int64_t> into(dets.size(), -1);
+    std::vector<uint8_t> taken(continued.size(), 0);
+    for (size_t i = 0; i < dets.size(); ++i) {
+      if (a.det_to_track[i] >= 0) continue;
+      const BevBox born = to_world.apply(dets[i].box);
+      double best = config_.nms_iou;
+      for (size_t k = 0; k < continued.size(); ++k) {
+        const Waypoint<T>& w = continued[k].waypoints.back();
+        if (taken[k] || !w.from_sot || w.frame != frame_ || continued[k].class_index != dets[i].class_index) continue;
+        const double iou = bev_iou(born, w.box);
+        if (iou > best) best = iou, into[i] = int64_t(k);
+      }
+      if (into[i] >= 0) taken[size_t(into[i])] = 1;
+    }
+    return into;
+  });
+}
+
+template <class T>
 void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit,
-                                     const std::vector<Row>& ids, const Association& a) {
+                                     const std::vector<Row>& ids, const Association& a, DecisionLog& log) {
   const TrackerFrame& info = memory_.back().info;
   auto waypoint = [&](const Var<T>& ego_xy, const Var<T>& logit, BevBox box, bool sot, Row identity) {
     Waypoint<T> w{frame_, info.timestamp_us, info.to_world.apply(ego_xy), logit, box, sot, identity};
@@ -423,28 +472,50 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
                                      false, ids[size_t(i)]));
       t.sot_run = 0;
       t.identity = ids[size_t(i)];
+      ++counters_.matches;
     } else if (a.sot_continued[j].defined()) {
+      ++counters_.sot_steps;
       t.waypoints.push_back(waypoint(a.sot_continued[j], a.sot_logit[j], t.waypoints.back().box, true, t.identity));
-      if (++t.sot_run > config_.max_sot_frames) continue;  // ends: too long on single-object tracking alone
-    } else if (!config_.single_object_tracking) {          // waits for a later match while its last position is in the feature memory
+      if (++t.sot_run > config_.max_sot_frames) {  // ends: too long on single-object tracking alone
+        ++counters_.ended_sot_limit;
+        continue;
+      }
+    } else if (!config_.single_object_tracking) {  // waits for a later match while its last position is in the feature memory
       if (++t.sot_run <= config_.max_sot_frames && t.waypoints.back().frame > frame_ - config_.feature_memory)
         held_.push_back(std::move(t));
       continue;
     } else {
-      continue;  // no candidate cell left on the grid
+      ++counters_.ended_no_candidate;  // no candidate cell left on the grid
+      continue;
     }
     ++t.length;
     next.push_back(std::move(t));
   }
+  const std::vector<int64_t> merge = newborn_merges(dets, a, next, log);  // before any newborn joins `next`
   for (size_t i = 0; i < dets.size(); ++i) {
     if (a.det_to_track[i] >= 0) continue;
+    const BevBox born = info.to_world.apply(dets[i].box);
+    const IndexTensor at = IndexTensor::from_data({1}, {int64_t(i)});
+    if (merge[i] >= 0) {  // Note [Track continuity]: the SOT step is replaced by this observation
+      OnlineTrack<T>& t = next[size_t(merge[i])];
+      t.waypoints.back() = waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), born, false, ids[i]);
+      t.sot_run = 0, t.identity = ids[i];
+      ++counters_.newborns_merged, --counters_.sot_steps;  // counted as an SOT step above
+      continue;
+    }
+    ++counters_.births;
+    for (size_t j = 0; j < tracks_.size(); ++j)
+      if (a.track_matched[j] < 0 && tracks_[j].class_index == dets[i].class_index &&
+          std::hypot(tracks_[j].waypoints.back().box.x - born.x, tracks_[j].waypoints.back().box.y - born.y) < config_.identity_gate_m) {
+        ++counters_.births_beside_unmatched_track;
+        break;
+      }
     OnlineTrack<T> t;
     t.id = next_id_++;
     t.class_index = dets[i].class_index;
     t.identity = ids[i];
     t.length = 1;
     t.score = dets[i].score;
-    const IndexTensor at = IndexTensor::from_data({1}, {int64_t(i)});
     t.waypoints.push_back(
         waypoint(index_select(det_xy, 0, at), index_select(det_logit, 0, at), info.to_world.apply(dets[i].box), false, ids[i]));
     next.push_back(std::move(t));

@@ -58,6 +58,25 @@
 //   learns what constant velocity gets wrong (decision, measured: the paper's MLP_predict starts
 //   from "stays put", and at this config's 300 steps that stayed behind the KF's
 //   constant-velocity forecasts). n = 0 gives the paper's form, MLP_predict alone.
+//   With tracking.forecast_detached_origin the current position enters the forecast off the tape
+//   too: L_predict then reaches MLP_predict and h only, and no position (issue 25, hypothesis 2:
+//   the forecast's errors of metres pull the boxes harder than refine_reg holds them).
+// Note [Track continuity]
+//   Measured on a trained model (pnp_eval's tracker_counters and tracking_breakdown, issue 25): of
+//   the identity switches the devkit counts, most are an object's track ending and another
+//   starting, and the loop's own counts show where: the track NMS removing a track for a younger
+//   overlapping one (a newborn on the detection the association did not give the track), and
+//   newborns started beside a track left unmatched. Two switches, both on by default (decision,
+//   measured: README, "What costs PnPNet AMOTA against the KF"):
+//   * tracking.merge_newborns: after the association and SOT, a newborn whose box overlaps (BEV
+//     IoU above nms_iou) a track continued by SOT at this frame is that track's observation (its
+//     SOT waypoint replaced by the detection's, on the tape as a match's): in detection order,
+//     each newborn takes the not yet merged track it overlaps most (a decision of the log:
+//     "merge_newborns");
+//   * tracking.nms_prefers_older: the track NMS ranks every track born before this frame above
+//     every newborn (the reported score is unchanged), so a newborn never removes an older track.
+//   A third, a survivor of the NMS taking the id of an older track it removed, was measured
+//   too (a switch not kept) and lost: more false positives and swaps.
 // Note [Ablation switches]
 //   The paper's Table 4 removes one module at a time; each tracking.* switch below removes only
 //   its own (tests/train/test_ablations.cpp), and a removed module's loss term is logged as 0:
@@ -89,6 +108,12 @@ namespace pnp {
 struct TrackingLossConfig {  // config section "tracking_loss": the margins and every term's weight
   double margin = 0.2;       // [0.2] affinity, SOT and score ranking
   double detect = 1, affinity = 1, sot = 1, refine_score = 1, refine_reg = 1, predict = 1;
+  // What the score ranking ranks by: "iou" (the spec's: ordered pairs of tracks by their boxes'
+  // IoU with their objects) or "true_track" (issue 25's, the default: decision, measured; every pair of a true track, within
+  // tracking.identity_gate_m (2 m, the devkit's match distance) of its object, and a false one, i.e. one with no object or off it; an
+  // object without LiDAR points counts, so tracks carried through occlusion by SOT keep their rank and survive the top M: measured,
+  // requiring points cut them there and made identity switches).
+  std::string score_target = "true_track";
   void validate() const;
 };
 
@@ -144,6 +169,21 @@ struct MemoryFrame {
   std::vector<BoxLabel> labels;  // the frame's ground truth of configured classes within range
 };
 
+// What the loop decided, counted over the frames since reset() (pnp_eval sums them over a split):
+// why tracks end and where newborns start, the tracker-side half of Note [Tracking error causes].
+struct TrackerCounters {
+  int64_t frames = 0, births = 0, matches = 0, sot_steps = 0;
+  int64_t births_beside_unmatched_track = 0;  // a newborn within identity_gate_m of a track of its class left unmatched this frame
+  int64_t newborns_merged = 0;                // taken as an SOT-continued track's observation (tracking.merge_newborns)
+  int64_t ended_sot_limit = 0;                // more than max_sot_frames consecutive SOT frames
+  int64_t ended_no_candidate = 0;             // no SOT cell left on the grid
+  int64_t ended_nms_by_younger = 0;           // removed by the NMS for a younger track overlapping it
+  int64_t ended_nms_by_older = 0;             // removed by the NMS for an older (or as old) track overlapping it
+  int64_t ended_top_m = 0;                    // past the top M of its class without an overlap
+  void add(const TrackerCounters& o);
+  std::vector<std::pair<std::string, int64_t>> items() const;  // name, count
+};
+
 template <class T>
 class OnlineTracker {
  public:
@@ -158,6 +198,7 @@ class OnlineTracker {
   // Without single-object tracking: the tracks unmatched at the last frame, waiting for a match (not reported).
   const std::vector<OnlineTrack<T>>& waiting() const { return held_; }
   int64_t frame() const { return frame_; }
+  const TrackerCounters& counters() const { return counters_; }
 
  private:
   struct Association {
@@ -187,10 +228,16 @@ class OnlineTracker {
   Var<T> sot_loss(const std::vector<int64_t>& unmatched, const std::vector<std::vector<int64_t>>& candidates,
                   const std::vector<Detection>& cells, const Var<T>& scores, DecisionLog& log) const;
   void update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit, const std::vector<Row>& ids,
-                     const Association& a);
+                     const Association& a, DecisionLog& log);
+  // tracking.merge_newborns: [N] for each unmatched detection the index into `continued` of the
+  // SOT-continued track it overlaps most (BEV IoU above nms_iou), or -1.
+  std::vector<int64_t> newborn_merges(const std::vector<Detection>& dets, const Association& a,
+                                      const std::vector<OnlineTrack<T>>& continued, DecisionLog& log) const;
   std::vector<TrackReport> refine_and_forecast(DecisionLog& log);
   Var<T> apply_refinement(const Refinement<T>& refinement);        // moves the last T0 waypoints, sets the scores; -> [M] logits
+  double nms_rank(const OnlineTrack<T>& track) const;              // what the track NMS sorts by (tracking.nms_prefers_older)
   std::vector<int64_t> keep_tracks(DecisionLog& log) const;        // the NMS and top-M survivors, by index
+  void count_removed(const std::vector<int64_t>& kept);            // counters_: why the tracks the NMS and top M removed ended
   std::vector<TrackReport> reports(const Var<T>& forecast) const;  // forecast [K, W, 2] of the kept tracks
   void refinement_losses(const Var<T>& score, DecisionLog& log);   // score [M] the tracks' new logits
   Var<T> predict_loss(const Var<T>& forecast) const;               // forecast [K, W, 2] of the kept tracks
@@ -210,6 +257,7 @@ class OnlineTracker {
   int64_t frame_ = -1, next_id_ = 0;
   bool training_ = false;  // the frame has labels: losses are computed
   std::vector<std::pair<std::string, Var<T>>> losses_;
+  TrackerCounters counters_;
 };
 
 // The online entry point: a frame's occupied voxels and its pose in, the tracks with their
@@ -226,6 +274,7 @@ class OnlinePnPNet {
     return tracker_.step(model_.forward_with_features(voxels), online);
   }
   void reset() { tracker_.reset(); }
+  const TrackerCounters& counters() const { return tracker_.counters(); }
 
  private:
   PnPNet<T>& model_;

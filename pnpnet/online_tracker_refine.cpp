@@ -61,6 +61,7 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
   const int64_t K = int64_t(kept.size());
   std::vector<OnlineTrack<T>> survivors;
   for (int64_t m : kept) survivors.push_back(tracks_[size_t(m)]);
+  count_removed(kept);
   tracks_ = std::move(survivors);
   if (K == 0) {
     if (training_) losses_.emplace_back("predict", zero_loss<T>());
@@ -71,8 +72,10 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
   const Pose2 to_ego = memory_.back().info.to_world.inverse();
   const Var<T> delta = model_.heads().forecast(index_select(h, 0, IndexTensor::from_data({K}, kept)));  // [K, W, 2]
   const int64_t W = delta.size(1);
-  const Var<T> current = reshape(last_positions(tracks_, to_ego), {K, 1, 2});  // [K, 1, 2]
-  Var<T> forecast = current + delta;                                           // [K, W, 2]
+  Var<T> current = reshape(last_positions(tracks_, to_ego), {K, 1, 2});  // [K, 1, 2]
+  if (config_.forecast_detached_origin)
+    current = Var<T>(current.value());  // Note [Forecast on velocity]: L_predict leaves the positions alone
+  Var<T> forecast = current + delta;    // [K, W, 2]
   if (config_.forecast_velocity_frames > 0) {
     Tensor<T> times = Tensor<T>::zeros({1, W, 1});  // [1, W, 1] seconds ahead
     for (int64_t s = 0; s < W; ++s) times.data()[s] = T(double(s + 1) * forecast_step_s_);
@@ -136,6 +139,12 @@ Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>& refinement) {
 }
 
 template <class T>
+double OnlineTracker<T>::nms_rank(const OnlineTrack<T>& track) const {
+  // Scores lie in (0, 1): with tracking.nms_prefers_older every track born before this frame ranks above every newborn.
+  return track.score + (config_.nms_prefers_older && track.length > 1 ? 1.0 : 0.0);
+}
+
+template <class T>
 std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog& log) const {
   // Rank by the new score, rotated NMS and the top M within each class.
   return log.decide(frame_, "keep", [&] {
@@ -146,11 +155,31 @@ std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog& log) const {
       std::vector<double> scores;
       for (int64_t m = 0; m < int64_t(tracks_.size()); ++m)
         if (tracks_[size_t(m)].class_index == c)
-          members.push_back(m), boxes.push_back(tracks_[size_t(m)].waypoints.back().box), scores.push_back(tracks_[size_t(m)].score);
+          members.push_back(m), boxes.push_back(tracks_[size_t(m)].waypoints.back().box), scores.push_back(nms_rank(tracks_[size_t(m)]));
       for (int64_t k : rotated_nms(boxes, scores, config_.nms_iou, config_.max_tracks)) keep.push_back(members[size_t(k)]);
     }
     return keep;
   });
+}
+
+template <class T>
+void OnlineTracker<T>::count_removed(const std::vector<int64_t>& kept) {
+  std::vector<uint8_t> is_kept(tracks_.size(), 0);
+  for (int64_t m : kept) is_kept[size_t(m)] = 1;
+  for (size_t m = 0; m < tracks_.size(); ++m) {
+    if (is_kept[m]) continue;
+    const OnlineTrack<T>& o = tracks_[m];
+    int64_t by = -1;  // the longest kept track that overlaps it
+    for (int64_t k : kept)
+      if (tracks_[size_t(k)].class_index == o.class_index &&
+          bev_iou(o.waypoints.back().box, tracks_[size_t(k)].waypoints.back().box) > config_.nms_iou &&
+          (by < 0 || tracks_[size_t(k)].length > tracks_[size_t(by)].length))
+        by = k;
+    if (by < 0)
+      ++counters_.ended_top_m;
+    else
+      ++(tracks_[size_t(by)].length < o.length ? counters_.ended_nms_by_younger : counters_.ended_nms_by_older);
+  }
 }
 
 template <class T>
@@ -190,13 +219,18 @@ void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) 
   // A removed module has no loss (Note [Ablation switches]): the observation's score and unrefined
   // positions would otherwise train the header instead.
   if (!config_.rescore) losses_.emplace_back("refine_score", zero_loss<T>());
-  // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by different IoU.
+  // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by
+  // different IoU, or (tracking_loss.score_target "true_track") pairs of a true and a false track.
   const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
-    std::vector<double> iou(size_t(M), 0.0);
+    std::vector<double> iou(size_t(M), 0.0);  // or, with score_target "true_track", 1 for a true track and 0 for the rest
     for (int64_t m = 0; m < M; ++m)
-      if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity))
-        iou[size_t(m)] =
-            bev_iou(to_ego.apply(tracks_[size_t(m)].waypoints.back().box), BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
+      if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity)) {
+        const BevBox box = to_ego.apply(tracks_[size_t(m)].waypoints.back().box);
+        if (loss_.score_target == "true_track")
+          iou[size_t(m)] = std::hypot(box.x - gt->x, box.y - gt->y) < config_.identity_gate_m ? 1.0 : 0.0;
+        else
+          iou[size_t(m)] = bev_iou(box, BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
+      }
     std::vector<int64_t> pairs;
     for (int64_t a = 0; a < M; ++a)
       for (int64_t b = 0; b < M; ++b)
@@ -264,7 +298,9 @@ Var<T> OnlineTracker<T>::predict_loss(const Var<T>& forecast) const {
   template std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog&);                                               \
   template Var<T> OnlineTracker<T>::velocities(const std::vector<OnlineTrack<T>>&, int64_t) const;                                     \
   template Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>&);                                                            \
+  template double OnlineTracker<T>::nms_rank(const OnlineTrack<T>&) const;                                                             \
   template std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog&) const;                                                     \
+  template void OnlineTracker<T>::count_removed(const std::vector<int64_t>&);                                                          \
   template std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>&) const;                                                    \
   template void OnlineTracker<T>::refinement_losses(const Var<T>&, DecisionLog&);                                                      \
   template Var<T> OnlineTracker<T>::predict_loss(const Var<T>&) const;

@@ -45,7 +45,11 @@ struct TrackerConfig {
   // 80.9% over all objects, occluded ones included, and 58, 54 and 49 identity switches); without
   // single_object_tracking, after more consecutive frames without a match.
   int64_t max_sot_frames = 50;
-  bool gate_pairs = true;  // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
+  // Evaluation- and training-time switches of issue 25 (Note [Track continuity] in online_tracker.h),
+  // on by default (decision, measured: README, "What costs PnPNet AMOTA against the KF"):
+  bool merge_newborns = true;     // a newborn overlapping a track continued by SOT this frame is that track's observation
+  bool nms_prefers_older = true;  // the track NMS ranks every track born before this frame above the newborns
+  bool gate_pairs = true;         // a detection pairs only with tracks within max speed x dt (+ a cell's diagonal) of it (decision)
   // What MLP_pair's displacement is measured from (decision, measured; Note [Pair displacement] in
   // online_tracker.h): "last" (the last position) or "predicted" (moved on at its fitted velocity).
   std::string pair_displacement = "last";
@@ -58,6 +62,10 @@ struct TrackerConfig {
   // the T + 1 a track keeps; fewer for a younger track); 0: MLP_predict's alone, from the current
   // position. The "predicted" pair displacement uses the same fit (over at least 2 positions).
   int64_t forecast_velocity_frames = 10;
+  // The forecast starts from the current position off the tape, so L_predict trains MLP_predict
+  // (and through h the features) but does not move the boxes (issue 25's switch, on by default:
+  // decision, measured; Note [Forecast on velocity]).
+  bool forecast_detached_origin = true;
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
   // The Table 4 ablations (Note [Ablation switches] in online_tracker.h), each removing one module; all on by default.
   bool motion_feature = true;          // object and ego velocity enter MLP_merge

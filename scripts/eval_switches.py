@@ -35,11 +35,12 @@ def merge(base, change):
 
 def row(name, tracker, m):
     t = m["nusc_tracking"]["car"]
-    h = m["hota"]["car"]
+    h = m["hota"]["car"] if "hota" in m["hota"]["car"] else {"hota": None, "deta": None, "assa": None}
     s = m["system"]["car"]
-    b = m["tracking_breakdown"]["car"]["best_mota"]
+    b = m["tracking_breakdown"]["car"].get("best_mota", {"fp": {}, "ids": {}, "fn": {}})
     sep = m.get("score_separation", {}).get("car", {}).get("observed", {}).get("auc", {})
     fmt = lambda v, f: "-" if v is None else f % v
+    pct = lambda v: "-" if v is None else "%.1f%%" % (100 * v)
     top = lambda kind: ", ".join("%s %d" % (k, v) for k, v in sorted(b[kind].items(), key=lambda kv: -kv[1])
                                  if k != "total" and v > 0)
     return {
@@ -48,10 +49,10 @@ def row(name, tracker, m):
         "fp": t["fp"], "fn": t["fn"], "hota": h["hota"], "deta": h["deta"], "assa": h["assa"],
         "ade60": s.get("ADE@recall0.6"), "fde60": s.get("FDE@recall0.6"),
         "recall01": s["max_recall@IoU0.1"], "auc_tracker_track_mean": sep.get("tracker_track_mean"),
-        "md": "| %s | %s | %.1f%% | %.2f m | %.1f%% | %d | %d | %d | %.1f%% | %.1f%% | %s / %s m | %.1f | %s | %s | %s |" % (
-            name, tracker, 100 * t["amota"], t["amotp"], 100 * t["mota"], t["ids"], t["fp"], t["fn"], 100 * h["hota"],
-            100 * h["assa"], fmt(s.get("ADE@recall0.6"), "%.2f"), fmt(s.get("FDE@recall0.6"), "%.2f"),
-            100 * s["max_recall@IoU0.1"], top("fp"), top("ids"), top("fn")),
+        "md": "| %s | %s | %s | %s m | %s | %s | %s | %s | %s | %s | %s / %s m | %s | %s | %s | %s |" % (
+            name, tracker, pct(t["amota"]), fmt(t["amotp"], "%.2f"), pct(t["mota"]), fmt(t["ids"], "%d"), fmt(t["fp"], "%d"),
+            fmt(t["fn"], "%d"), pct(h["hota"]), pct(h["assa"]), fmt(s.get("ADE@recall0.6"), "%.2f"),
+            fmt(s.get("FDE@recall0.6"), "%.2f"), pct(s["max_recall@IoU0.1"]), top("fp"), top("ids"), top("fn")),
     }
 
 

@@ -188,7 +188,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     const BevBox ego = to_ego(t.state.box, global_to_ego);
     if (std::hypot(ego.x, ego.y) < class_range_m(name))
       out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
-                            on_visible_object(ego, t.class_index, frame.labels, 2.0)});
+                            on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
     if (!t.state.observed && !rc.results.submit_coasted_tracks) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
@@ -278,6 +278,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   ProgressBar progress("pnp_eval", index.frame_count(), "frames", options.quiet);
   const auto t0 = std::chrono::steady_clock::now();
   double model_seconds = 0;  // the model's share: detector forward + decoding (+ the KF), or PnPNet's whole online step
+  TrackerCounters counters;  // PnPNet's, summed over the scenes
   for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s) {
     KalmanTracker tracker(rc.tracker);
     std::unique_ptr<OnlinePnPNet<float>> online;
@@ -311,6 +312,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
       collect_frame(frame, token, detections, forecasts, tracker_name.empty() ? nullptr : &tracks, index.scenes[size_t(s)].name, rc, out);
       progress.tick();
     }
+    if (online) counters.add(online->counters());
   }
   progress.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -346,6 +348,8 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
                forecast);
     n_gt += int64_t(out.truth[c].size()), n_pred += int64_t(out.predictions[c].size());
   }
+  if (tracker_name == "pnpnet")
+    for (const auto& [name, n] : counters.items()) metrics["tracker_counters"][name] = n;
   metrics["counts"]["frames_system"] = tracker_name.empty() ? "every 10 Hz frame, detections" : "every 10 Hz frame, tracks";
   metrics["counts"]["frames"] = out.frames;
   metrics["counts"]["system_gt"] = n_gt;

@@ -20,6 +20,15 @@
 //     baseline): the FDE at 1, 2 and 3 s of the true positives against recall.
 //   A detection that updates a track takes its velocity once the track has one (seen twice); a
 //   newborn's detection keeps the velocity prior and no attribute.
+//
+// Note [Submitted track score]
+//   A tracking submission's box carries the score results.track_score names, for both trackers:
+//   "tracker" (the tracker's own: PnPNet's re-score, the KF's detection score, decayed while it
+//   coasts), "detection" (the score of the observation that updated the track at this frame: the
+//   detector's, or PnPNet's header at its matched or SOT cell) or "fused" (1 - (1 - s_det)
+//   (1 - s_tracker), CBMOT's rule). The devkit ranks tracks by their mean score, so this decides
+//   AMOTA, FP and IDS; metrics.json's score_separation measures how well each separates true from
+//   false boxes. "tracker" is the default (the README's issue-25 section has the runs).
 #pragma once
 
 #include <string>

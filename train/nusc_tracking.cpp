@@ -306,14 +306,17 @@ json error_breakdown(const std::vector<SceneTracks>& scenes, int32_t cls, const 
   json out;
   if (levels.best < 0) return out;
   std::vector<double> distinct;
-  std::vector<ErrorCauses> causes;
+  for (double th : levels.thresholds)
+    if (!std::isnan(th) && std::find(distinct.begin(), distinct.end(), th) == distinct.end()) distinct.push_back(th);
+  std::vector<ErrorCauses> causes(distinct.size());
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int64_t k = 0; k < int64_t(distinct.size()); ++k)
+    causes[size_t(k)] = tracking_error_causes(scenes, cls, distinct[size_t(k)], max_distance);
   ErrorCauses summed;
   int64_t reached = 0;
   for (double th : levels.thresholds) {
     if (std::isnan(th)) continue;
-    size_t k = size_t(std::find(distinct.begin(), distinct.end(), th) - distinct.begin());
-    if (k == distinct.size()) distinct.push_back(th), causes.push_back(tracking_error_causes(scenes, cls, th, max_distance));
-    summed.add(causes[k]);
+    summed.add(causes[size_t(std::find(distinct.begin(), distinct.end(), th) - distinct.begin())]);
     ++reached;
   }
   const double best = levels.thresholds[size_t(levels.best)];
@@ -340,6 +343,24 @@ json hota_json(const HotaMetrics& m) {
   return {{"hota", m.hota},    {"deta", m.det_a},   {"assa", m.ass_a},   {"loca", m.loc_a},  {"detre", m.det_re},
           {"detpr", m.det_pr}, {"assre", m.ass_re}, {"asspr", m.ass_pr}, {"hota0", m.hota0}, {"loca0", m.loc_a0},
           {"tp", m.tp},        {"fn", m.fn},        {"fp", m.fp}};
+}
+
+// HOTA needs a track id once a frame (TrackEval refuses a file that repeats one); the devkit takes
+// such a file, so its metrics stand and HOTA says why it is missing.
+json hota_of_class(const std::vector<SceneTracks>& scenes, int32_t cls, double zero_distance_m) {
+  std::vector<HotaCounts> per_scene;
+  for (const SceneTracks& s : scenes) {
+    const HotaSequence sequence = hota_frames(s, cls);
+    for (size_t f = 0; f < sequence.size(); ++f) {
+      std::unordered_set<int64_t> seen;
+      for (const HotaBox& b : sequence[f].pred)
+        if (!seen.insert(b.id).second)
+          return {{"error", "scene " + s.name + ", keyframe " + std::to_string(f) +
+                                ": a tracking_id appears twice; HOTA needs each id once a frame (TrackEval refuses such files)"}};
+    }
+    per_scene.push_back(hota_sequence(sequence, zero_distance_m));
+  }
+  return hota_json(hota_combine(per_scene));
 }
 
 }  // namespace
@@ -474,7 +495,7 @@ std::string format_tracking_table(const json& metrics, const std::string& method
                   cell(m["fp"], "%.0f", 1).c_str(), cell(m["ids"], "%.0f", 1).c_str(), cell(m["frag"], "%.0f", 1).c_str(),
                   cell(m["tid"], "%.2f", 1).c_str(), cell(m["lgd"], "%.2f", 1).c_str());
     out += line;
-    if (metrics.contains("hota") && metrics["hota"].contains(name)) {
+    if (metrics.contains("hota") && metrics["hota"].contains(name) && metrics["hota"][name].contains("hota")) {
       const json& h = metrics["hota"][name];
       std::snprintf(line, sizeof line, "  HOTA %.1f%%  DetA %.1f%%  AssA %.1f%%  LocA %.1f%%  (Note [HOTA on nuScenes frames])\n",
                     100 * h["hota"].get<double>(), 100 * h["deta"].get<double>(), 100 * h["assa"].get<double>(),
@@ -509,9 +530,7 @@ json evaluate_tracking_results(const NuScenes& ns, const std::string& split, con
     ClassLevels levels;
     out["nusc_tracking"][name] = evaluate_class(tracks, name, config, levels);
     out["tracking_breakdown"][name] = error_breakdown(tracks, tracking_class(name), levels, config.match_distance_m);
-    std::vector<HotaCounts> per_scene;
-    for (const SceneTracks& s : tracks) per_scene.push_back(hota_sequence(hota_frames(s, tracking_class(name)), config.match_distance_m));
-    out["hota"][name] = hota_json(hota_combine(per_scene));
+    out["hota"][name] = hota_of_class(tracks, tracking_class(name), config.match_distance_m);
   }
   int64_t gt = 0, pred = 0;
   for (const SceneTracks& s : tracks)

@@ -103,8 +103,9 @@ void scene_causes(const SceneTracks& scene, int32_t cls, double threshold, doubl
         const int64_t now = m.pred[size_t(m.object_hypothesis[i])]->id, before = m.switched_from[i];
         const auto last = last_object.find(now);
         const bool before_here = std::any_of(m.pred.begin(), m.pred.end(), [&](const MetricBox* p) { return p->id == before; });
+        const bool before_lives_on = before_here || last_seen.at(before) > m.index;  // here, or back later
         const char* cause = last != last_object.end() && last->second != g.id ? "swap"
-                            : before_here                                     ? "duplicate_took_over"
+                            : before_lives_on                                 ? "duplicate_took_over"
                             : first_seen.at(now) <= last_seen.at(before)      ? "replaced"
                                                                               : "reborn";
         ++out.ids[cause];

@@ -18,7 +18,7 @@
 //   identity switches (object o taken from track a by track b):
 //     swap                   b was last matched to another object (a wrong match, or a track
 //                            drifting from one car onto another);
-//     duplicate_took_over    a is still in this frame: two tracks on one object, the other won;
+//     duplicate_took_over    a is in this frame or comes back later: two tracks on one object;
 //     replaced               a has ended, and b was born before a ended (a duplicate that outlived
 //                            it, as when track NMS deletes the older of two tracks);
 //     reborn                 a has ended and b was born after it: the object's track was lost and

@@ -39,6 +39,7 @@ inline Scenario scenario() {
   // differences would see, so the check runs the paper's form; the "predicted" pair origin keeps
   // its fit (here over 2 positions, the last step's motion) on the tape.
   s.tracker.forecast_velocity_frames = 0;
+  s.tracker.forecast_detached_origin = false;  // likewise: the current position enters the forecast on the tape
   s.tracker.track_length = 3, s.tracker.feature_memory = 3, s.tracker.max_sot_frames = 1, s.tracker.identity_gate_m = 5;
   s.grid.x_min = -4, s.grid.y_min = -4, s.grid.cell_x = 1, s.grid.cell_y = 1, s.grid.rows = 8, s.grid.columns = 8;
   for (int64_t t = 0; t < 3; ++t) {
@@ -70,6 +71,14 @@ inline Scenario scenario() {
     s.labels.push_back(labels);
   }
   return s;
+}
+
+// The spec's score ranking by IoU: every track of the scenario is a true one, so the default
+// "true_track" target has no pair in it (tests give it a false track where they check that target).
+inline TrackingLossConfig iou_ranking() {
+  TrackingLossConfig loss;
+  loss.score_target = "iou";
+  return loss;
 }
 
 // The detections and assignments that make the scenario; the rest is recorded on the first pass.

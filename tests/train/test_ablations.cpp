@@ -31,7 +31,7 @@ LoopResult run_scenario(const Scenario& s, const TrackerConfig& tracker, void (*
   PnPNet<double> model(s.backbone, s.header, tracker, rng);
   DecisionLog log(DecisionLog::Mode::Record);
   script_log(log);
-  OnlineTracker<double> online(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+  OnlineTracker<double> online(model, s.grid, DecodeConfig{}, pnp::testing::iou_ranking(), 0.5);
   LoopResult r;
   for (size_t t = 0; t < s.frames.size(); ++t) {
     TrackerFrame f = s.frames[t];
@@ -194,7 +194,7 @@ TEST(Ablations, WithoutSotAWaitingTrackEndsByTheDeathRuleOrTheMemory) {
     DecisionLog log(DecisionLog::Mode::Record);
     script(log);
     log.script(1, "keep", {0});
-    OnlineTracker<double> online(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+    OnlineTracker<double> online(model, s.grid, DecodeConfig{}, pnp::testing::iou_ranking(), 0.5);
     std::vector<size_t> waiting;
     for (size_t t = 0; t < 3; ++t) {
       TrackerFrame f = s.frames[t];

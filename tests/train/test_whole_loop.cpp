@@ -7,10 +7,15 @@
 // record). Also: the frame-3 affinity loss reaches frame 1's backbone pass through the memories,
 // and with only the last backbone pass on the tape (train.tape_frames = 1) the header and the
 // tracking heads still get the whole loop's gradient. A fresh model forecasts constant velocity.
-// And the losses' rules: an SOT step has no positive for an object outside its disc, and waypoint
-// regression pulls each waypoint to the object it stood for at its own frame.
+// And the losses' rules: an SOT step has no positive for an object outside its disc, waypoint
+// regression pulls each waypoint to the object it stood for at its own frame, the "true_track"
+// score target pairs true with false tracks; and Note [Track continuity]'s switches: a newborn on
+// a track continued by SOT is merged into it (gradient-checked too), the track NMS can prefer
+// the older track; a forecast from a detached origin moves no position; and the whole loop
+// gradient-checked once more with the default switches (the true_track score target with a false track).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -21,6 +26,7 @@
 #include "train/detection_targets.h"
 
 using namespace pnp;
+using pnp::testing::iou_ranking;
 using pnp::testing::Scenario;
 using pnp::testing::scenario;
 using pnp::testing::script;
@@ -38,8 +44,8 @@ struct LoopRun {
 // always does, as in training with train.tape_frames), and
 // `feature_shift[t]` (when defined) is added to frame t's F_bev (a probe of the gradient there).
 LoopRun run_loop(PnPNet<double>& model, const Scenario& s, DecisionLog& log, const std::vector<bool>& on_tape = {true, true, true},
-                 const std::vector<Var<double>>& feature_shift = {}) {
-  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+                 const std::vector<Var<double>>& feature_shift = {}, const TrackingLossConfig& loss = iou_ranking()) {
+  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, loss, 0.5);
   LoopRun run;
   for (size_t t = 0; t < 3; ++t) {
     DetectorOutput<double> out = model.forward_with_features(s.voxels[t], on_tape[t]);  // as train.tape_frames runs it
@@ -271,4 +277,182 @@ TEST(OnlineTracker, WaypointRegressionPullsEachWaypointToItsOwnObject) {
   for (const auto& [name, term] : tracker.losses())
     if (name == "refine_reg") refine_reg = term.item();
   EXPECT_NEAR(refine_reg, sum / 4, 1e-12);
+}
+
+namespace {
+
+// Frames 1 and 2 of the scenario with a second detection on B's cell at frame 2, which the
+// association leaves a newborn while B is continued by SOT: the header's output layer at zero
+// (every box at its cell's centre with the prior size) and a single-cell SOT disc put the newborn
+// and B's SOT step on the same cell. Returns the tracker after frame 2 and the log.
+struct Continuity {
+  std::vector<int64_t> ids;  // the tracks kept after frame 2
+  std::vector<bool> last_from_sot;
+  TrackerCounters counters;
+  std::vector<int64_t> merge;  // the "merge_newborns" decision of frame 2 (empty when off)
+  double score_a = 0;          // after frame 2 (with the merge off: whichever the NMS kept)
+};
+
+Continuity newborn_on_an_sot_track(bool merge, bool prefer_older) {
+  Scenario s = scenario();
+  s.tracker.max_speed_kmh = 1, s.tracker.merge_newborns = merge, s.tracker.nms_prefers_older = prefer_older;
+  Rng rng(6);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  for (auto& [name, p] : model.named_parameters())
+    if (name.rfind("header.output", 0) == 0) p->mutable_value().fill(0.0);
+  DecisionLog log(DecisionLog::Mode::Record);
+  log.script(0, "detections", {0, 2, 2, 0, 5, 5});
+  log.script(0, "keep", {0, 1});
+  log.script(1, "detections", {0, 2, 3, 0, 5, 5});
+  log.script(1, "assignment", {0, 3});  // A's detection to A, the one on B's cell a newborn (column M + 1)
+  OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+  Continuity c;
+  for (size_t t = 0; t < 2; ++t) {
+    TrackerFrame f = s.frames[t];
+    f.labels = &s.labels[t];
+    tracker.step(model.forward_with_features(s.voxels[t], true), f, &log);
+  }
+  for (const auto& track : tracker.tracks()) c.ids.push_back(track.id), c.last_from_sot.push_back(track.waypoints.back().from_sot);
+  c.counters = tracker.counters();
+  log.set_mode(DecisionLog::Mode::Replay);
+  if (merge) c.merge = log.decide(1, "merge_newborns", [] { return std::vector<int64_t>{}; });
+  return c;
+}
+
+}  // namespace
+
+// Note [Track continuity]: the newborn on B's SOT cell becomes B's observation.
+TEST(OnlineTracker, ANewbornOnAnSotTrackIsMergedIntoIt) {
+  const Continuity off = newborn_on_an_sot_track(false, false);
+  EXPECT_EQ(off.counters.births, 3);
+  EXPECT_EQ(off.counters.births_beside_unmatched_track, 1);
+  EXPECT_EQ(off.counters.ended_nms_by_younger + off.counters.ended_nms_by_older, 1);  // B and the newborn overlap: one goes
+  const Continuity on = newborn_on_an_sot_track(true, false);
+  EXPECT_EQ(on.merge, (std::vector<int64_t>{-1, 1}));  // detection 2 into the second continued track, B
+  EXPECT_EQ(on.counters.births, 2);
+  EXPECT_EQ(on.counters.newborns_merged, 1);
+  EXPECT_EQ(on.ids, (std::vector<int64_t>{0, 1}));  // both kept, no newborn id taken
+  EXPECT_EQ(on.last_from_sot, (std::vector<bool>{false, false}));
+}
+
+// Note [Track continuity]: with nms_prefers_older the older track B survives the overlap.
+TEST(OnlineTracker, TheTrackNmsCanPreferTheOlderTrack) {
+  const Continuity c = newborn_on_an_sot_track(false, true);
+  EXPECT_EQ(c.counters.ended_nms_by_older, 1);  // the newborn, removed for B
+  EXPECT_EQ(c.counters.ended_nms_by_younger, 0);
+  EXPECT_NE(std::find(c.ids.begin(), c.ids.end(), 1), c.ids.end());
+  EXPECT_EQ(std::find(c.ids.begin(), c.ids.end(), 2), c.ids.end());
+}
+
+// The whole loop with a merge (frame 2's newborn taken as B's observation) is gradient-checked too.
+TEST(OnlineTracker, WholeLoopGradientWithANewbornMerged) {
+  Scenario s = scenario();
+  s.tracker.merge_newborns = true, s.tracker.nms_prefers_older = true;
+  Rng rng(7);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  log.script(1, "detections", {0, 2, 3, 0, 5, 5});
+  log.script(1, "assignment", {0, 3});
+  log.script(1, "merge_newborns", {-1, 1});
+  const LoopRun first = run_loop(model, s, log);
+  EXPECT_EQ(first.live_tracks, (std::vector<size_t>{2, 2, 2}));  // B observed at frame 2, on SOT at frame 3
+  log.set_mode(DecisionLog::Mode::Replay);
+  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
+  std::vector<Tensor<double>> inputs;
+  GradcheckOptions options;
+  options.max_full = 0;
+  options.projections = 2;
+  for (auto& [name, p] : params) inputs.push_back(p->value().clone()), options.input_names.push_back(name);
+  const GradcheckResult r = gradcheck(
+      "whole loop with a merge",
+      [&](const std::vector<Var<double>>& v) {
+        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
+        return run_loop(model, s, log).total;
+      },
+      inputs, options);
+  EXPECT_TRUE(r.ok) << r.message;
+}
+
+// tracking_loss.score_target "true_track": the score ranking pairs only a true track (within 2 m
+// of its object) with a false one; with both of the scenario's tracks true there is no pair.
+TEST(OnlineTracker, TheTrueTrackScoreTargetPairsTrueWithFalseTracks) {
+  auto score_pairs = [](const Scenario& s, const std::string& target) {
+    Rng rng(1);
+    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+    DecisionLog log(DecisionLog::Mode::Record);
+    script(log);
+    TrackingLossConfig loss;
+    loss.score_target = target;
+    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, loss, 0.5);
+    TrackerFrame f = s.frames[0];
+    f.labels = &s.labels[0];
+    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
+    log.set_mode(DecisionLog::Mode::Replay);
+    return log.decide(0, "score_pairs", [] { return std::vector<int64_t>{}; });
+  };
+  Scenario s = scenario();
+  EXPECT_FALSE(score_pairs(s, "iou").empty());
+  EXPECT_TRUE(score_pairs(s, "true_track").empty());
+  for (BoxLabel& b : s.labels[0])
+    if (b.instance == 101) b.x += 6.0;  // B's detection now lies beyond identity_gate_m (5) of its object: a false track
+  EXPECT_EQ(score_pairs(s, "true_track"), (std::vector<int64_t>{0, 1}));
+}
+
+// Note [Forecast on velocity]: with tracking.forecast_detached_origin the forecast loss reaches no
+// position: at the first frame MLP_refine enters the forecast only through the refined current
+// position, so its gradient from L_predict is then 0 (and not without the switch).
+TEST(OnlineTracker, ADetachedForecastOriginLeavesThePositionsAlone) {
+  auto refine_gradient = [](bool detached) {
+    Scenario s = scenario();
+    s.tracker.forecast_detached_origin = detached;
+    Rng rng(8);
+    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+    DecisionLog log(DecisionLog::Mode::Record);
+    script(log);
+    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
+    TrackerFrame f = s.frames[0];
+    f.labels = &s.labels[0];
+    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
+    for (const auto& [name, term] : tracker.losses())
+      if (name == "predict") term.backward();
+    double sum = 0;
+    for (auto& [name, p] : model.named_parameters())
+      if (name.rfind("tracking.refine", 0) == 0 && p->has_grad())
+        for (int64_t i = 0; i < p->grad().numel(); ++i) sum += std::abs(p->grad().data()[i]);
+    return sum;
+  };
+  EXPECT_GT(refine_gradient(false), 0.0);
+  EXPECT_EQ(refine_gradient(true), 0.0);
+}
+
+// The loop's defaults, the "true_track" score target included (B's object moved 6 m off its SOT
+// track at frame 2, beyond identity_gate_m, so that frame ranks a true track, A, above a false
+// one, B); the forecast's origin and velocity stay on the tape as in the scenario, since finite
+// differences would see what is detached on purpose.
+TEST(OnlineTracker, WholeLoopGradientInDoubleWithTheDefaultSwitches) {
+  Scenario s = scenario();
+  for (BoxLabel& b : s.labels[1])
+    if (b.instance == 101) b.x += 6.0;
+  Rng rng(9);
+  PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  run_loop(model, s, log, {true, true, true}, {}, TrackingLossConfig{});
+  log.set_mode(DecisionLog::Mode::Replay);
+  EXPECT_EQ(log.decide(1, "score_pairs", [] { return std::vector<int64_t>{}; }), (std::vector<int64_t>{0, 1}));
+  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
+  std::vector<Tensor<double>> inputs;
+  GradcheckOptions options;
+  options.max_full = 0;
+  options.projections = 2;
+  for (auto& [name, p] : params) inputs.push_back(p->value().clone()), options.input_names.push_back(name);
+  const GradcheckResult r = gradcheck(
+      "whole loop, the default switches",
+      [&](const std::vector<Var<double>>& v) {
+        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
+        return run_loop(model, s, log, {true, true, true}, {}, TrackingLossConfig{}).total;
+      },
+      inputs, options);
+  EXPECT_TRUE(r.ok) << r.message;
 }
