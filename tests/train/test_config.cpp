@@ -152,6 +152,25 @@ TEST(Config, TheTrackersDecisionsAreKeys) {
             std::string::npos);
 }
 
+// Issue 25's decisions are keys with their measured defaults; a bad value names its key.
+TEST(Config, TheIssue25DecisionsAreKeys) {
+  const RunConfig d = run_config(load_config(write_json("issue25_defaults", "{}")));
+  EXPECT_TRUE(d.tracking.merge_newborns);
+  EXPECT_TRUE(d.tracking.nms_prefers_older);
+  EXPECT_TRUE(d.tracking.forecast_detached_origin);
+  EXPECT_EQ(d.tracking_loss.score_target, "true_track");
+  EXPECT_EQ(d.results.track_score, "tracker");
+  const RunConfig old = run_config(load_config(
+      write_json("issue25_before", R"({"tracking": {"merge_newborns": false, "nms_prefers_older": false, "forecast_detached_origin": false},
+                            "tracking_loss": {"score_target": "iou"}, "results": {"track_score": "detection"}})")));
+  EXPECT_FALSE(old.tracking.merge_newborns);
+  EXPECT_EQ(old.tracking_loss.score_target, "iou");
+  EXPECT_EQ(old.results.track_score, "detection");
+  EXPECT_NE(load_error("bad_track_score", R"({"results": {"track_score": "best"}})").find("'results.track_score'"), std::string::npos);
+  EXPECT_NE(load_error("bad_score_target", R"({"tracking_loss": {"score_target": "iou2"}})").find("'tracking_loss.score_target'"),
+            std::string::npos);
+}
+
 // A PnPNet checkpoint trained before forecasts started from constant velocity (no such key: 0)
 // is refused by a config with the new default, naming the key; with the key it was trained with it loads.
 TEST(Config, APnPNetCheckpointKeepsItsForecastForm) {

@@ -66,6 +66,25 @@ LoopRun run_loop(PnPNet<double>& model, const Scenario& s, DecisionLog& log, con
   return run;
 }
 
+// Every parameter of the model against finite differences through the whole loop (random
+// projections v^T J u per parameter tensor), the decisions replayed from `log`.
+GradcheckResult whole_loop_gradcheck(const std::string& name, PnPNet<double>& model, const Scenario& s, DecisionLog& log,
+                                     const TrackingLossConfig& loss) {
+  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
+  std::vector<Tensor<double>> inputs;
+  GradcheckOptions options;
+  options.max_full = 0;
+  options.projections = 2;
+  for (auto& [param_name, p] : params) inputs.push_back(p->value().clone()), options.input_names.push_back(param_name);
+  return gradcheck(
+      name,
+      [&](const std::vector<Var<double>>& v) {
+        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
+        return run_loop(model, s, log, {true, true, true}, {}, loss).total;
+      },
+      inputs, options);
+}
+
 // The scenario's decisions: scripted, the rest recorded on a first pass; ready to replay.
 DecisionLog recorded(PnPNet<double>& model, const Scenario& s) {
   DecisionLog log(DecisionLog::Mode::Record);
@@ -358,19 +377,7 @@ TEST(OnlineTracker, WholeLoopGradientWithANewbornMerged) {
   const LoopRun first = run_loop(model, s, log);
   EXPECT_EQ(first.live_tracks, (std::vector<size_t>{2, 2, 2}));  // B observed at frame 2, on SOT at frame 3
   log.set_mode(DecisionLog::Mode::Replay);
-  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
-  std::vector<Tensor<double>> inputs;
-  GradcheckOptions options;
-  options.max_full = 0;
-  options.projections = 2;
-  for (auto& [name, p] : params) inputs.push_back(p->value().clone()), options.input_names.push_back(name);
-  const GradcheckResult r = gradcheck(
-      "whole loop with a merge",
-      [&](const std::vector<Var<double>>& v) {
-        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
-        return run_loop(model, s, log).total;
-      },
-      inputs, options);
+  const GradcheckResult r = whole_loop_gradcheck("whole loop with a merge", model, s, log, iou_ranking());
   EXPECT_TRUE(r.ok) << r.message;
 }
 
@@ -441,18 +448,6 @@ TEST(OnlineTracker, WholeLoopGradientInDoubleWithTheDefaultSwitches) {
   run_loop(model, s, log, {true, true, true}, {}, TrackingLossConfig{});
   log.set_mode(DecisionLog::Mode::Replay);
   EXPECT_EQ(log.decide(1, "score_pairs", [] { return std::vector<int64_t>{}; }), (std::vector<int64_t>{0, 1}));
-  std::vector<std::pair<std::string, Var<double>*>> params = model.named_parameters();
-  std::vector<Tensor<double>> inputs;
-  GradcheckOptions options;
-  options.max_full = 0;
-  options.projections = 2;
-  for (auto& [name, p] : params) inputs.push_back(p->value().clone()), options.input_names.push_back(name);
-  const GradcheckResult r = gradcheck(
-      "whole loop, the default switches",
-      [&](const std::vector<Var<double>>& v) {
-        for (size_t i = 0; i < params.size(); ++i) *params[i].second = v[i];
-        return run_loop(model, s, log, {true, true, true}, {}, TrackingLossConfig{}).total;
-      },
-      inputs, options);
+  const GradcheckResult r = whole_loop_gradcheck("whole loop, the default switches", model, s, log, TrackingLossConfig{});
   EXPECT_TRUE(r.ok) << r.message;
 }
