@@ -123,7 +123,7 @@ struct SplitOutputs {
 // Note [Submitted track score]: the score a tracking submission's box carries.
 double submitted_score(const TrackOutput& t, const std::string& policy) {
   if (policy == "detection") return t.detection_score;
-  if (policy == "fused") return 1 - (1 - t.detection_score) * (1 - t.state.score);
+  if (policy == "fused") return fused_score(t.detection_score, t.state.score);
   return t.state.score;
 }
 

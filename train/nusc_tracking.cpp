@@ -173,6 +173,25 @@ double devkit_distance(const MetricBox& g, const MetricBox& p) {
   return std::sqrt(std::max(d2, 0.0));
 }
 
+bool match_keyframe(MotAccumulator& acc, const SceneTracks& scene, size_t frame, int32_t cls, double threshold, double max_distance,
+                    KeyframeMatch& m) {
+  m.gt.clear(), m.pred.clear(), m.objects.clear(), m.hypotheses.clear(), m.distances.clear();
+  for (const MetricBox& b : scene.gt[frame])
+    if (b.cls == cls) m.gt.push_back(&b);
+  for (const MetricBox& b : scene.pred[frame])
+    if (b.cls == cls && (std::isnan(threshold) || b.score >= threshold)) m.pred.push_back(&b);
+  if (m.gt.empty() && m.pred.empty()) return false;
+  for (const MetricBox* b : m.gt) m.objects.push_back(b->id);
+  for (const MetricBox* b : m.pred) m.hypotheses.push_back(b->id);
+  for (const MetricBox* g : m.gt)
+    for (const MetricBox* p : m.pred) {
+      const double d = devkit_distance(*g, *p);
+      m.distances.push_back(d >= max_distance ? kNaN : d);
+    }
+  acc.update(m.objects, m.hypotheses, m.distances);
+  return true;
+}
+
 namespace {
 
 // One pass of CLEAR-MOT matching over every scene for one class; `threshold` NaN = every box, and
@@ -180,29 +199,13 @@ namespace {
 MotMetrics accumulate(const std::vector<SceneTracks>& scenes, int32_t cls, double threshold, double max_distance,
                       std::vector<double>* match_scores) {
   MotAccumulator acc;
-  std::vector<int64_t> objects, hypotheses;
-  std::vector<double> distances;
-  std::vector<const MetricBox*> gt, pred;
+  KeyframeMatch m;
   for (const SceneTracks& scene : scenes) {
     acc.next_scene();
     for (size_t f = 0; f < scene.gt.size(); ++f) {
-      gt.clear(), pred.clear();
-      for (const MetricBox& b : scene.gt[f])
-        if (b.cls == cls) gt.push_back(&b);
-      for (const MetricBox& b : scene.pred[f])
-        if (b.cls == cls && (std::isnan(threshold) || b.score >= threshold)) pred.push_back(&b);
-      if (gt.empty() && pred.empty()) continue;
-      objects.clear(), hypotheses.clear(), distances.clear();
-      for (const MetricBox* b : gt) objects.push_back(b->id);
-      for (const MetricBox* b : pred) hypotheses.push_back(b->id);
-      for (const MetricBox* g : gt)
-        for (const MetricBox* p : pred) {
-          const double d = devkit_distance(*g, *p);
-          distances.push_back(d >= max_distance ? kNaN : d);
-        }
-      acc.update(objects, hypotheses, distances);
+      if (!match_keyframe(acc, scene, f, cls, threshold, max_distance, m)) continue;
       if (match_scores)
-        for (const MetricBox* p : pred)
+        for (const MetricBox* p : m.pred)
           if (std::find(acc.last_matches().begin(), acc.last_matches().end(), p->id) != acc.last_matches().end())
             match_scores->push_back(p->score);
     }

@@ -35,6 +35,21 @@ int32_t tracking_class(const std::string& name);  // into tracking_names()
 std::vector<SceneTracks> load_tracks(const NuScenes& ns, const std::vector<Row>& scenes, const TrackingResults& results,
                                      const TrackingEvalConfig& config);
 
+class MotAccumulator;
+
+// One keyframe of one class as the devkit's matching sees it, in buffers a caller reuses.
+struct KeyframeMatch {
+  std::vector<const MetricBox*> gt, pred;  // the class's boxes; predictions at the threshold
+  std::vector<int64_t> objects, hypotheses;
+  std::vector<double> distances;  // [gt, pred], NaN at or beyond the match distance
+};
+
+// Keyframe `frame` of `scene`, class `cls`, the predictions with score >= `threshold` (NaN: all),
+// through `acc` (train/clear_mot.h); false, with `acc` untouched, for a frame with neither ground
+// truth nor predictions (the devkit skips it).
+bool match_keyframe(MotAccumulator& acc, const SceneTracks& scene, size_t frame, int32_t cls, double threshold, double max_distance,
+                    KeyframeMatch& m);
+
 // sklearn's euclidean_distances of two centres, as the devkit computes them: sqrt(max(0, -2 g.p + |g|^2 + |p|^2)).
 double devkit_distance(const MetricBox& g, const MetricBox& p);
 

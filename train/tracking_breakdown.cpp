@@ -26,27 +26,11 @@ struct MatchedFrame {
 
 std::vector<MatchedFrame> match_scene(const SceneTracks& scene, int32_t cls, double threshold, double max_distance) {
   MotAccumulator acc;
+  KeyframeMatch k;
   std::vector<MatchedFrame> out;
   for (size_t f = 0; f < scene.gt.size(); ++f) {
-    MatchedFrame m;
-    m.index = f;
-    for (const MetricBox& b : scene.gt[f])
-      if (b.cls == cls) m.gt.push_back(&b);
-    for (const MetricBox& b : scene.pred[f])
-      if (b.cls == cls && (std::isnan(threshold) || b.score >= threshold)) m.pred.push_back(&b);
-    if (m.gt.empty() && m.pred.empty()) continue;
-    std::vector<int64_t> objects, hypotheses;
-    std::vector<double> distances;
-    for (const MetricBox* b : m.gt) objects.push_back(b->id);
-    for (const MetricBox* b : m.pred) hypotheses.push_back(b->id);
-    for (const MetricBox* g : m.gt)
-      for (const MetricBox* p : m.pred) {
-        const double d = devkit_distance(*g, *p);
-        distances.push_back(d >= max_distance ? std::nan("") : d);
-      }
-    acc.update(objects, hypotheses, distances);
-    m.object_hypothesis = acc.last_object_hypothesis(), m.switched_from = acc.last_switched_from();
-    out.push_back(std::move(m));
+    if (!match_keyframe(acc, scene, f, cls, threshold, max_distance, k)) continue;
+    out.push_back({f, k.gt, k.pred, acc.last_object_hypothesis(), acc.last_switched_from()});
   }
   return out;
 }
@@ -188,7 +172,7 @@ nlohmann::ordered_json separation_of(const std::vector<const ScoredTrackBox*>& b
   for (const ScoredTrackBox* b : boxes) {
     truth.push_back(b->truth);
     tracker.push_back(b->tracker), detection.push_back(b->detection);
-    fused.push_back(1 - (1 - b->tracker) * (1 - b->detection));
+    fused.push_back(fused_score(b->detection, b->tracker));
     auto& s = sums[b->track];
     s[0] += b->tracker, s[1] += b->detection, s[2] += fused.back(), s[3] += 1;
   }

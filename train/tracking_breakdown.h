@@ -57,6 +57,9 @@ nlohmann::ordered_json error_causes_json(const ErrorCauses& causes);
 // Mann-Whitney statistic, ties counted half); NaN without both kinds.
 double roc_auc(const std::vector<double>& scores, const std::vector<uint8_t>& positive);
 
+// Note [Submitted track score]'s "fused": CBMOT's 1 - (1 - s_det)(1 - s_tracker).
+inline double fused_score(double detection, double tracker) { return 1 - (1 - detection) * (1 - tracker); }
+
 // A track's box at a keyframe with the scores it could be submitted with (pnp_eval).
 struct ScoredTrackBox {
   int32_t class_index = 0;
