@@ -37,6 +37,12 @@ void ProgressBar::tick(int64_t n, const std::string& status) {
   draw(false);
 }
 
+void ProgressBar::resume_at(int64_t done) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  done_ = resumed_ = done;
+  draw(false);
+}
+
 void ProgressBar::set_status(const std::string& status) {
   std::lock_guard<std::mutex> lock(mutex_);
   status_ = status;
@@ -62,7 +68,7 @@ void ProgressBar::draw(bool final) {
   }
   last_draw_ = now;
   last_logged_fraction_ = fraction;
-  const double rate = elapsed > 0 ? double(done_) / elapsed : 0;
+  const double rate = elapsed > 0 ? double(done_ - resumed_) / elapsed : 0;
   const double eta = rate > 0 ? double(total_ - done_) / rate : NAN;
   constexpr int kWidth = 28;
   const int filled = int(std::lround(std::min(1.0, fraction) * kWidth));

@@ -17,6 +17,8 @@ class ProgressBar {
   ProgressBar(std::string label, int64_t total, std::string unit, bool quiet = false);
   ~ProgressBar();
   void tick(int64_t n = 1, const std::string& status = "");
+  // Work done before this bar started (a resumed run): counted as done, left out of the rate and ETA.
+  void resume_at(int64_t done);
   void set_status(const std::string& status);
   void finish();  // draws the final state and a newline (also done by the destructor)
   int64_t done() const { return done_; }
@@ -25,7 +27,7 @@ class ProgressBar {
   void draw(bool final);
 
   std::string label_, unit_, status_;
-  int64_t total_ = 0, done_ = 0;
+  int64_t total_ = 0, done_ = 0, resumed_ = 0;
   bool quiet_ = false, finished_ = false, tty_ = false;
   std::chrono::steady_clock::time_point start_, last_draw_;
   double last_logged_fraction_ = -1;

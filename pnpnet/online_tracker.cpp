@@ -26,6 +26,8 @@ void TrackingLossConfig::validate() const {
     PNP_CHECK(w >= 0 && std::isfinite(w), "'tracking_loss' weights must be finite and >= 0, got ", w);
   PNP_CHECK(score_target == "iou" || score_target == "true_track", "'tracking_loss.score_target' must be \"iou\" or \"true_track\", got \"",
             score_target, "\"");
+  PNP_CHECK(false_detections == "ignore" || false_detections == "newborn",
+            "'tracking_loss.false_detections' must be \"ignore\" or \"newborn\", got \"", false_detections, "\"");
 }
 
 void TrackerCounters::add(const TrackerCounters& o) {
@@ -319,10 +321,10 @@ Var<T> OnlineTracker<T>::affinity_loss(const std::vector<Detection>& dets, const
   for (int64_t p = 0; p < P; ++p) entries[size_t(a.pairs[size_t(p)][0])].push_back(p);
   std::vector<std::array<int64_t, 2>> hinge_pairs;
   for (size_t i = 0; i < dets.size(); ++i) {
-    if (ids[i] == kNone) continue;
-    int64_t positive = P + int64_t(i);
+    if (ids[i] == kNone && loss_.false_detections == "ignore") continue;
+    int64_t positive = P + int64_t(i);  // a false detection's, with false_detections "newborn": no track may take it
     for (int64_t p : entries[i])
-      if (tracks_[size_t(a.pairs[size_t(p)][1])].identity == ids[i]) {
+      if (ids[i] != kNone && tracks_[size_t(a.pairs[size_t(p)][1])].identity == ids[i]) {
         positive = p;
         break;
       }

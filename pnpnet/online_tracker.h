@@ -27,7 +27,8 @@
 //     gradient too. The whole-loop gradient check covers it.
 //   * the object feature of a fresh observation (a detection, an SOT candidate) has object
 //     velocity 0 (the spec's newborn); the pair score sees the displacement instead.
-//   * a detection with no ground truth within the identity gate takes part in no affinity term;
+//   * a detection with no ground truth within the identity gate takes part in no affinity term
+//     (with tracking_loss.false_detections "newborn": its positive is its newborn column);
 //     a track carries the identity of its latest matched detection (none when that one had none).
 //   * each waypoint keeps the identity of its own observation (an SOT waypoint the track's at that
 //     frame): refine_reg pulls a waypoint to the object it stood for at its frame, so a switch does
@@ -114,6 +115,11 @@ struct TrackingLossConfig {  // config section "tracking_loss": the margins and 
   // object without LiDAR points counts, so tracks carried through occlusion by SOT keep their rank and survive the top M: measured,
   // requiring points cut them there and made identity switches).
   std::string score_target = "true_track";
+  // The affinity term of a detection with no ground truth within tracking.identity_gate_m: "ignore"
+  // (none: the spec leaves it open) or "newborn" (issue 25's hypothesis 6, an ablation switch until
+  // measured: its positive is its newborn column, so matching a false detection to any track is a
+  // negative, as learned nuScenes associators treat false detections).
+  std::string false_detections = "ignore";
   void validate() const;
 };
 

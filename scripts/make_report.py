@@ -7,10 +7,14 @@ held-out world, a verdict per claim of the paper with the seed spread, and every
 hash, checkpoint hash and training time. Runs not recorded yet show as "-" and their claims as
 "not measured yet". Python's standard library only.
 
-  python3 scripts/make_report.py --results results --out results/REPORT.md --plot build/bin/pnp_plot [--quick] [--seconds S]
+  python3 scripts/make_report.py --results results --out results/REPORT.md --plot build/bin/pnp_plot [--quick] [--seconds S] [--strict]
+  python3 scripts/make_report.py --check PATH     is a record, a metrics.json or a run folder from this code? (exit 0 / 1 and why)
+
+Records from other code are flagged (Note [Records name their code], below).
 """
 import argparse
 import datetime
+import hashlib
 import json
 import os
 import platform
@@ -40,6 +44,103 @@ def load_runs(results):
             r = json.load(open(os.path.join(folder, f)))
             runs[r["name"]] = r
     return runs
+
+
+# Note [Records name their code]: pnp_train writes RUN/build.json (the build of its start and of
+# each resume) and pnp_eval writes metrics.json's "build" (train/build_info.h): the git commit, whether
+# its compiled sources (CODE_PATHS) differed from it and a hash of that difference, the build type and
+# options. reproduce.sh copies them into the record, with the build.json of the run whose checkpoint
+# a record starts from (init_build: the ablations' detector; the held-out row's model). A record is
+# current when every build it names is of this checkout's code: a clean build of a commit whose
+# CODE_PATHS equal the checkout's, or a build with uncommitted changes whose commit is HEAD and whose
+# difference is the checkout's own (so an interrupted run of a work in progress still resumes);
+# otherwise the report flags it by name with the reason, and --strict refuses to write a report from
+# such records. Results are chaotic in the last bits (issue 25), so a record from other code is not
+# this code's result even when the change looked harmless. A run's config is covered by its hash.
+CODE_PATHS = ["autograd", "layers", "data", "pnpnet", "train", "cmake", "CMakeLists.txt"]  # what the tools are compiled from
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def git(*args):
+    """(exit code, stdout bytes) of git in this repository, or (None, b"") without git."""
+    try:
+        r = subprocess.run(["git", "-C", REPO] + list(args), capture_output=True)
+    except OSError:
+        return None, b""
+    return r.returncode, r.stdout
+
+
+def build_problem(build, cache={}):
+    """None when `build` (a build_info_json) is of this checkout's code; else the reason."""
+    if not build:
+        return "names no build (made before builds were stamped)"
+    commit = build.get("commit", "unknown")
+    key = (commit, bool(build.get("dirty")), build.get("diff_sha256", ""))
+    if key not in cache:
+        cache[key] = judge_build(*key)
+    return cache[key]
+
+
+def judge_build(commit, dirty, diff_sha256):
+    code, _ = git("cat-file", "-e", commit + "^{commit}")
+    if code is None:
+        return "git is not available to compare commit %s with this checkout" % commit[:12]
+    if code != 0:
+        return "commit %s is not in this repository" % commit[:12]
+    if dirty:
+        _, head = git("rev-parse", "HEAD")
+        _, diff = git("diff", "HEAD", "--", *CODE_PATHS)
+        if head.decode().strip() != commit or hashlib.sha256(diff).hexdigest() != diff_sha256:
+            return "built with uncommitted changes to commit %s that this checkout does not have" % commit[:12]
+        return None
+    code, _ = git("diff", "--quiet", commit, "--", *CODE_PATHS)
+    return None if code == 0 else "the code has changed since commit %s" % commit[:12]
+
+
+def training_builds(build_json, where):
+    """[(what, build)] of a run folder's build.json; a missing file or one that does not start at
+    step 0 names an unknown build."""
+    starts = (build_json or {}).get("starts", [])
+    out = [("%straining from step %d" % (where, s["first_step"]), s.get("build")) for s in starts]
+    if not starts or starts[0]["first_step"] != 0:
+        out.insert(0, ("%straining from step 0" % where, None))
+    return out
+
+
+def builds_of(record):
+    """Every build a record's numbers came from: the run it started from, its training, its evaluations."""
+    out = []
+    if record.get("init_from_sha256") or "init_build" in record:
+        out += training_builds(record.get("init_build"), "the checkpoint it starts from: ")
+    if record.get("trained", True):
+        out += training_builds(record.get("train_build"), "")
+    out += [("evaluation " + e, m.get("build")) for e, m in record.get("evaluations", {}).items()]
+    return out
+
+
+def stale_records(runs):
+    """[(run name, reason)] for every record not made by this checkout's code."""
+    out = []
+    for name, r in runs.items():
+        for what, b in builds_of(r):
+            problem = build_problem(b)
+            if problem:
+                out.append((name, "%s: %s" % (what, problem)))
+    return out
+
+
+def check(path):
+    """Reasons why PATH is not from this checkout's code: a record (RESULTS/runs/NAME.json), an
+    evaluation's metrics.json, or a run folder (its build.json). [] when it is current."""
+    if os.path.isdir(path):
+        build = os.path.join(path, "build.json")
+        builds = training_builds(json.load(open(build)) if os.path.exists(build) else None, "")
+    else:
+        data = json.load(open(path))
+        if "evaluations" in data:
+            return [reason for _, reason in stale_records({data.get("name", path): data})]
+        builds = [("evaluation", data.get("build"))]
+    return ["%s: %s" % (what, build_problem(b)) for what, b in builds if build_problem(b)]
 
 
 def metric(runs, name, evaluation, path):
@@ -273,13 +374,28 @@ def machine():
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--results", required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--check", metavar="PATH", help="only say whether a record, a metrics.json or a run folder is from this code "
+                    "(exit 0) or not (exit 1, with the reasons); reproduce.sh re-makes what is not")
+    ap.add_argument("--results")
+    ap.add_argument("--out")
     ap.add_argument("--plot", default="build/bin/pnp_plot")
     ap.add_argument("--seconds", type=int, default=0)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--strict", action="store_true", help="refuse to write the report when a record is from other code")
     a = ap.parse_args()
+    if a.check:
+        reasons = check(a.check)
+        for r in reasons:
+            print("%s: %s" % (a.check, r))
+        raise SystemExit(1 if reasons else 0)
+    if not a.results or not a.out:
+        ap.error("give --results and --out (or --check PATH)")
     runs = load_runs(a.results)
+    stale = stale_records(runs)
+    if stale and a.strict:
+        raise SystemExit("make_report: %d records are not from this checkout's code (Note [Records name their code]):\n  %s\n"
+                         "re-make them with scripts/reproduce.sh, or drop --strict to write a report that flags them" %
+                         (len(stale), "\n  ".join("%s: %s" % x for x in stale)))
     lines = ["# PnPNet on the synthetic world: the paper's evaluation reproduced", ""]
     if a.quick:
         lines += ["**`scripts/reproduce.sh --quick`: a 3-scene world and tiny step counts; these numbers mean nothing.**", ""]
@@ -288,6 +404,10 @@ def main():
     missing = [n for n in expected if n not in runs]
     if missing:
         lines += ["**Partial: not recorded yet: %s.**" % ", ".join(missing), ""]
+    if stale:
+        names = sorted({n for n, _ in stale})
+        lines += ["**Stale: %d of %d records are not from this code (%s); their numbers may differ from what it gives. "
+                  "Why, record by record, under \"Runs\".**" % (len(names), len(runs), ", ".join(names)), ""]
     lines += ["Written by `scripts/make_report.py` from the run records in `%s/runs/` (%s); every number below is read from" % (a.results, datetime.date.today()),
               "them. `scripts/reproduce.sh` makes them; main rows are the mean ± half the range of two seeds.", "",
               "Machine: " + machine() + ".", ""]
@@ -324,6 +444,9 @@ def main():
     lines += ["## Runs", "", "| run | config (sha256, 16 hex) | last checkpoint (sha256, 16 hex) | training |", "|---|---|---|---|"]
     for name, r in runs.items():
         lines.append("| %s | %s | %s | %d min %d s |" % (name, r["config_sha256_16"], r["checkpoint_sha256"][:16], r["train_seconds"] // 60, r["train_seconds"] % 60))
+    if stale:
+        lines += ["", "Records not from this code (Note [Records name their code] in `scripts/make_report.py`):", ""]
+        lines += ["- %s: %s" % x for x in stale]
     lines += ["", "Commands: `scripts/reproduce.sh%s` (this report; the configs it derived are in the records);" % (" --quick" if a.quick else ""),
               "each run is `build/bin/pnp_train --config RUNS/configs/NAME.json --out RUNS/NAME` and `build/bin/pnp_eval --config ... --checkpoint ...`",
               "(`--tracker kf` for the KF rows, `--dataroot datasets/synth_heldout --version v1.0-synth` for the held-out world)."]

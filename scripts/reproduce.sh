@@ -17,9 +17,10 @@
 #   T01, T02, T04, T08              configs/track_length/*.json, from the same detector (T16 is full)
 #   heldout                         pnpnet_seed0 and its KF on a world of another seed no run saw
 # It resumes where it stopped: a run whose record (RESULTS/runs/NAME.json) holds this config's
-# hash is done; a run folder with checkpoints continues with pnp_train --resume; an evaluation
-# whose metrics.json names the run's last checkpoint is kept. The records are small and meant to
-# be committed, so a later session (or machine) skips the finished runs; one that needs a
+# hash and was made by this code (Note [Records name their code], scripts/make_report.py) is done;
+# a run folder with checkpoints from this code continues with pnp_train --resume (from other code it
+# starts again); an evaluation by this code whose metrics.json names the run's last checkpoint is
+# kept. The records are small and meant to be committed, so a later session (or machine) skips the finished runs; one that needs a
 # missing detector checkpoint trains pnpnet_seed0 again (one seed, one result, bit for bit).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -79,6 +80,10 @@ train() {
     echo "== $name: its folder was trained from another config; starting it again"
     rm -rf "$dir"
   fi
+  if [[ -n "$(last_checkpoint "$dir")" ]] && ! python3 scripts/make_report.py --check "$dir"; then
+    echo "== $name: its folder was trained by other code (above); starting it again"
+    rm -rf "$dir"
+  fi
   mkdir -p "$dir" && config_hash "$config" >"$dir/derived_config_sha"
   if [[ -n "$(last_checkpoint "$dir")" ]]; then
     build/bin/pnp_train --config "$config" --out "$dir" --resume
@@ -93,7 +98,8 @@ evaluate() {
   local name=$1 config=$2 out="$runs/$1/$3" checkpoint
   shift 3
   checkpoint="$(last_checkpoint "$runs/$name")"
-  if [[ -f "$out/metrics.json" ]] && grep -q "\"$checkpoint\"" "$out/metrics.json"; then return; fi
+  if [[ -f "$out/metrics.json" ]] && grep -q "\"$checkpoint\"" "$out/metrics.json" &&
+    python3 scripts/make_report.py --check "$out/metrics.json"; then return; fi
   build/bin/pnp_eval --config "$config" --checkpoint "$checkpoint" --out "$out" "$@"
 }
 
@@ -114,6 +120,14 @@ init_sha = hashlib.sha256(open(init, "rb").read()).hexdigest() if init and os.pa
 out = {"name": name, "config": cfg, "config_sha256_16": chash, "init_from_sha256": init_sha,
        "checkpoint": last, "checkpoint_sha256": hashlib.sha256(open(last, "rb").read()).hexdigest(),
        "train_seconds": sum(seconds), "evaluations": {}}
+def builds(run_dir):  # a run folder's build.json (Note [Records name their code], make_report.py), or None
+    path = os.path.join(run_dir, "build.json")
+    return json.load(open(path)) if os.path.exists(path) else None
+out["train_build"] = builds(d)
+if os.path.islink(last):  # a folder that only holds another run's checkpoint (the held-out row): that run trained it
+    out["trained"], out["init_build"] = False, builds(os.path.dirname(os.path.dirname(os.path.realpath(last))))
+elif init:
+    out["init_build"] = builds(os.path.dirname(os.path.dirname(os.path.realpath(init))))
 for e in evals:
     m = json.load(open(os.path.join(d, e, "metrics.json")))
     out["evaluations"][e] = m
@@ -129,8 +143,9 @@ for e in evals:  # Appendix C's curves beside the record
 EOF
 }
 
-done_already() {  # done_already NAME CONFIG: its record holds this config's hash
-  [[ -f "$results/runs/$1.json" ]] && grep -q "\"config_sha256_16\": \"$(config_hash "$2")\"" "$results/runs/$1.json"
+done_already() {  # done_already NAME CONFIG: its record holds this config's hash and is from this code
+  [[ -f "$results/runs/$1.json" ]] && grep -q "\"config_sha256_16\": \"$(config_hash "$2")\"" "$results/runs/$1.json" &&
+    python3 scripts/make_report.py --check "$results/runs/$1.json"
 }
 
 # run NAME BASE [SEED] [EVAL_NAME:options ...]: derive, train, evaluate, record, unless done.
@@ -161,8 +176,9 @@ need_detector() {
   local config steps
   config="$(derive pnpnet_seed0 configs/synthetic_pnpnet.json 0)"
   steps=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["train"]["detector_steps"])' "$config")
-  if [[ ! -f "$(printf '%s/pnpnet_seed0/checkpoints/step_%08d.h5' "$runs" "$steps")" ]]; then
-    echo "== the ablations' detector: pnpnet_seed0 (again on this machine; one seed gives the same weights)"
+  if [[ ! -f "$(printf '%s/pnpnet_seed0/checkpoints/step_%08d.h5' "$runs" "$steps")" ]] ||
+    ! python3 scripts/make_report.py --check "$runs/pnpnet_seed0"; then
+    echo "== the ablations' detector: pnpnet_seed0 (again: missing here or from other code; one seed gives the same weights)"
     train pnpnet_seed0 "$config"
   fi
 }

@@ -332,7 +332,8 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
     for (const std::string& name : rc.model.classes)
       if (is_tracking_name(name)) tracking.classes.push_back(name);
     const Json scored = evaluate_tracking_results(ns, split, scenes, out.tracks, tracking);
-    for (const char* key : {"nusc_tracking", "hota", "tracking_breakdown"}) metrics[key] = scored[key];
+    for (const char* key : {"nusc_tracking", "nusc_tracking_details", "hota", "tracking_breakdown"})
+      if (scored.contains(key)) metrics[key] = scored[key];  // no details when no class reached a recall level
     for (size_t c = 0; c < classes; ++c)
       if (is_tracking_name(rc.model.classes[c]))
         metrics["score_separation"][rc.model.classes[c]] = score_separation(out.scored, int32_t(c));
@@ -358,6 +359,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
                        {"detections", options.oracle_detections ? "oracle (ground truth with points)" : "detector"},
                        {"tracker", tracker_name.empty() ? "none" : tracker_name}};
   if (model) metrics["checkpoint"] = {{"path", options.checkpoint}, {"step", meta.step}};
+  if (!options.build.is_null()) metrics["build"] = options.build;
   metrics["dataset"] = {{"dataroot", rc.data.dataroot}, {"version", rc.data.version}, {"split", split}};
   metrics["inference"] = {{"frames", out.frames}, {"seconds", seconds}, {"frames_per_s", double(out.frames) / seconds}};
   if (model && model_seconds > 0) {  // loading excluded (oracle detections have no model)

@@ -44,6 +44,7 @@ struct DetectorEvalOptions {
   std::string tracker;                                  // "" (detections only) or "kf"
   bool oracle_detections = false;                       // ground truth with points instead of the detector (no checkpoint)
   bool quiet = false;
+  Json build;  // the binary's facts (train/build_info.h), written as metrics.json's "build"; null: none
 };
 
 Json evaluate_detector(const DetectorEvalOptions& options);

@@ -244,7 +244,31 @@ json value_or_null(double v) { return std::isnan(v) ? json(nullptr) : json(v); }
 struct ClassLevels {
   std::vector<double> thresholds;
   int64_t best = -1;
+  json details;  // the devkit's metrics_details.json for the class: each metric over the levels (null: unreached)
 };
+
+// metrics_details.json's layout: "recall_hypo" (the levels, highest first, as the thresholds),
+// "confidence" (their thresholds) and each metric as a list over the levels, so a curve or two
+// trackers at one recall can be read.
+json level_details(const std::vector<double>& recall_levels, const std::vector<double>& thresholds,
+                   const std::vector<const MotMetrics*>& level) {
+  json d;
+  d["recall_hypo"] = recall_levels;
+  for (double th : thresholds) d["confidence"].push_back(value_or_null(th));
+  auto add = [&](const char* key, auto get) {
+    d[key] = json::array();
+    for (const MotMetrics* m : level) d[key].push_back(m ? json(get(*m)) : json(nullptr));
+  };
+  add("recall", [](const MotMetrics& m) { return value_or_null(m.recall); });
+  add("motar", [](const MotMetrics& m) { return value_or_null(m.motar); });
+  add("mota", [](const MotMetrics& m) { return value_or_null(m.mota); });
+  add("motp", [](const MotMetrics& m) { return value_or_null(m.motp); });
+  add("tp", [](const MotMetrics& m) { return m.matches; });
+  add("fp", [](const MotMetrics& m) { return m.false_positives; });
+  add("fn", [](const MotMetrics& m) { return m.misses; });
+  add("ids", [](const MotMetrics& m) { return m.switches; });
+  return d;
+}
 
 // The metrics of one class (the devkit's TrackingEvaluation.accumulate and TrackingEval.evaluate).
 json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& name, const TrackingEvalConfig& config,
@@ -295,6 +319,9 @@ json evaluate_class(const std::vector<SceneTracks>& scenes, const std::string& n
   }
   const MotMetrics& m = *level[best];
   levels.best = int64_t(best);
+  std::vector<double> hypo = recall_levels(config.min_recall, 1.0, config.thresholds);
+  std::reverse(hypo.begin(), hypo.end());  // in the thresholds' order: highest recall first
+  levels.details = level_details(hypo, thresholds, level);
   out["amota"] = numpy_mean(motar), out["amotp"] = numpy_mean(motp);
   out["recall"] = value_or_null(m.recall), out["motar"] = value_or_null(m.motar), out["mota"] = value_or_null(m.mota);
   out["motp"] = value_or_null(m.motp), out["mt"] = m.mostly_tracked, out["ml"] = m.mostly_lost, out["faf"] = value_or_null(m.faf);
@@ -533,6 +560,7 @@ json evaluate_tracking_results(const NuScenes& ns, const std::string& split, con
     ClassLevels levels;
     out["nusc_tracking"][name] = evaluate_class(tracks, name, config, levels);
     out["tracking_breakdown"][name] = error_breakdown(tracks, tracking_class(name), levels, config.match_distance_m);
+    if (!levels.details.is_null()) out["nusc_tracking_details"][name] = levels.details;
     out["hota"][name] = hota_of_class(tracks, tracking_class(name), config.match_distance_m);
   }
   int64_t gt = 0, pred = 0;

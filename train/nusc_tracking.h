@@ -67,6 +67,10 @@ struct TrackingEvalConfig {
 // {"split", "nusc_tracking": {CLASS: {"amota", "amotp", "recall", "motar", "mota", "motp", "mt",
 // "ml", "faf", "tp", "fp", "fn", "ids", "frag", "tid", "lgd", "gt"}}, "counts"}: the devkit's names
 // and units (fractions, metres, counts, seconds for tid and lgd); null where the devkit has NaN.
+// "nusc_tracking_details": {CLASS: {"recall_hypo", "confidence", "recall", "motar", "mota", "motp",
+// "tp", "fp", "fn", "ids"}}: each a list over the config's recall levels (40), highest recall first,
+// as the devkit's metrics_details.json (null at unreached levels; no entry for a class without ground
+// truth or without a reached level), for curves and for two trackers compared at one recall.
 nlohmann::ordered_json evaluate_tracking_results(const NuScenes& ns, const std::string& split, const std::vector<Row>& scenes,
                                                  const TrackingResults& results, const TrackingEvalConfig& config = {});
 

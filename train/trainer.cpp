@@ -330,6 +330,26 @@ void inject_fault(const std::string& fault, const Distributed& world) {
   for (;;) std::this_thread::sleep_for(std::chrono::seconds(1));
 }
 
+// RUN_DIR/build.json: {"starts": [{"first_step", "build"}, ...]}, one entry for the start and each
+// resume, so a run continued by other code says so (scripts/reproduce.sh copies it into the record;
+// Note [Records name their code]). A fresh start begins a new file; a resume drops the entries of
+// steps it discards, and one of a folder from before builds were stamped starts with an unknown
+// (null) build for step 0.
+void record_build(const fs::path& path, int64_t first_step, bool resumed, const Json& build) {
+  Json record = {{"starts", Json::array()}};
+  if (resumed && fs::exists(path)) {
+    std::ifstream in(path);
+    const Json old = Json::parse(in, nullptr, false);
+    PNP_CHECK(!old.is_discarded() && old.contains("starts") && old["starts"].is_array(), path.string(),
+              ": not a build record ({\"starts\": [...]}); move it away to start a new one");
+    for (const Json& s : old["starts"])
+      if (s.value("first_step", int64_t(0)) < first_step) record["starts"].push_back(s);
+  }
+  if (resumed && first_step > 0 && record["starts"].empty()) record["starts"].push_back({{"first_step", 0}, {"build", nullptr}});
+  record["starts"].push_back({{"first_step", first_step}, {"build", build}});
+  write_file_atomic(path.string(), record.dump(2) + "\n");
+}
+
 }  // namespace
 
 TrainResult run_training(const TrainOptions& options) {
@@ -386,6 +406,7 @@ TrainResult run_training(const TrainOptions& options) {
   std::ofstream metrics;  // rank 0 alone writes the run folder
   if (world.is_root()) {
     write_file_atomic((run / "config.json").string(), config.dump(2) + "\n");
+    if (!options.build.is_null()) record_build(run / "build.json", step, options.resume, options.build);
     metrics.open(metrics_path, std::ios::app);
   }
   const int64_t end = options.stop_after >= 0 ? std::min(phases.total, options.stop_after) : phases.total;
@@ -396,7 +417,7 @@ TrainResult run_training(const TrainOptions& options) {
                  "pnp_train: %d processes, %lld of each step's %lld clips on each; a step's gradient exchange sends %.1f MB a rank\n",
                  world.size(), (long long)(share.hi - share.lo), (long long)tc.batch_clips, double(gradients.bytes_sent_per_step()) / 1e6);
   ProgressBar progress("pnp_train", phases.total, "steps", options.quiet || !world.is_root());
-  progress.tick(step);
+  progress.resume_at(step);
   NamedSums window;  // over the logging window
   auto window_start = std::chrono::steady_clock::now();
   const int64_t first_step = step, batch = tc.batch_clips, local = share.hi - share.lo;  // by value: the worker must not see `step` move

@@ -29,6 +29,7 @@ struct TrainOptions {
   int64_t stop_after = -1;  // tests: stop after this many steps, as an interrupted run would
   int64_t steps_override = -1;
   bool quiet = false;
+  Json build;  // the binary's facts (train/build_info.h), appended to RUN_DIR/build.json at each start or resume; null: none
   int64_t nan_weight_at_step = -1;  // tests: a weight becomes NaN before step N (1-based, as logged), as in a diverged run
   std::string fault;                // tests (--inject-fault): "hang" or "exit" on rank fault_rank before step fault_at_step
   int fault_rank = -1;

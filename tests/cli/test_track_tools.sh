@@ -2,7 +2,8 @@
 # PnPNet's tools end to end on a tiny model: pnp_train (detector phase, then clips through the
 # online loop), pnp_track (a JSON line per frame with tracks and forecasts, PNG renders and a
 # GIF), pnp_eval on the PnPNet checkpoint and with --tracker kf; bad input (an unknown scene, a
-# checkpoint of another grid) stops each tool with its message and a non-zero exit.
+# checkpoint of another grid) stops each tool with its message and a non-zero exit; each record
+# names its build (RUN/build.json, metrics.json's "build", --build-info, make_report.py --check).
 #   test_track_tools.sh BIN_DIR
 set -uo pipefail
 bin="$1"
@@ -48,6 +49,54 @@ for d in e k; do
     "$work/$d/metrics.json" || fail "pnp_eval ($d) metrics.json lacks the tracking or system metrics"
   [[ -s "$work/$d/results_nusc_track.json" ]] || fail "pnp_eval ($d) wrote no tracking submission"
 done
+# Every record names the code that made it (train/build_info.h, Note [Records name their code] in
+# scripts/make_report.py): the training's build.json, the evaluation's "build", and --build-info.
+src="$(cd "$(dirname "$0")/../.." && pwd)"
+commit="$(git -C "$src" rev-parse HEAD 2>/dev/null || echo unknown)"
+python3 - "$work/run/build.json" "$work/e/metrics.json" "$commit" <<'PY' || fail "build.json or metrics.json's build"
+import json, sys
+starts = json.load(open(sys.argv[1]))["starts"]
+assert len(starts) == 1 and starts[0]["first_step"] == 0, starts
+for b in (starts[0]["build"], json.load(open(sys.argv[2]))["build"]):
+    assert b["commit"] == sys.argv[3] and b["build_type"] and b["version"] and isinstance(b["dirty"], bool), b
+PY
+"$bin/pnp_eval" --build-info | grep -q "^pnp_eval [0-9.]*, commit ${commit:0:12}" ||
+  fail "pnp_eval --build-info: $("$bin/pnp_eval" --build-info)"
+"$bin/pnp_train" --build-info | grep -q "^pnp_train [0-9.]*, commit" || fail "pnp_train --build-info"
+report="$src/scripts/make_report.py"
+python3 - "$work/e/metrics.json" "$work" <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+for name, change in [("unknown", {"commit": "0" * 40, "dirty": False}), ("other_diff", {"dirty": True, "diff_sha256": "0" * 64}),
+                     ("none", None)]:
+    n = dict(m)
+    if change is None:
+        del n["build"]
+    else:
+        n["build"] = dict(m["build"], **change)
+    json.dump(n, open("%s/m_%s.json" % (sys.argv[2], name), "w"))
+PY
+expect_fail "is not in this repository" python3 "$report" --check "$work/m_unknown.json"
+expect_fail "that this checkout does not have" python3 "$report" --check "$work/m_other_diff.json"
+expect_fail "names no build" python3 "$report" --check "$work/m_none.json"
+# A record (scripts/reproduce.sh's) names its training's builds and its evaluations'; one that starts
+# from another run's checkpoint must name that run's builds too.
+python3 - "$work/run/build.json" "$work/e/metrics.json" "$work" <<'PY'
+import json, sys
+record = {"name": "r", "train_build": json.load(open(sys.argv[1])), "evaluations": {"eval": json.load(open(sys.argv[2]))}}
+json.dump(record, open(sys.argv[3] + "/record.json", "w"))
+json.dump(dict(record, init_from_sha256="ab"), open(sys.argv[3] + "/record_init.json", "w"))
+PY
+expect_fail "the checkpoint it starts from: training from step 0: names no build" python3 "$report" --check "$work/record_init.json"
+if git -C "$src" rev-parse HEAD >/dev/null 2>&1; then
+  # This build's own records are current, clean or not (the diff's hash is cmake's and make_report's alike).
+  python3 "$report" --check "$work/e/metrics.json" || fail "make_report --check: this build's evaluation is not current"
+  python3 "$report" --check "$work/run" || fail "make_report --check: this build's run folder is not current"
+  python3 "$report" --check "$work/record.json" || fail "make_report --check: this build's record is not current"
+fi
+rm "$work/run/build.json"
+expect_fail "names no build" python3 "$report" --check "$work/run"
+
 sed 's/"size": \[0.5, 0.5, 1.0\]/"size": [0.25, 0.25, 1.0]/' "$work/c.json" >"$work/finer.json"
 expect_fail "was trained with another 'voxels' section" "$bin/pnp_track" --config "$work/finer.json" --checkpoint "$ckpt" --scene synth-0001
 

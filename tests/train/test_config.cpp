@@ -160,6 +160,7 @@ TEST(Config, TheIssue25DecisionsAreKeys) {
   EXPECT_TRUE(d.tracking.forecast_detached_origin);
   EXPECT_EQ(d.tracking_loss.score_target, "true_track");
   EXPECT_EQ(d.results.track_score, "tracker");
+  EXPECT_EQ(d.tracking_loss.false_detections, "ignore");
   const RunConfig old = run_config(load_config(
       write_json("issue25_before", R"({"tracking": {"merge_newborns": false, "nms_prefers_older": false, "forecast_detached_origin": false},
                             "tracking_loss": {"score_target": "iou"}, "results": {"track_score": "detection"}})")));
@@ -167,6 +168,9 @@ TEST(Config, TheIssue25DecisionsAreKeys) {
   EXPECT_EQ(old.tracking_loss.score_target, "iou");
   EXPECT_EQ(old.results.track_score, "detection");
   EXPECT_NE(load_error("bad_track_score", R"({"results": {"track_score": "best"}})").find("'results.track_score'"), std::string::npos);
+  EXPECT_NE(
+      load_error("bad_false_detections", R"({"tracking_loss": {"false_detections": "drop"}})").find("'tracking_loss.false_detections'"),
+      std::string::npos);
   EXPECT_NE(load_error("bad_score_target", R"({"tracking_loss": {"score_target": "iou2"}})").find("'tracking_loss.score_target'"),
             std::string::npos);
 }

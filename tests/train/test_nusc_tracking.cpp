@@ -238,6 +238,26 @@ TEST(NuscTracking, UnreachableRecallLevelsCountAsWorst) {
   const auto m = f.car(sparse);
   EXPECT_LT(m["recall"].get<double>(), 1.0);
   EXPECT_LT(m["amota"].get<double>(), m["recall"].get<double>() + 1e-12);
+  // The levels' details (metrics_details.json): AMOTA is their MOTAR's mean with unreached levels
+  // at 0, and the best-MOTA level's counts are the summary's.
+  const auto all = f.all(sparse);
+  const auto& d = all["nusc_tracking_details"]["car"];
+  ASSERT_EQ(d["recall_hypo"].size(), 40u);
+  std::vector<double> motar;
+  int64_t reached = 0, best = -1;
+  for (size_t i = 0; i < 40; ++i) {
+    motar.push_back(d["motar"][i].is_null() ? 0.0 : d["motar"][i].get<double>());
+    if (d["mota"][i].is_null()) continue;
+    ++reached;
+    if (best < 0 || d["mota"][i].get<double>() > d["mota"][size_t(best)].get<double>()) best = int64_t(i);
+  }
+  EXPECT_GT(reached, 0);
+  EXPECT_LT(reached, 40);
+  EXPECT_EQ(numpy_mean(motar), all["nusc_tracking"]["car"]["amota"].get<double>());
+  for (const char* k : {"fp", "fn", "ids", "tp"}) EXPECT_EQ(d[k][size_t(best)], all["nusc_tracking"]["car"][k]) << k;
+  EXPECT_EQ(d["recall_hypo"][0].get<double>(), 1.0);  // the thresholds' order: highest recall first
+  EXPECT_EQ(d["recall_hypo"][39].get<double>(), 0.1);
+  EXPECT_TRUE(d["mota"][0].is_null());  // recall 1 is not reached with a quarter of the boxes
   // No box at all: every level unreached, the config's worst values.
   TrackingResults none = f.truth;
   for (auto& [s, b] : none.boxes) b.clear();

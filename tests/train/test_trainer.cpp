@@ -96,13 +96,24 @@ TEST(Trainer, ResumeGivesTheLossesOfAnUninterruptedRun) {
   TrainOptions interrupted = straight;
   interrupted.out_dir = workspace().root + "/interrupted";
   interrupted.stop_after = 4;  // one step past the checkpoint at 3: its log line must be dropped on resume
+  interrupted.build = {{"commit", "first"}};
   run_training(interrupted);
   TrainOptions resumed = interrupted;
   resumed.stop_after = -1;
   resumed.resume = true;
+  resumed.build = {{"commit", "second"}};
   const TrainResult b = run_training(resumed);
   EXPECT_EQ(b.first_step, 3);
   EXPECT_EQ(b.last_step, 6);
+  // Each start names its build (Note [Records name their code]); a run without one writes none.
+  std::ifstream build_file(interrupted.out_dir + "/build.json");
+  const Json builds = Json::parse(build_file);
+  ASSERT_EQ(builds["starts"].size(), 2u);
+  EXPECT_EQ(builds["starts"][0]["first_step"], 0);
+  EXPECT_EQ(builds["starts"][0]["build"]["commit"], "first");
+  EXPECT_EQ(builds["starts"][1]["first_step"], 3);
+  EXPECT_EQ(builds["starts"][1]["build"]["commit"], "second");
+  EXPECT_FALSE(fs::exists(straight.out_dir + "/build.json"));
   const std::vector<double> la = losses(straight.out_dir), lb = losses(interrupted.out_dir);
   ASSERT_EQ(la.size(), 6u);
   EXPECT_EQ(la, lb);  // exactly

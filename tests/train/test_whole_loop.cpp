@@ -12,7 +12,8 @@
 // score target pairs true with false tracks; and Note [Track continuity]'s switches: a newborn on
 // a track continued by SOT is merged into it (gradient-checked too), the track NMS can prefer
 // the older track; a forecast from a detached origin moves no position; and the whole loop
-// gradient-checked once more with the default switches (the true_track score target with a false track).
+// gradient-checked once more with the default switches (the true_track score target with a false track);
+// a false detection's affinity term (tracking_loss.false_detections "newborn"), gradient-checked.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -449,5 +450,33 @@ TEST(OnlineTracker, WholeLoopGradientInDoubleWithTheDefaultSwitches) {
   log.set_mode(DecisionLog::Mode::Replay);
   EXPECT_EQ(log.decide(1, "score_pairs", [] { return std::vector<int64_t>{}; }), (std::vector<int64_t>{0, 1}));
   const GradcheckResult r = whole_loop_gradcheck("whole loop, the default switches", model, s, log, TrackingLossConfig{});
+  EXPECT_TRUE(r.ok) << r.message;
+}
+
+// tracking_loss.false_detections (issue 25's hypothesis 6): both objects moved 6 m off at frame 2,
+// beyond identity_gate_m (5), so both of that frame's detections stand for no object. "ignore"
+// gives the frame no affinity term; "newborn" gives each a term whose positive is its newborn column
+// (no track may take it), so the summed affinity grows, and the whole loop with those terms is
+// gradient-checked.
+TEST(OnlineTracker, AFalseDetectionsAffinityTermPrefersItsNewbornColumn) {
+  Scenario s = scenario();
+  for (BoxLabel& b : s.labels[1]) b.x += 6.0;
+  auto affinity = [&](const std::string& mode, GradcheckResult* check) {
+    Rng rng(10);
+    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+    DecisionLog log(DecisionLog::Mode::Record);
+    script(log);
+    TrackingLossConfig loss = iou_ranking();
+    loss.false_detections = mode;
+    const LoopRun run = run_loop(model, s, log, {true, true, true}, {}, loss);
+    if (check) {
+      log.set_mode(DecisionLog::Mode::Replay);
+      *check = whole_loop_gradcheck("whole loop, a false detection's affinity term", model, s, log, loss);
+    }
+    return run.term_sums.at("affinity");
+  };
+  GradcheckResult r;
+  const double ignored = affinity("ignore", nullptr), newborn = affinity("newborn", &r);
+  EXPECT_GT(newborn, ignored);
   EXPECT_TRUE(r.ok) << r.message;
 }

@@ -22,6 +22,7 @@
 #include "autograd/runtime.h"
 #include "data/devkit_names.h"
 #include "data/splits.h"
+#include "train/build_info.h"
 #include "train/detector_eval.h"
 #include "train/nusc_eval.h"
 #include "train/nusc_tracking.h"
@@ -99,6 +100,7 @@ void evaluate_results_file(const ResultsOptions& o) {
   }
   const auto t3 = std::chrono::steady_clock::now();
   auto seconds = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };
+  metrics["build"] = pnp::build_info_json();
   metrics["seconds"] = {{"load_dataset", seconds(t0, t1)}, {"read_results", seconds(t1, t2)}, {"evaluate", seconds(t2, t3)}};
   std::filesystem::create_directories(o.out);
   const std::string path = o.out + "/metrics.json";
@@ -131,8 +133,11 @@ int main(int argc, char** argv) {
   bool profile = false;
   app.add_flag("--profile", profile,
                "with --config: after the run, print the time of each op kind with calls and GFLOP/s (also DIR/profile.txt)");
+  app.set_version_flag("--build-info", pnp::build_info_line("pnp_eval"),
+                       "print the version, the git commit and the build's options, and exit");
   results_opt->excludes(config_opt);
   CLI11_PARSE(app, argc, argv);
+  m.build = pnp::build_info_json();
   pnp::runtime_init();
   try {
     if (!m.config_path.empty()) {

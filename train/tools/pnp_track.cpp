@@ -19,6 +19,7 @@
 #include "autograd/runtime.h"
 #include "data/clips.h"
 #include "layers/checkpoint.h"
+#include "train/build_info.h"
 #include "train/clip_steps.h"
 #include "train/config.h"
 #include "train/detector_eval.h"
@@ -130,6 +131,8 @@ int main(int argc, char** argv) {
   app.add_option("--range", o.render.range_m, "render: metres from the ego to the picture's edge");
   app.add_option("--pixels", o.render.pixels, "render: picture width and height");
   app.add_option("--trail", o.render.trail_s, "render: seconds of history drawn behind each track");
+  app.set_version_flag("--build-info", pnp::build_info_line("pnp_track"),
+                       "print the version, the git commit and the build's options, and exit");
   CLI11_PARSE(app, argc, argv);
   pnp::runtime_init();
   try {

@@ -13,6 +13,7 @@
 #include "autograd/error.h"
 #include "autograd/profiler.h"
 #include "autograd/runtime.h"
+#include "train/build_info.h"
 #include "train/distributed.h"
 #include "train/trainer.h"
 
@@ -33,7 +34,10 @@ int main(int argc, char** argv) {
                "after the run, print the time of each op kind, forward and backward, with calls and GFLOP/s (also RUN_DIR/profile.txt)");
   std::string fault;
   app.add_option("--inject-fault", fault, "for the fault tests: KIND:RANK:STEP, KIND hang or exit, before that step (from 1)");
+  app.set_version_flag("--build-info", pnp::build_info_line("pnp_train"),
+                       "print the version, the git commit and the build's options, and exit");
   CLI11_PARSE(app, argc, argv);
+  options.build = pnp::build_info_json();
   pnp::runtime_init();
   try {
     if (!fault.empty()) {
