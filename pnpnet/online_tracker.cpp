@@ -24,8 +24,8 @@ void TrackingLossConfig::validate() const {
   PNP_CHECK(margin >= 0, "'tracking_loss.margin' must be >= 0, got ", margin);
   for (double w : {detect, affinity, sot, refine_score, refine_reg, predict})
     PNP_CHECK(w >= 0 && std::isfinite(w), "'tracking_loss' weights must be finite and >= 0, got ", w);
-  PNP_CHECK(score_target == "iou" || score_target == "true_track", "'tracking_loss.score_target' must be \"iou\" or \"true_track\", got \"",
-            score_target, "\"");
+  PNP_CHECK(score_target == "iou" || score_target == "true_track" || score_target == "visible_track",
+            "'tracking_loss.score_target' must be \"iou\", \"true_track\" or \"visible_track\", got \"", score_target, "\"");
   PNP_CHECK(false_detections == "ignore" || false_detections == "newborn",
             "'tracking_loss.false_detections' must be \"ignore\" or \"newborn\", got \"", false_detections, "\"");
 }

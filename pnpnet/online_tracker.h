@@ -114,11 +114,14 @@ struct TrackingLossConfig {  // config section "tracking_loss": the margins and 
   // tracking.identity_gate_m (2 m, the devkit's match distance) of its object, and a false one, i.e. one with no object or off it; an
   // object without LiDAR points counts, so tracks carried through occlusion by SOT keep their rank and survive the top M: measured,
   // requiring points cut them there and made identity switches).
+  // "visible_track": a true track's object must have LiDAR points, as the devkit's ground truth
+  // does (measured from scratch on three seeds and left off: IDS behind, AMOTA no better; README).
   std::string score_target = "true_track";
   // The affinity term of a detection with no ground truth within tracking.identity_gate_m: "ignore"
-  // (none: the spec leaves it open) or "newborn" (issue 25's hypothesis 6, an ablation switch until
-  // measured: its positive is its newborn column, so matching a false detection to any track is a
-  // negative, as learned nuScenes associators treat false detections).
+  // (none: the spec leaves it open) or "newborn" (issue 25's hypothesis 6: its positive is its
+  // newborn column, so matching a false detection to any track is a negative, as learned nuScenes
+  // associators treat false detections; measured from scratch on three seeds and left off: AMOTA
+  // behind on every seed; README).
   std::string false_detections = "ignore";
   void validate() const;
 };

@@ -220,14 +220,18 @@ void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) 
   // positions would otherwise train the header instead.
   if (!config_.rescore) losses_.emplace_back("refine_score", zero_loss<T>());
   // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by
-  // different IoU, or (tracking_loss.score_target "true_track") pairs of a true and a false track.
+  // different IoU, or (tracking_loss.score_target "true_track") pairs of a true and a false track
+  // ("visible_track": true only on an object with LiDAR points, the devkit's ground truth).
   const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
     std::vector<double> iou(size_t(M), 0.0);  // or, with score_target "true_track", 1 for a true track and 0 for the rest
     for (int64_t m = 0; m < M; ++m)
       if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity)) {
         const BevBox box = to_ego.apply(tracks_[size_t(m)].waypoints.back().box);
-        if (loss_.score_target == "true_track")
-          iou[size_t(m)] = std::hypot(box.x - gt->x, box.y - gt->y) < config_.identity_gate_m ? 1.0 : 0.0;
+        if (loss_.score_target == "true_track" || loss_.score_target == "visible_track")
+          iou[size_t(m)] =
+              std::hypot(box.x - gt->x, box.y - gt->y) < config_.identity_gate_m && (gt->has_points || loss_.score_target == "true_track")
+                  ? 1.0
+                  : 0.0;
         else
           iou[size_t(m)] = bev_iou(box, BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
       }

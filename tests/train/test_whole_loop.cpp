@@ -405,6 +405,12 @@ TEST(OnlineTracker, TheTrueTrackScoreTargetPairsTrueWithFalseTracks) {
   for (BoxLabel& b : s.labels[0])
     if (b.instance == 101) b.x += 6.0;  // B's detection now lies beyond identity_gate_m (5) of its object: a false track
   EXPECT_EQ(score_pairs(s, "true_track"), (std::vector<int64_t>{0, 1}));
+  // "visible_track": B's object back on its track but without LiDAR points: B is false only there.
+  Scenario hidden = scenario();
+  for (BoxLabel& b : hidden.labels[0])
+    if (b.instance == 101) b.has_points = false, b.num_lidar_pts = 0;
+  EXPECT_TRUE(score_pairs(hidden, "true_track").empty());
+  EXPECT_EQ(score_pairs(hidden, "visible_track"), (std::vector<int64_t>{0, 1}));
 }
 
 // Note [Forecast on velocity]: with tracking.forecast_detached_origin the forecast loss reaches no
