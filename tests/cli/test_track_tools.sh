@@ -76,8 +76,6 @@ for name, change in [("unknown", {"commit": "0" * 40, "dirty": False}), ("other_
         n["build"] = dict(m["build"], **change)
     json.dump(n, open("%s/m_%s.json" % (sys.argv[2], name), "w"))
 PY
-expect_fail "is not in this repository" python3 "$report" --check "$work/m_unknown.json"
-expect_fail "that this checkout does not have" python3 "$report" --check "$work/m_other_diff.json"
 expect_fail "names no build" python3 "$report" --check "$work/m_none.json"
 # A record (scripts/reproduce.sh's) names its training's builds and its evaluations'; one that starts
 # from another run's checkpoint must name that run's builds too.
@@ -88,7 +86,9 @@ json.dump(record, open(sys.argv[3] + "/record.json", "w"))
 json.dump(dict(record, init_from_sha256="ab"), open(sys.argv[3] + "/record_init.json", "w"))
 PY
 expect_fail "the checkpoint it starts from: training from step 0: names no build" python3 "$report" --check "$work/record_init.json"
-if git -C "$src" rev-parse HEAD >/dev/null 2>&1; then
+if git -C "$src" rev-parse HEAD >/dev/null 2>&1; then  # a git checkout git may read (else every commit is unknown)
+  expect_fail "is not in this repository" python3 "$report" --check "$work/m_unknown.json"
+  expect_fail "that this checkout does not have" python3 "$report" --check "$work/m_other_diff.json"
   # This build's own records are current, clean or not (the diff's hash is cmake's and make_report's alike).
   python3 "$report" --check "$work/e/metrics.json" || fail "make_report --check: this build's evaluation is not current"
   python3 "$report" --check "$work/run" || fail "make_report --check: this build's run folder is not current"
