@@ -14,10 +14,12 @@ Records from other code are flagged (Note [Records name their code], below).
 """
 import argparse
 import datetime
+import functools
 import hashlib
 import json
 import os
 import platform
+import re
 import subprocess
 
 PAPER = {  # the paper's nuScenes car rows (Tables 1-3) and Table 4's changes
@@ -57,8 +59,17 @@ def load_runs(results):
 # otherwise the report flags it by name with the reason, and --strict refuses to write a report from
 # such records. Results are chaotic in the last bits (issue 25), so a record from other code is not
 # this code's result even when the change looked harmless. A run's config is covered by its hash.
-CODE_PATHS = ["autograd", "layers", "data", "pnpnet", "train", "cmake", "CMakeLists.txt"]  # what the tools are compiled from
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def code_paths():
+    """What the tools are compiled from: the folders cmake/PnpBuildCommit.cmake judges a build's
+    cleanliness by (its `set(folders ...)`, the one home of the list)."""
+    text = open(os.path.join(REPO, "cmake", "PnpBuildCommit.cmake")).read()
+    return re.search(r"set\(folders ([^)]*)\)", text).group(1).split()
+
+
+CODE_PATHS = code_paths()
 
 
 def git(*args):
@@ -70,17 +81,14 @@ def git(*args):
     return r.returncode, r.stdout
 
 
-def build_problem(build, cache={}):
+def build_problem(build):
     """None when `build` (a build_info_json) is of this checkout's code; else the reason."""
     if not build:
         return "names no build (made before builds were stamped)"
-    commit = build.get("commit", "unknown")
-    key = (commit, bool(build.get("dirty")), build.get("diff_sha256", ""))
-    if key not in cache:
-        cache[key] = judge_build(*key)
-    return cache[key]
+    return judge_build(build.get("commit", "unknown"), bool(build.get("dirty")), build.get("diff_sha256", ""))
 
 
+@functools.lru_cache(maxsize=None)  # records share builds: git runs once a build
 def judge_build(commit, dirty, diff_sha256):
     code, _ = git("cat-file", "-e", commit + "^{commit}")
     if code is None:
@@ -140,7 +148,7 @@ def check(path):
         if "evaluations" in data:
             return [reason for _, reason in stale_records({data.get("name", path): data})]
         builds = [("evaluation", data.get("build"))]
-    return ["%s: %s" % (what, build_problem(b)) for what, b in builds if build_problem(b)]
+    return ["%s: %s" % (what, problem) for what, problem in ((w, build_problem(b)) for w, b in builds) if problem]
 
 
 def metric(runs, name, evaluation, path):

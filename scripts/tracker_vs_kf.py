@@ -9,7 +9,8 @@ Each --seed gives a name, PnPNet's metrics.json (`pnp_eval` on the checkpoint) a
 PnPNet is ahead), the means with half the range, and a verdict for each criterion: AMOTA, IDS, FP
 and ADE / FDE at 60% recall ahead on every seed, the mean AMOTA lead beyond the spread of the leads
 (half their range), the tracks' detection AP within 1 point of the detector's (the KF run's AP is
-the detector's own), max recall at IoU 0.1 ahead.
+the detector's own), max recall at IoU 0.1 ahead. And where the AMOTA difference comes from: the
+MOTAR difference summed over the recall levels of three bands, as AMOTA points.
 
 The devkit reports FP and IDS at each tracker's own best-MOTA level, where a tracker that reaches
 more recall also counts more FP; so the table also gives both at one recall: the level (of the 40)
@@ -52,13 +53,33 @@ def fmt(v, digits=1, suffix=""):
     return "-" if v is None else ("%.*f%s" % (digits, v, suffix))
 
 
+def bold(p, k, digits=1, suffix="", lower_is_better=False):
+    """PnPNet's figure, bold when ahead of the KF's."""
+    text = fmt(p, digits, suffix)
+    ahead = p is not None and k is not None and (p < k if lower_is_better else p > k)
+    return "**%s**" % text if ahead else text
+
+
 def cell(p, k, digits=1, suffix="", lower_is_better=False):
     """'p / k' with p bold when ahead."""
-    if p is None or k is None:
-        return "%s / %s" % (fmt(p, digits, suffix), fmt(k, digits, suffix))
-    ahead = p < k if lower_is_better else p > k
-    text = fmt(p, digits, suffix)
-    return "%s / %s" % ("**%s**" % text if ahead else text, fmt(k, digits, suffix))
+    return "%s / %s" % (bold(p, k, digits, suffix, lower_is_better), fmt(k, digits, suffix))
+
+
+BANDS = (("recall >= 0.7", 0.7, 1.01), ("recall 0.4-0.7", 0.4, 0.7), ("recall < 0.4", 0.0, 0.4))
+
+
+def motar_bands(p_details, k_details):
+    """PnPNet's MOTAR minus the KF's, summed over the recall levels of each band as AMOTA points
+    (AMOTA is the levels' mean MOTAR, unreached levels 0): where the AMOTA difference comes from."""
+    if p_details is None or k_details is None:
+        return None
+    n = len(p_details["recall_hypo"])
+    zero = lambda v: 0.0 if v is None else v
+    out = {}
+    for name, lo, hi in BANDS:
+        out[name] = sum(100 * (zero(p_details["motar"][i]) - zero(k_details["motar"][i])) / n
+                        for i in range(n) if lo <= p_details["recall_hypo"][i] < hi)
+    return out
 
 
 def spread(values):
@@ -82,9 +103,8 @@ def main():
         k_ids, k_fp = at_level(k["details"], level, "ids"), at_level(k["details"], level, "fp")
         p["ids_at_kf_recall"], p["fp_at_kf_recall"], k["ids_at_kf_recall"], k["fp_at_kf_recall"] = p_ids, p_fp, k_ids, k_fp
         rows.append((name, p, k))
-        ade = "%s against %s" % (cell(p["ade"], k["ade"], 2, lower_is_better=True).split(" / ")[0] + " / " +
-                                 cell(p["fde"], k["fde"], 2, lower_is_better=True).split(" / ")[0],
-                                 fmt(k["ade"], 2) + " / " + fmt(k["fde"], 2))
+        ade = "%s / %s against %s / %s" % (bold(p["ade"], k["ade"], 2, lower_is_better=True), bold(p["fde"], k["fde"], 2, lower_is_better=True),
+                                           fmt(k["ade"], 2), fmt(k["fde"], 2))
         level_text = "-" if level is None else "%s, %s (at recall %.3f)" % (
             cell(p_ids, k_ids, 0, lower_is_better=True), cell(p_fp, k_fp, 0, lower_is_better=True), k["details"]["recall_hypo"][level])
         print("| %s | %s / %s | %s | %s | %s | %s | %s | %s against %s | %s |" % (
@@ -92,8 +112,13 @@ def main():
             cell(p["fp"], k["fp"], 0, lower_is_better=True), level_text, ade, fmt(p["hota"]) + " / " + fmt(p["assa"], 1, "%"),
             fmt(k["hota"]) + " / " + fmt(k["assa"], 1, "%"), cell(p["max_recall"], k["max_recall"])))
         out["seeds"].append({"name": name, "pnpnet": {x: v for x, v in p.items() if x != "details"},
-                             "kf": {x: v for x, v in k.items() if x != "details"}, "kf_best_level": level})
+                             "kf": {x: v for x, v in k.items() if x != "details"}, "kf_best_level": level,
+                             "motar_bands": motar_bands(p["details"], k["details"])})
     print()
+    for seed in out["seeds"]:
+        if seed["motar_bands"]:
+            print("- seed %s, PnPNet's MOTAR minus the KF's as AMOTA points: %s" % (
+                seed["name"], ", ".join("%s %+.2f" % kv for kv in seed["motar_bands"].items())))
     means = {}
     for key in ("ap", "amota", "ids", "fp", "ids_at_kf_recall", "fp_at_kf_recall", "ade", "fde", "hota", "assa", "max_recall"):
         mp, sp = spread([r[1][key] for r in rows])
