@@ -190,6 +190,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
       out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
     if (!t.state.observed && !rc.results.submit_coasted_tracks) continue;
+    if (t.detection_score < rc.results.min_detection_score) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
     TrackingBox b;

@@ -70,6 +70,14 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const int64_t observed = count(tracking_results_from_json(read_results_json(observed_path), observed_path));
   const int64_t with_coasted = count(tracking_results_from_json(read_results_json(coasted_path), coasted_path));
   EXPECT_GT(with_coasted, observed);
+  // results.min_detection_score leaves out the boxes whose observation scored below it: a coasted
+  // box has none (0), every oracle detection scores 1, so exactly the observed boxes remain.
+  config["results"]["min_detection_score"] = 0.5;
+  std::ofstream(config_path) << config.dump();
+  options.out_dir = root + "/eval_thresholded";
+  evaluate_detector(options);
+  const std::string thresholded_path = options.out_dir + "/results_nusc_track.json";
+  EXPECT_EQ(count(tracking_results_from_json(read_results_json(thresholded_path), thresholded_path)), observed);
   fs::remove_all(root);
 }
 
