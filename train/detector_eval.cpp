@@ -190,13 +190,14 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
       out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
     if (!t.state.observed && !rc.results.submit_coasted_tracks) continue;
-    if (t.detection_score < rc.results.min_detection_score) continue;
+    const double score = submitted_score(t, rc.results.track_score);
+    if (score < rc.results.min_box_score) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
     TrackingBox b;
     b.translation = r.translation, b.size = r.size, b.rotation = r.rotation, b.velocity = r.velocity;
     b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name;
-    b.tracking_score = submitted_score(t, rc.results.track_score);
+    b.tracking_score = score;
     track_boxes.push_back(b);
   }
 }

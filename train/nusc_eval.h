@@ -75,12 +75,12 @@ struct ResultsConfig {
   double moving_speed_mps = 0.2;
   // Tracking submissions: also the boxes of frames a track coasted through (train/detector_eval.h).
   bool submit_coasted_tracks = false;
-  // Tracking submissions: a track's box is left out at a frame whose observation (the detection
-  // that updated it, or PnPNet's header at its matched or SOT cell) scored below this; 0 keeps
-  // every observed box. The devkit interpolates a track's gaps, so this removes the low-evidence
-  // boxes at a track's ends, and a gap bridged to a low-evidence box (issue 25's switch, off by
+  // Tracking submissions: a box whose own submitted score (results.track_score's, before the
+  // devkit replaces it by its track's mean) is below this is left out; 0 keeps every box. The
+  // devkit interpolates a track's gaps, so this removes the low-scored boxes at a track's ends and
+  // a gap bridged to a low-scored box (issue 25's output-policy switch, for both trackers; off by
   // default: README, "What costs PnPNet AMOTA against the KF").
-  double min_detection_score = 0;
+  double min_box_score = 0;
   // Note [Submitted track score] (train/detector_eval.h): the score a tracking submission's box
   // carries: "tracker" (the tracker's own: PnPNet's re-score, the KF's detection score decayed
   // while coasting), "detection" (the score of the observation that updated the track this frame:

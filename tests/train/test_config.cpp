@@ -168,9 +168,8 @@ TEST(Config, TheIssue25DecisionsAreKeys) {
   EXPECT_EQ(old.tracking_loss.score_target, "iou");
   EXPECT_EQ(old.results.track_score, "detection");
   EXPECT_NE(load_error("bad_track_score", R"({"results": {"track_score": "best"}})").find("'results.track_score'"), std::string::npos);
-  EXPECT_EQ(d.results.min_detection_score, 0.0);
-  EXPECT_NE(load_error("bad_min_score", R"({"results": {"min_detection_score": 1.0}})").find("'results.min_detection_score'"),
-            std::string::npos);
+  EXPECT_EQ(d.results.min_box_score, 0.0);
+  EXPECT_NE(load_error("bad_min_score", R"({"results": {"min_box_score": 1.0}})").find("'results.min_box_score'"), std::string::npos);
   EXPECT_NE(
       load_error("bad_false_detections", R"({"tracking_loss": {"false_detections": "drop"}})").find("'tracking_loss.false_detections'"),
       std::string::npos);

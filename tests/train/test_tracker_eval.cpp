@@ -70,9 +70,11 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const int64_t observed = count(tracking_results_from_json(read_results_json(observed_path), observed_path));
   const int64_t with_coasted = count(tracking_results_from_json(read_results_json(coasted_path), coasted_path));
   EXPECT_GT(with_coasted, observed);
-  // results.min_detection_score leaves out the boxes whose observation scored below it: a coasted
-  // box has none (0), every oracle detection scores 1, so exactly the observed boxes remain.
-  config["results"]["min_detection_score"] = 0.5;
+  // results.min_box_score leaves out the boxes whose submitted score is below it: with the
+  // detection's score submitted, a coasted box has none (0) and every oracle detection scores 1, so
+  // exactly the observed boxes remain.
+  config["results"]["track_score"] = "detection";
+  config["results"]["min_box_score"] = 0.5;
   std::ofstream(config_path) << config.dump();
   options.out_dir = root + "/eval_thresholded";
   evaluate_detector(options);
