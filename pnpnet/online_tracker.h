@@ -57,7 +57,7 @@
 //   at 0.5 m from the detector's ~77 to 37). With the output layer starting at zero
 //   (tracking.heads.zero_init_outputs) a fresh model forecasts constant velocity and MLP_predict
 //   learns what constant velocity gets wrong (decision, measured: the paper's MLP_predict starts
-//   from "stays put", and at this config's 300 steps that stayed behind the KF's
+//   from "stays put", and at the config's 300 steps of then that stayed behind the KF's
 //   constant-velocity forecasts). n = 0 gives the paper's form, MLP_predict alone.
 //   With tracking.forecast_detached_origin the current position enters the forecast off the tape
 //   too: L_predict then reaches MLP_predict and h only, and no position (issue 25, hypothesis 2:

@@ -5,7 +5,8 @@
         --results A/results_nusc_track.json --against B/results_nusc_track.json [--class car]
 
 Both submissions go through the devkit's loading (the reference's loaders, scripts/nusc_track_reference.py:
-the class range, each box's score replaced by its track's mean, the gaps interpolated). A box is
+the class range, each box's score replaced by its track's mean, the gaps interpolated with the
+devkit's own weights, as that script does without --fixed-interpolation). A box is
 "true" when a box of the devkit's ground truth (with LiDAR or radar points, or interpolated between
 two such) lies within 2 m of it (the devkit's distance; not its one-to-one matching, so a duplicate
 counts true here), "hidden" when only an annotated object without points does (the devkit has no
@@ -35,12 +36,12 @@ SHARED_M = 1.0
 RECALLS = (0.4, 0.55, 0.7, 0.85)
 
 
-def ground_truth(db, samples, predefined_scenes, cname):
+def ground_truth(db, samples, split_scenes, cname):
     """(scene, timestamp) -> (xy of the devkit's ground truth [K, 2], xy of annotations without points [H, 2]).
 
     The devkit's ground truth is what it matches against: boxes with points within the class range,
     each track's gaps interpolated (an object hidden between two frames with points counts again)."""
-    gt = ref.create_tracks(db, ref.filter_boxes(db, ref.load_gt(db, samples)), predefined_scenes, True, False)
+    gt = ref.create_tracks(db, ref.filter_boxes(db, ref.load_gt(db, samples)), split_scenes, True, False)
     hidden = defaultdict(list)
     for s in samples:
         e = db.ego[s]
@@ -64,6 +65,7 @@ def loaded(db, path, samples, predefined, split_scenes, cname):
 
 
 def nearest(xy, points):
+    """The distance from xy to the nearest of points [N, 2] (inf when there are none)."""
     return np.min(np.hypot(points[:, 0] - xy[0], points[:, 1] - xy[1])) if len(points) else np.inf
 
 
@@ -99,7 +101,8 @@ def report(name, rows, n_gt):
             counts[kind + " interpolated"] += interpolated
             counts[kind + " in a true track"] += 2 * true_of[track] >= boxes_of[track]
         threshold = rows[k - 1][0] if k else float("nan")
-        print(f"  recall {recall:.2f} (score >= {threshold:.3f}): " +
+        reached = "" if true_seen >= recall * n_gt else f", not reached: every box counted, {true_seen / n_gt:.3f} at most"
+        print(f"  recall {recall:.2f} (score >= {threshold:.3f}{reached}): " +
               ", ".join(f"{kind} {counts[kind]} ({counts[kind + ' shared']} shared, {counts[kind + ' in a true track']} in a true "
                         f"track, {counts[kind + ' interpolated']} interpolated)" for kind in ("hidden", "off")))
 

@@ -77,9 +77,11 @@ struct ResultsConfig {
   bool submit_coasted_tracks = false;
   // Tracking submissions: a box whose own submitted score (results.track_score's, before the
   // devkit replaces it by its track's mean) is below this is left out; 0 keeps every box. The
-  // devkit interpolates a track's gaps, so this removes the low-scored boxes at a track's ends and
-  // a gap bridged to a low-scored box (issue 25's output-policy switch, for both trackers; off by
-  // default: README, "What costs PnPNet AMOTA against the KF").
+  // devkit interpolates a track's gaps, so a box left out inside a track comes back interpolated
+  // between its neighbours, while one at a track's ends is gone; the track's mean is then taken
+  // over the boxes that remain. metrics.json's score_separation still counts every box. Issue
+  // 25's output-policy switch, for both trackers; off by default (measured: README, "What costs
+  // PnPNet AMOTA against the KF").
   double min_box_score = 0;
   // Note [Submitted track score] (train/detector_eval.h): the score a tracking submission's box
   // carries: "tracker" (the tracker's own: PnPNet's re-score, the KF's detection score decayed
