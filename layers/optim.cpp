@@ -8,12 +8,23 @@
 namespace pnp {
 
 template <class T>
-Optimizer<T>::Optimizer(NamedParams params, double lr) : params_(std::move(params)), lr_(lr) {
+Optimizer<T>::Optimizer(NamedParams params, double lr) : params_(std::move(params)), lr_(lr), lr_scale_(params_.size(), 1.0) {
   // State is kept by parameter name: two parameters of one name would share their moments.
   for (size_t i = 0; i < params_.size(); ++i)
     for (size_t j = 0; j < i; ++j)
       PNP_CHECK(params_[i].first != params_[j].first, "optimizer: two parameters are named '", params_[i].first,
                 "' (give each a unique name, e.g. from one module's named_parameters())");
+}
+
+template <class T>
+size_t Optimizer<T>::set_lr_scale(const std::string& module, double scale) {
+  PNP_CHECK(std::isfinite(scale) && scale >= 0, "optimizer: the rate scale of '", module, "' must be finite and >= 0, got ", scale);
+  size_t count = 0;
+  for (size_t i = 0; i < params_.size(); ++i) {
+    const std::string& name = params_[i].first;
+    if (name == module || name.rfind(module + ".", 0) == 0) lr_scale_[i] = scale, ++count;
+  }
+  return count;
 }
 
 template <class T>
@@ -70,7 +81,7 @@ SGD<T>::SGD(typename Optimizer<T>::NamedParams params, const SGDOptions& o) : Op
 template <class T>
 void SGD<T>::step() {
   NoGradGuard no_grad;
-  const double lr = this->lr_, mom = options_.momentum_, damp = options_.dampening_, wd = options_.weight_decay_;
+  const double mom = options_.momentum_, damp = options_.dampening_, wd = options_.weight_decay_;
   for (size_t i = 0; i < this->params_.size(); ++i) {
     Var<T>& p = *this->params_[i].second;
     if (!p.has_grad()) continue;
@@ -89,7 +100,7 @@ void SGD<T>::step() {
       else
         d.copy_from(buf);
     }
-    value.array() -= T(lr) * d.array();
+    value.array() -= T(this->lr_of(i)) * d.array();
   }
   ++this->steps_;
 }
@@ -118,7 +129,7 @@ void Adam<T>::step() {
     m.array() = T(b1) * m.array() + T(1 - b1) * g.array();
     v.array() = T(b2) * v.array() + T(1 - b2) * g.array().square();
     const double bc1 = 1 - std::pow(b1, t), bc2 = 1 - std::pow(b2, t);
-    const T step_size = T(this->lr_ / bc1), sqrt_bc2 = T(std::sqrt(bc2)), eps = T(options_.eps_);
+    const T step_size = T(this->lr_of(i) / bc1), sqrt_bc2 = T(std::sqrt(bc2)), eps = T(options_.eps_);
     value.array() -= step_size * m.array() / (v.array().sqrt() / sqrt_bc2 + eps);
   }
   ++this->steps_;

@@ -5,7 +5,9 @@
 //   Adam: g += wd p (L2, not decoupled); m = b1 m + (1 - b1) g; v = b2 v + (1 - b2) g^2;
 //         p -= lr / (1 - b1^t) m / (sqrt(v) / sqrt(1 - b2^t) + eps)
 // Parameters without a gradient are skipped (their state does not advance). The optimizer
-// keeps its per-parameter state under the parameters' dotted names, for checkpoints.
+// keeps its per-parameter state under the parameters' dotted names, for checkpoints. A module's
+// parameters may take a fraction of the rate (set_lr_scale: PyTorch's parameter groups with
+// their own lr); the update then uses lr times that fraction.
 #pragma once
 
 #include <map>
@@ -27,6 +29,10 @@ class Optimizer {
   void zero_grad();
   double lr() const { return lr_; }
   void set_lr(double lr) { lr_ = lr; }
+  // Parameters named `module` or under it ("backbone" takes "backbone.stem1.weight") are updated
+  // with lr() * scale from the next step on (1 restores the common rate). Returns how many.
+  size_t set_lr_scale(const std::string& module, double scale);
+  double lr_of(size_t i) const { return lr_ * lr_scale_[i]; }  // parameter i's rate this step
   int64_t step_count() const { return steps_; }
   void set_step_count(int64_t steps) { steps_ = steps; }
   const NamedParams& params() const { return params_; }
@@ -45,6 +51,7 @@ class Optimizer {
   bool has_state(const std::string& kind, size_t i) const;
   NamedParams params_;
   double lr_;
+  std::vector<double> lr_scale_;  // one a parameter, 1 unless set_lr_scale changed it
   int64_t steps_ = 0;
   std::map<std::string, Tensor<T>> state_;  // key: kind + "/" + parameter name
 };

@@ -44,8 +44,8 @@ PNP_CONFIG_KEYS(KalmanConfig, position_noise_m, heading_noise_rad, acceleration_
                 size_smoothing)
 PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast_score_decay)
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
-                augment, init_from, init_modules, detector_steps, batch_clips, memory_frames, tape_frames, collective_timeout_s,
-                exchange_bucket_floats)
+                augment, init_from, init_modules, detector_steps, detector_lr_scale, batch_clips, memory_frames, tape_frames,
+                collective_timeout_s, exchange_bucket_floats)
 PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks, min_box_score, track_score)
 PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracking, tracking_loss, tracker, train, results)
 
@@ -137,6 +137,9 @@ void validate_train(const TrainConfig& t, const std::string& where) {
   PNP_CHECK(t.exchange_bucket_floats >= 1, where, ": 'train.exchange_bucket_floats' must be >= 1, got ", t.exchange_bucket_floats);
   PNP_CHECK(t.collective_timeout_s > 0, where, ": 'train.collective_timeout_s' must be > 0 seconds, got ", t.collective_timeout_s);
   PNP_CHECK(t.detector_steps >= 0, where, ": 'train.detector_steps' must be >= 0, got ", t.detector_steps);
+  PNP_CHECK(std::isfinite(t.detector_lr_scale) && t.detector_lr_scale >= 0, where,
+            ": 'train.detector_lr_scale' is a fraction of the rate, finite and >= 0 (1: the backbone and header train at train.lr), got ",
+            t.detector_lr_scale);
   PNP_CHECK(t.memory_frames >= 0 && t.memory_frames < t.clip_length, where, ": 'train.memory_frames' (", t.memory_frames,
             ") must be in [0, train.clip_length = ", t.clip_length, "): a clip needs a frame with losses");
   PNP_CHECK(t.tape_frames == -1 || t.tape_frames >= 1, where, ": 'train.tape_frames' must be -1 (all) or >= 1, got ", t.tape_frames);

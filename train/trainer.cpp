@@ -157,6 +157,9 @@ Phases run_phases(const RunConfig& rc, const std::string& where) {
   Phases p;
   p.pnpnet = rc.model.kind == "pnpnet" || rc.model.kind == "wo_track";
   PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\" and \"wo_track\"");
+  PNP_CHECK(
+      p.pnpnet || rc.train.detector_lr_scale == 1, where,
+      ": 'train.detector_lr_scale' (the tracker phase's rate for the backbone and header) is for model.kind \"pnpnet\" and \"wo_track\"");
   PNP_CHECK(rc.train.init_from.empty() || rc.train.detector_steps == 0, where,
             ": give 'train.init_from' (a trained detector) or 'train.detector_steps' (train one first), not both");
   PNP_CHECK(!p.pnpnet || !rc.train.init_from.empty() || rc.train.detector_steps > 0, where, ": model.kind \"", rc.model.kind,
@@ -172,6 +175,12 @@ StepDecaySchedule phase_schedule(const TrainConfig& tc, int64_t steps) {
   schedule.base_lr = tc.lr, schedule.total_steps = steps, schedule.milestones = tc.lr_milestones, schedule.gamma = tc.lr_decay;
   schedule.warmup_steps = std::min(tc.warmup_steps, steps);
   return schedule;
+}
+
+// train.detector_lr_scale: the backbone and header train at this fraction of the step's rate (1 in
+// the detector phase; the tracking or forecast modules always at the full rate).
+void set_detector_rate(Adam<float>& adam, double scale) {
+  for (const char* module : {"backbone", "header"}) adam.set_lr_scale(module, scale);
 }
 
 // train.init_from: the entries of another checkpoint that fit (a detector's into PnPNet), or a
@@ -438,6 +447,7 @@ TrainResult run_training(const TrainOptions& options) {
       clips.push_back(std::move(*clip));
     }
     adam.set_lr(lr_at(step));
+    set_detector_rate(adam, phases.detection_only(step) ? 1.0 : tc.detector_lr_scale);
     adam.zero_grad();
     if (step + 1 == options.nan_weight_at_step)
       model->parameters().back()->mutable_value().data()[0] = std::numeric_limits<float>::quiet_NaN();

@@ -353,6 +353,40 @@ TEST(Optim, StepDecayScheduleWithWarmup) {
   EXPECT_NEAR(s.lr(99), 1e-5, 1e-18);
 }
 
+// set_lr_scale: a module's parameters step at a fraction of the rate (PyTorch's parameter groups),
+// exactly as an optimizer of that rate would move them; a name that only starts like the module is
+// not under it; scale 0 leaves its parameters where they are; 1 gives back the common rate.
+TEST(Optim, AModulesRateScaleIsAParameterGroupsRate) {
+  auto param = [](std::vector<float> v) {
+    Tensor<float> t = Tensor<float>::zeros({int64_t(v.size())});
+    for (size_t i = 0; i < v.size(); ++i) t[int64_t(i)] = v[i];
+    return Var<float>::parameter(t);
+  };
+  Var<float> a = param({0.5f, -1.f, 2.f}), ab = param({1.f, 3.f}), bw = param({-2.f, 0.25f});
+  Var<float> a_ref = param({0.5f, -1.f, 2.f}), ab_ref = param({1.f, 3.f});
+  Adam<float> opt({{"a", &a}, {"ab", &ab}, {"b.w", &bw}}, AdamOptions(1e-2));
+  Adam<float> quarter({{"a", &a_ref}}, AdamOptions(1e-2 * 0.25)), full({{"ab", &ab_ref}}, AdamOptions(1e-2));
+  EXPECT_EQ(opt.set_lr_scale("a", 0.25), 1u);  // not "ab"
+  EXPECT_EQ(opt.set_lr_scale("b", 0), 1u);
+  EXPECT_EQ(opt.set_lr_scale("c", 0.5), 0u);
+  EXPECT_THROW(opt.set_lr_scale("a", -1), Error);
+  for (int step = 0; step < 3; ++step) {
+    for (Var<float>* p : {&a, &ab, &bw, &a_ref, &ab_ref}) {
+      Tensor<float> g = p->value().clone();
+      g.array() = g.array() * 0.5f + float(step) * 0.1f;  // some gradient that changes with the step
+      p->set_grad(g);
+    }
+    opt.step(), quarter.step(), full.step();
+  }
+  for (int64_t i = 0; i < 3; ++i) EXPECT_EQ(a.value()[i], a_ref.value()[i]);
+  for (int64_t i = 0; i < 2; ++i) EXPECT_EQ(ab.value()[i], ab_ref.value()[i]);
+  EXPECT_EQ(bw.value()[0], -2.f);
+  EXPECT_EQ(bw.value()[1], 0.25f);
+  EXPECT_DOUBLE_EQ(opt.lr_of(0), 1e-2 * 0.25);
+  opt.set_lr_scale("a", 1);
+  EXPECT_EQ(opt.lr_of(0), opt.lr());
+}
+
 TEST(Optim, StateIsCheckedAndNamesMustBeUnique) {
   Var<float> a = Var<float>::parameter(Tensor<float>::zeros({3})), b = Var<float>::parameter(Tensor<float>::zeros({2}));
   EXPECT_THROW(Adam<float>({{"w", &a}, {"w", &b}}, AdamOptions()), Error);

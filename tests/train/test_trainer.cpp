@@ -192,6 +192,49 @@ TEST(Trainer, PnPNetTrainsAfterItsDetectorAndResumesExactly) {
   EXPECT_NO_THROW(load_checkpoint<float>(straight.out_dir + "/checkpoints/step_00000006.h5", model, nullptr, nullptr, true));
 }
 
+// train.detector_lr_scale 0: the tracker phase leaves the backbone and header at the detector
+// phase's weights, bit for bit, where the default rate moves them; the detector phase is the same.
+TEST(Trainer, TheDetectorRateScaleHoldsTheDetectorInTheTrackerPhase) {
+  const auto run = [](const std::string& name, double scale) {
+    const std::string config = write_config(name, [scale](Json& c) {
+      c["model"]["kind"] = "pnpnet";
+      c["tracking"] = Json::parse(R"({"track_length": 3, "feature_memory": 3, "heads": {"object_feature": 8, "merge_hidden": [8],
+          "trajectory_feature": 8, "pair_hidden": [8], "unary_hidden": [8], "refine_hidden": [8], "predict_hidden": [8], "refine_waypoints": 2}})");
+      c["train"]["detector_steps"] = 2, c["train"]["steps"] = 2, c["train"]["clip_length"] = 4, c["train"]["memory_frames"] = 1;
+      c["train"]["checkpoint_every"] = 2, c["train"]["detector_lr_scale"] = scale;
+    });
+    TrainOptions o;
+    o.config_path = config, o.out_dir = workspace().root + "/" + name, o.quiet = true;
+    EXPECT_EQ(run_training(o).last_step, 4);
+    // The backbone's and header's weights after the detector phase and at the end.
+    const RunConfig rc = run_config(load_config(config), config);
+    std::vector<std::vector<Tensor<float>>> weights;
+    for (const char* step : {"step_00000002.h5", "step_00000004.h5"}) {
+      Rng rng(0);
+      PnPNet<float> model(rc.backbone(), rc.header(), rc.tracker_config(), rng);
+      load_checkpoint<float>(o.out_dir + "/checkpoints/" + step, model, nullptr, nullptr, true);
+      weights.emplace_back();
+      for (const auto& [pname, p] : model.named_parameters())
+        if (pname.rfind("backbone.", 0) == 0 || pname.rfind("header.", 0) == 0) weights.back().push_back(p->value().clone());
+    }
+    return weights;
+  };
+  auto same = [](const Tensor<float>& a, const Tensor<float>& b) { return (a.array() == b.array()).all(); };
+  const auto held = run("pnp_scale0", 0.0), trained = run("pnp_scale1", 1.0);
+  ASSERT_FALSE(held[0].empty());
+  size_t moved = 0;
+  for (size_t i = 0; i < held[0].size(); ++i) {
+    EXPECT_TRUE(same(held[0][i], trained[0][i])) << "the detector phase trains at the full rate either way";
+    EXPECT_TRUE(same(held[0][i], held[1][i])) << "tensor " << i << " of the backbone and header moved at scale 0";
+    moved += !same(trained[0][i], trained[1][i]);
+  }
+  EXPECT_GT(moved, held[0].size() / 2) << "at scale 1 the tracker phase trains the detector too";
+  const std::string detector_config = write_config("detector_scale", [](Json& c) { c["train"]["detector_lr_scale"] = 0.5; });
+  TrainOptions d;
+  d.config_path = detector_config, d.out_dir = workspace().root + "/detector_scale", d.quiet = true;
+  EXPECT_NE(error_of([&] { run_training(d); }).find("'train.detector_lr_scale'"), std::string::npos);
+}
+
 // Two runs from one seed log the same values (every term but the timings) and end on the same
 // weights, bit for bit; the w/o-track baseline trains through the same loop, its detector phase
 // the same as PnPNet's.
