@@ -26,6 +26,8 @@ void TrackingLossConfig::validate() const {
     PNP_CHECK(w >= 0 && std::isfinite(w), "'tracking_loss' weights must be finite and >= 0, got ", w);
   PNP_CHECK(score_target == "iou" || score_target == "true_track" || score_target == "visible_track",
             "'tracking_loss.score_target' must be \"iou\", \"true_track\" or \"visible_track\", got \"", score_target, "\"");
+  PNP_CHECK(score_loss == "margin" || score_loss == "bce", "'tracking_loss.score_loss' must be \"margin\" or \"bce\", got \"", score_loss,
+            "\"");
   PNP_CHECK(false_detections == "ignore" || false_detections == "newborn",
             "'tracking_loss.false_detections' must be \"ignore\" or \"newborn\", got \"", false_detections, "\"");
 }

@@ -117,6 +117,12 @@ struct TrackingLossConfig {  // config section "tracking_loss": the margins and 
   // "visible_track": a true track's object must have LiDAR points, as the devkit's ground truth
   // does (measured from scratch on three seeds and left off: IDS behind, AMOTA no better; README).
   std::string score_target = "true_track";
+  // How the refined score learns score_target: "margin" (the paper's: the max-margin loss over
+  // ordered pairs of one frame's tracks, which orders tracks within a frame only) or "bce" (issue
+  // 25's: each track's refined logit against its label, 1 or 0, or its IoU with "iou", by binary
+  // cross-entropy, the mean over the frame's tracks; a score the devkit can threshold across frames
+  // and scenes, as a detector's classification is trained).
+  std::string score_loss = "margin";
   // The affinity term of a detection with no ground truth within tracking.identity_gate_m: "ignore"
   // (none: the spec leaves it open) or "newborn" (issue 25's hypothesis 6: its positive is its
   // newborn column, so matching a false detection to any track is a negative, as learned nuScenes
@@ -248,6 +254,7 @@ class OnlineTracker {
   std::vector<int64_t> keep_tracks(DecisionLog& log) const;        // the NMS and top-M survivors, by index
   void count_removed(const std::vector<int64_t>& kept);            // counters_: why the tracks the NMS and top M removed ended
   std::vector<TrackReport> reports(const Var<T>& forecast) const;  // forecast [K, W, 2] of the kept tracks
+  std::vector<double> score_labels() const;                        // [M] each track's score_target label this frame
   void refinement_losses(const Var<T>& score, DecisionLog& log);   // score [M] the tracks' new logits
   Var<T> predict_loss(const Var<T>& forecast) const;               // forecast [K, W, 2] of the kept tracks
   Var<T> hinge(const Var<T>& scores, const std::vector<std::array<int64_t, 2>>& pairs, const std::string& name, DecisionLog& log) const;

@@ -1,6 +1,7 @@
 // PnPNet's online loop, second half of a frame: trajectory refinement, the tracks' NMS and top M,
 // motion forecasts, and the losses of refinement and forecasting; see online_tracker.h.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 
 #include "autograd/error.h"
@@ -213,38 +214,56 @@ std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>& forecast) const
 }
 
 template <class T>
+std::vector<double> OnlineTracker<T>::score_labels() const {
+  const Pose2 to_ego = memory_.back().info.to_world.inverse();
+  std::vector<double> label(tracks_.size(), 0.0);
+  for (size_t m = 0; m < tracks_.size(); ++m)
+    if (const BoxLabel* gt = truth(frame_, tracks_[m].identity)) {
+      const BevBox box = to_ego.apply(tracks_[m].waypoints.back().box);
+      if (loss_.score_target == "iou")
+        label[m] = bev_iou(box, BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
+      else
+        label[m] =
+            std::hypot(box.x - gt->x, box.y - gt->y) < config_.identity_gate_m && (gt->has_points || loss_.score_target == "true_track")
+                ? 1.0
+                : 0.0;
+    }
+  return label;
+}
+
+template <class T>
 void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) {
   const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
   const Pose2 to_ego = memory_.back().info.to_world.inverse();
   // A removed module has no loss (Note [Ablation switches]): the observation's score and unrefined
   // positions would otherwise train the header instead.
   if (!config_.rescore) losses_.emplace_back("refine_score", zero_loss<T>());
-  // Score ranking: ordered pairs of one class whose current boxes overlap their objects' by
-  // different IoU, or (tracking_loss.score_target "true_track") pairs of a true and a false track
-  // ("visible_track": true only on an object with LiDAR points, the devkit's ground truth).
+  // Each track's label: its current box's IoU with its object, or (tracking_loss.score_target
+  // "true_track") 1 for a true track and 0 for the rest ("visible_track": true only on an object
+  // with LiDAR points, the devkit's ground truth). A decision of the weights through the boxes.
+  const std::vector<int64_t> labels = log.decide(frame_, "score_labels", [&] {
+    std::vector<int64_t> out;  // the label's double, bit for bit
+    for (double label : score_labels()) out.push_back(std::bit_cast<int64_t>(label));
+    return out;
+  });
+  if (config_.rescore && loss_.score_loss == "bce") {
+    Tensor<T> target = Tensor<T>::zeros({M});  // [M]
+    for (int64_t m = 0; m < M; ++m) target.data()[m] = T(std::bit_cast<double>(labels[size_t(m)]));
+    losses_.emplace_back("refine_score", M > 0 ? bce_with_logits(score, target) : zero_loss<T>());
+  }
+  // Score ranking (tracking_loss.score_loss "margin"): the ordered pairs of one class whose labels differ.
   const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
-    std::vector<double> iou(size_t(M), 0.0);  // or, with score_target "true_track", 1 for a true track and 0 for the rest
-    for (int64_t m = 0; m < M; ++m)
-      if (const BoxLabel* gt = truth(frame_, tracks_[size_t(m)].identity)) {
-        const BevBox box = to_ego.apply(tracks_[size_t(m)].waypoints.back().box);
-        if (loss_.score_target == "true_track" || loss_.score_target == "visible_track")
-          iou[size_t(m)] =
-              std::hypot(box.x - gt->x, box.y - gt->y) < config_.identity_gate_m && (gt->has_points || loss_.score_target == "true_track")
-                  ? 1.0
-                  : 0.0;
-        else
-          iou[size_t(m)] = bev_iou(box, BevBox{gt->x, gt->y, gt->width, gt->length, gt->yaw});
-      }
     std::vector<int64_t> pairs;
+    if (loss_.score_loss != "margin") return pairs;
+    const auto label = [&](int64_t m) { return std::bit_cast<double>(labels[size_t(m)]); };
     for (int64_t a = 0; a < M; ++a)
       for (int64_t b = 0; b < M; ++b)
-        if (tracks_[size_t(a)].class_index == tracks_[size_t(b)].class_index && iou[size_t(a)] > iou[size_t(b)])
-          pairs.insert(pairs.end(), {a, b});
+        if (tracks_[size_t(a)].class_index == tracks_[size_t(b)].class_index && label(a) > label(b)) pairs.insert(pairs.end(), {a, b});
     return pairs;
   });
   std::vector<std::array<int64_t, 2>> pairs;
   for (size_t p = 0; p + 1 < flat.size(); p += 2) pairs.push_back({flat[p], flat[p + 1]});
-  if (config_.rescore) losses_.emplace_back("refine_score", hinge(score, pairs, "score_active", log));
+  if (config_.rescore && loss_.score_loss == "margin") losses_.emplace_back("refine_score", hinge(score, pairs, "score_active", log));
   if (!config_.refine_offsets) {
     losses_.emplace_back("refine_reg", zero_loss<T>());
     return;
@@ -306,6 +325,7 @@ Var<T> OnlineTracker<T>::predict_loss(const Var<T>& forecast) const {
   template std::vector<int64_t> OnlineTracker<T>::keep_tracks(DecisionLog&) const;                                                     \
   template void OnlineTracker<T>::count_removed(const std::vector<int64_t>&);                                                          \
   template std::vector<TrackReport> OnlineTracker<T>::reports(const Var<T>&) const;                                                    \
+  template std::vector<double> OnlineTracker<T>::score_labels() const;                                                                 \
   template void OnlineTracker<T>::refinement_losses(const Var<T>&, DecisionLog&);                                                      \
   template Var<T> OnlineTracker<T>::predict_loss(const Var<T>&) const;
 PNP_ONLINE_TRACKER_REFINE(float)

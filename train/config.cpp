@@ -33,7 +33,8 @@ PNP_CONFIG_KEYS(TrackHeadsConfig, object_feature, merge_hidden, trajectory_featu
 PNP_CONFIG_KEYS(TrackerConfig, heads, track_length, feature_memory, max_speed_kmh, nms_iou, max_tracks, max_sot_frames, merge_newborns,
                 nms_prefers_older, gate_pairs, pair_displacement, residual_score, forecast_velocity_frames, forecast_detached_origin,
                 identity_gate_m, motion_feature, single_object_tracking, rescore, refine_offsets)
-PNP_CONFIG_KEYS(TrackingLossConfig, margin, detect, affinity, sot, refine_score, refine_reg, predict, score_target, false_detections)
+PNP_CONFIG_KEYS(TrackingLossConfig, margin, detect, affinity, sot, refine_score, refine_reg, predict, score_target, score_loss,
+                false_detections)
 PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)
 PNP_CONFIG_KEYS(DetectionLossConfig, negative_ratio, min_negatives, regression_weight, smooth_l1_beta)
 PNP_CONFIG_KEYS(DecodeConfig, score_threshold, top_k, nms_iou, max_per_class)

@@ -168,6 +168,9 @@ TEST(Config, TheIssue25DecisionsAreKeys) {
   EXPECT_EQ(old.tracking_loss.score_target, "iou");
   EXPECT_EQ(old.results.track_score, "detection");
   EXPECT_NE(load_error("bad_track_score", R"({"results": {"track_score": "best"}})").find("'results.track_score'"), std::string::npos);
+  EXPECT_EQ(d.tracking_loss.score_loss, "margin");
+  EXPECT_NE(load_error("bad_score_loss", R"({"tracking_loss": {"score_loss": "focal"}})").find("'tracking_loss.score_loss'"),
+            std::string::npos);
   EXPECT_EQ(d.train.detector_lr_scale, 1.0);
   EXPECT_NE(load_error("bad_detector_rate", R"({"train": {"detector_lr_scale": -0.1}})").find("'train.detector_lr_scale'"),
             std::string::npos);

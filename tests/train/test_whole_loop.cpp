@@ -13,7 +13,8 @@
 // a track continued by SOT is merged into it (gradient-checked too), the track NMS can prefer
 // the older track; a forecast from a detached origin moves no position; and the whole loop
 // gradient-checked once more with the default switches (the true_track score target with a false track);
-// a false detection's affinity term (tracking_loss.false_detections "newborn"), gradient-checked.
+// a false detection's affinity term (tracking_loss.false_detections "newborn"), gradient-checked;
+// the refined score by binary cross-entropy (tracking_loss.score_loss "bce"), gradient-checked.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -456,6 +457,51 @@ TEST(OnlineTracker, WholeLoopGradientInDoubleWithTheDefaultSwitches) {
   log.set_mode(DecisionLog::Mode::Replay);
   EXPECT_EQ(log.decide(1, "score_pairs", [] { return std::vector<int64_t>{}; }), (std::vector<int64_t>{0, 1}));
   const GradcheckResult r = whole_loop_gradcheck("whole loop, the default switches", model, s, log, TrackingLossConfig{});
+  EXPECT_TRUE(r.ok) << r.message;
+}
+
+// tracking_loss.score_loss "bce": the refined score's term is each track's binary cross-entropy
+// against its label, the mean over the frame's tracks: with both of the scenario's tracks true
+// (frame 1, no pair to rank, so "margin" gives 0) it is the mean of -log(score); and the whole
+// loop with it (B moved off its object at frame 2, a false track) is gradient-checked.
+TEST(OnlineTracker, TheBceScoreLossIsEachTracksCrossEntropy) {
+  const Scenario s = scenario();
+  auto first_frame = [&](const std::string& score_loss, double& expected) {
+    Rng rng(11);
+    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
+    DecisionLog log(DecisionLog::Mode::Record);
+    script(log);
+    TrackingLossConfig loss;
+    loss.score_loss = score_loss;
+    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, loss, 0.5);
+    TrackerFrame f = s.frames[0];
+    f.labels = &s.labels[0];
+    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
+    EXPECT_EQ(tracker.tracks().size(), 2u);
+    expected = 0;
+    for (const OnlineTrack<double>& t : tracker.tracks()) expected -= std::log(t.score) / double(tracker.tracks().size());
+    for (const auto& [name, term] : tracker.losses())
+      if (name == "refine_score") return term.item();
+    return -1.0;
+  };
+  double expected = 0;
+  EXPECT_EQ(first_frame("margin", expected), 0.0);
+  const double bce = first_frame("bce", expected);
+  EXPECT_GT(bce, 0.0);
+  EXPECT_NEAR(bce, expected, 1e-9);
+
+  Scenario moved = scenario();
+  for (BoxLabel& b : moved.labels[1])
+    if (b.instance == 101) b.x += 6.0;
+  TrackingLossConfig loss;
+  loss.score_loss = "bce";
+  Rng rng(12);
+  PnPNet<double> model(moved.backbone, moved.header, moved.tracker, rng);
+  DecisionLog log(DecisionLog::Mode::Record);
+  script(log);
+  run_loop(model, moved, log, {true, true, true}, {}, loss);
+  log.set_mode(DecisionLog::Mode::Replay);
+  const GradcheckResult r = whole_loop_gradcheck("whole loop, the bce score loss", model, moved, log, loss);
   EXPECT_TRUE(r.ok) << r.message;
 }
 
