@@ -22,7 +22,9 @@ size_t Optimizer<T>::set_lr_scale(const std::string& module, double scale) {
   size_t count = 0;
   for (size_t i = 0; i < params_.size(); ++i) {
     const std::string& name = params_[i].first;
-    if (name == module || name.rfind(module + ".", 0) == 0) lr_scale_[i] = scale, ++count;
+    if (name != module && name.rfind(module + ".", 0) != 0) continue;
+    lr_scale_[i] = scale;
+    ++count;
   }
   return count;
 }

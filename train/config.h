@@ -85,7 +85,8 @@ struct TrainConfig {
   std::string init_from;                  // a detection (or PnPNet) checkpoint to start from: what matches loads, the rest keeps its init
   std::vector<std::string> init_modules;  // with init_from: only these modules load (e.g. ["backbone", "header"]; empty: all that match)
   int64_t detector_steps = 0;             // without init_from: detection-only steps (clips of 1 frame) run first in the same run
-  double detector_lr_scale = 1;  // the tracker phase's rate for the backbone and header, as a fraction of its lr (1: one rate, the paper's)
+  double detector_lr_scale = 1;  // the tracker phase's rate for the backbone and header, as a fraction of its lr (1: one rate, the paper's;
+                                 // Note [Detector rate in the tracker phase])
   int64_t batch_clips = 1;  // clips a step, summed in one fixed tree (Note [Fixed-order gradient sum]; the paper's 8 does not fit 2 cores)
   int64_t memory_frames = 0;          // frames opening a clip run without gradient or loss, only to fill the memories
   int64_t tape_frames = -1;           // the clip's most recent frames whose backbone pass keeps its tape (-1: all)

@@ -157,9 +157,9 @@ Phases run_phases(const RunConfig& rc, const std::string& where) {
   Phases p;
   p.pnpnet = rc.model.kind == "pnpnet" || rc.model.kind == "wo_track";
   PNP_CHECK(p.pnpnet || rc.train.detector_steps == 0, where, ": 'train.detector_steps' is for model.kind \"pnpnet\" and \"wo_track\"");
-  PNP_CHECK(
-      p.pnpnet || rc.train.detector_lr_scale == 1, where,
-      ": 'train.detector_lr_scale' (the tracker phase's rate for the backbone and header) is for model.kind \"pnpnet\" and \"wo_track\"");
+  PNP_CHECK(p.pnpnet || rc.train.detector_lr_scale == 1, where,
+            ": 'train.detector_lr_scale' (the tracker phase's rate for the backbone and header) is for model.kind \"pnpnet\" and "
+            "\"wo_track\": remove it, or set it to 1");
   PNP_CHECK(rc.train.init_from.empty() || rc.train.detector_steps == 0, where,
             ": give 'train.init_from' (a trained detector) or 'train.detector_steps' (train one first), not both");
   PNP_CHECK(!p.pnpnet || !rc.train.init_from.empty() || rc.train.detector_steps > 0, where, ": model.kind \"", rc.model.kind,
@@ -180,7 +180,9 @@ StepDecaySchedule phase_schedule(const TrainConfig& tc, int64_t steps) {
 // train.detector_lr_scale: the backbone and header train at this fraction of the step's rate (1 in
 // the detector phase; the tracking or forecast modules always at the full rate).
 void set_detector_rate(Adam<float>& adam, double scale) {
-  for (const char* module : {"backbone", "header"}) adam.set_lr_scale(module, scale);
+  for (const char* module : {"backbone", "header"})
+    PNP_CHECK(adam.set_lr_scale(module, scale) > 0, "pnp_train: 'train.detector_lr_scale' found no parameter under '", module,
+              "' (the module was renamed: name it here)");
 }
 
 // train.init_from: the entries of another checkpoint that fit (a detector's into PnPNet), or a

@@ -385,6 +385,15 @@ TEST(Optim, AModulesRateScaleIsAParameterGroupsRate) {
   EXPECT_DOUBLE_EQ(opt.lr_of(0), 1e-2 * 0.25);
   opt.set_lr_scale("a", 1);
   EXPECT_EQ(opt.lr_of(0), opt.lr());
+  // SGD with momentum alike: a half rate on "a" is SGD at half the rate.
+  Var<float> s = param({0.5f, -1.f, 2.f}), s_ref = param({0.5f, -1.f, 2.f});
+  SGD<float> sgd({{"a", &s}}, SGDOptions(0.1).momentum(0.9)), half({{"a", &s_ref}}, SGDOptions(0.1 * 0.5).momentum(0.9));
+  EXPECT_EQ(sgd.set_lr_scale("a", 0.5), 1u);
+  for (int step = 0; step < 3; ++step) {
+    for (Var<float>* p : {&s, &s_ref}) p->set_grad(p->value().clone());
+    sgd.step(), half.step();
+  }
+  for (int64_t i = 0; i < 3; ++i) EXPECT_EQ(s.value()[i], s_ref.value()[i]);
 }
 
 TEST(Optim, StateIsCheckedAndNamesMustBeUnique) {

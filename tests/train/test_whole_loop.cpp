@@ -18,6 +18,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <map>
 
@@ -485,7 +486,7 @@ TEST(OnlineTracker, TheBceScoreLossIsEachTracksCrossEntropy) {
     return -1.0;
   };
   double expected = 0;
-  EXPECT_EQ(first_frame("margin", expected), 0.0);
+  EXPECT_EQ(first_frame("margin", expected), 0.0) << "both tracks true: no pair to rank";
   const double bce = first_frame("bce", expected);
   EXPECT_GT(bce, 0.0);
   EXPECT_NEAR(bce, expected, 1e-9);
@@ -501,6 +502,9 @@ TEST(OnlineTracker, TheBceScoreLossIsEachTracksCrossEntropy) {
   script(log);
   run_loop(model, moved, log, {true, true, true}, {}, loss);
   log.set_mode(DecisionLog::Mode::Replay);
+  const std::vector<int64_t> labels = log.decide(1, "score_labels", [] { return std::vector<int64_t>{}; });
+  EXPECT_EQ(labels, (std::vector<int64_t>{std::bit_cast<int64_t>(1.0), std::bit_cast<int64_t>(0.0)}))
+      << "frame 2 has a true and a false track";
   const GradcheckResult r = whole_loop_gradcheck("whole loop, the bce score loss", model, moved, log, loss);
   EXPECT_TRUE(r.ok) << r.message;
 }
