@@ -97,6 +97,23 @@ DecisionLog recorded(PnPNet<double>& model, const Scenario& s) {
   return log;
 }
 
+// The scenario's first frame (two newborns) through a fresh model drawn from `seed`, trained with
+// `loss`: its decisions scripted and recorded, then ready to replay.
+struct FirstFrame {
+  Rng rng;
+  PnPNet<double> model;
+  DecisionLog log{DecisionLog::Mode::Record};
+  OnlineTracker<double> tracker;
+  FirstFrame(const Scenario& s, const TrackingLossConfig& loss, uint64_t seed)
+      : rng(seed), model(s.backbone, s.header, s.tracker, rng), tracker(model, s.grid, DecodeConfig{}, loss, 0.5) {
+    script(log);
+    TrackerFrame f = s.frames[0];
+    f.labels = &s.labels[0];
+    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
+    log.set_mode(DecisionLog::Mode::Replay);
+  }
+};
+
 }  // namespace
 
 TEST(OnlineTracker, WholeLoopScenarioHasABirthAMatchAnSotStepAndADeath) {
@@ -388,18 +405,10 @@ TEST(OnlineTracker, WholeLoopGradientWithANewbornMerged) {
 // of its object) with a false one; with both of the scenario's tracks true there is no pair.
 TEST(OnlineTracker, TheTrueTrackScoreTargetPairsTrueWithFalseTracks) {
   auto score_pairs = [](const Scenario& s, const std::string& target) {
-    Rng rng(1);
-    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
-    DecisionLog log(DecisionLog::Mode::Record);
-    script(log);
     TrackingLossConfig loss;
     loss.score_target = target;
-    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, loss, 0.5);
-    TrackerFrame f = s.frames[0];
-    f.labels = &s.labels[0];
-    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
-    log.set_mode(DecisionLog::Mode::Replay);
-    return log.decide(0, "score_pairs", [] { return std::vector<int64_t>{}; });
+    FirstFrame first(s, loss, 1);
+    return first.log.decide(0, "score_pairs", [] { return std::vector<int64_t>{}; });
   };
   Scenario s = scenario();
   EXPECT_FALSE(score_pairs(s, "iou").empty());
@@ -422,18 +431,11 @@ TEST(OnlineTracker, ADetachedForecastOriginLeavesThePositionsAlone) {
   auto refine_gradient = [](bool detached) {
     Scenario s = scenario();
     s.tracker.forecast_detached_origin = detached;
-    Rng rng(8);
-    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
-    DecisionLog log(DecisionLog::Mode::Record);
-    script(log);
-    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, TrackingLossConfig{}, 0.5);
-    TrackerFrame f = s.frames[0];
-    f.labels = &s.labels[0];
-    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
-    for (const auto& [name, term] : tracker.losses())
+    FirstFrame first(s, TrackingLossConfig{}, 8);
+    for (const auto& [name, term] : first.tracker.losses())
       if (name == "predict") term.backward();
     double sum = 0;
-    for (auto& [name, p] : model.named_parameters())
+    for (auto& [name, p] : first.model.named_parameters())
       if (name.rfind("tracking.refine", 0) == 0 && p->has_grad())
         for (int64_t i = 0; i < p->grad().numel(); ++i) sum += std::abs(p->grad().data()[i]);
     return sum;
@@ -468,20 +470,14 @@ TEST(OnlineTracker, WholeLoopGradientInDoubleWithTheDefaultSwitches) {
 TEST(OnlineTracker, TheBceScoreLossIsEachTracksCrossEntropy) {
   const Scenario s = scenario();
   auto first_frame = [&](const std::string& score_loss, double& expected) {
-    Rng rng(11);
-    PnPNet<double> model(s.backbone, s.header, s.tracker, rng);
-    DecisionLog log(DecisionLog::Mode::Record);
-    script(log);
     TrackingLossConfig loss;
     loss.score_loss = score_loss;
-    OnlineTracker<double> tracker(model, s.grid, DecodeConfig{}, loss, 0.5);
-    TrackerFrame f = s.frames[0];
-    f.labels = &s.labels[0];
-    tracker.step(model.forward_with_features(s.voxels[0], true), f, &log);
-    EXPECT_EQ(tracker.tracks().size(), 2u);
+    FirstFrame first(s, loss, 11);
+    const std::vector<OnlineTrack<double>>& tracks = first.tracker.tracks();
+    EXPECT_EQ(tracks.size(), 2u);
     expected = 0;
-    for (const OnlineTrack<double>& t : tracker.tracks()) expected -= std::log(t.score) / double(tracker.tracks().size());
-    for (const auto& [name, term] : tracker.losses())
+    for (const OnlineTrack<double>& t : tracks) expected -= std::log(t.score) / double(tracks.size());
+    for (const auto& [name, term] : first.tracker.losses())
       if (name == "refine_score") return term.item();
     return -1.0;
   };
