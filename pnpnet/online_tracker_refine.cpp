@@ -249,7 +249,7 @@ void OnlineTracker<T>::refinement_losses(const Var<T>& score, DecisionLog& log) 
   if (config_.rescore && loss_.score_loss == "bce") {
     Tensor<T> target = Tensor<T>::zeros({M});  // [M]
     for (int64_t m = 0; m < M; ++m) target.data()[m] = T(std::bit_cast<double>(labels[size_t(m)]));
-    losses_.emplace_back("refine_score", bce_with_logits(score, target));  // M >= 1 here (refine_and_forecast)
+    losses_.emplace_back("refine_score", M > 0 ? bce_with_logits(score, target) : zero_loss<T>());
   }
   // Score ranking (tracking_loss.score_loss "margin"): the ordered pairs of one class whose labels differ.
   const std::vector<int64_t> flat = log.decide(frame_, "score_pairs", [&] {
