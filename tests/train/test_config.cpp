@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -103,8 +104,10 @@ TEST(Config, EachAblationDiffersFromTheFullModelInItsSwitchAlone) {
     return j;
   };
   Json base = read(dir + "synthetic_pnpnet.json");
+  char checkpoint[64];  // the last checkpoint of the detector phase
+  std::snprintf(checkpoint, sizeof checkpoint, "step_%08lld.h5", static_cast<long long>(base["train"]["detector_steps"].get<int64_t>()));
   base["train"]["detector_steps"] = 0;
-  base["train"]["init_from"] = "runs/reproduce/pnpnet_seed0/checkpoints/step_00003000.h5";
+  base["train"]["init_from"] = std::string("runs/reproduce/pnpnet_seed0/checkpoints/") + checkpoint;
   base["train"]["init_modules"] = {"backbone", "header"};  // the detector alone: the tracking heads start from the seed
   const Json full = read(dir + "ablations/full.json");
   EXPECT_EQ(full, base);

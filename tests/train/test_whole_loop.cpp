@@ -374,8 +374,13 @@ TEST(OnlineTracker, ANewbornOnAnSotTrackIsMergedIntoIt) {
   EXPECT_EQ(on.last_from_sot, (std::vector<bool>{false, false}));
 }
 
-// Note [Track continuity]: with nms_prefers_older the older track B survives the overlap.
+// Note [Track continuity]: without nms_prefers_older the newborn's score removes B in the track
+// NMS; with it the older track B survives the overlap.
 TEST(OnlineTracker, TheTrackNmsCanPreferTheOlderTrack) {
+  const Continuity off = newborn_on_an_sot_track(false, false);
+  EXPECT_EQ(off.counters.ended_nms_by_younger, 1);  // B, removed for the newborn
+  EXPECT_EQ(off.counters.ended_nms_by_older, 0);
+  EXPECT_EQ(std::find(off.ids.begin(), off.ids.end(), 1), off.ids.end());
   const Continuity c = newborn_on_an_sot_track(false, true);
   EXPECT_EQ(c.counters.ended_nms_by_older, 1);  // the newborn, removed for B
   EXPECT_EQ(c.counters.ended_nms_by_younger, 0);
