@@ -58,7 +58,9 @@ def load_runs(results):
 # difference is the checkout's own (so an interrupted run of a work in progress still resumes);
 # otherwise the report flags it by name with the reason, and --strict refuses to write a report from
 # such records. Results are chaotic in the last bits (issue 25), so a record from other code is not
-# this code's result even when the change looked harmless. A run's config is covered by its hash.
+# this code's result even when the change looked harmless. A run's config is covered by its hash
+# (reproduce.sh re-makes a run whose derived config changed), and the report flags a record whose config
+# is no longer what reproduce.sh derives from today's committed config (config_problem).
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -126,10 +128,38 @@ def builds_of(record):
     return out
 
 
+def config_problem(record):
+    """None when a reproduce.sh record's config is what reproduce.sh derives today from the committed
+    config its comment names (the seed, the init_from folder and comment keys aside); else the reason. Records of
+    --quick runs (their own world and step counts) and records without that comment are not judged."""
+    config = record.get("config") or {}
+    m = re.match(r"scripts/reproduce\.sh run [^:]+: (\S+?\.json)(, train\.seed \d+)?( \(--quick)?", config.get("_comment", ""))
+    if not m or m.group(3):
+        return None
+    path = os.path.join(REPO, m.group(1))
+    if not os.path.exists(path):
+        return "its config %s is not in this checkout" % m.group(1)
+
+    def comparable(c):
+        c = {k: v for k, v in json.loads(json.dumps(c)).items() if not k.startswith("_")}  # comment keys
+        train = c.get("train", {})
+        train.pop("seed", None)
+        if "init_from" in train:
+            train["init_from"] = os.path.basename(train["init_from"])  # reproduce.sh puts it in its run folder
+        return c
+
+    if comparable(config) != comparable(json.load(open(path))):
+        return "its config is not today's %s" % m.group(1)
+    return None
+
+
 def stale_records(runs):
-    """[(run name, reason)] for every record not made by this checkout's code."""
+    """[(run name, reason)] for every record not made by this checkout's code and config."""
     out = []
     for name, r in runs.items():
+        problem = config_problem(r)
+        if problem:
+            out.append((name, problem))
         for what, b in builds_of(r):
             problem = build_problem(b)
             if problem:

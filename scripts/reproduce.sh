@@ -13,7 +13,7 @@
 #   wo_track_seed0, wo_track_seed1  configs/synthetic_wo_track.json, train.seed 0 and 1
 #   full, no_motion_feature, no_sot, no_rescore, no_refinement
 #                                   configs/ablations/*.json: the tracker phase from pnpnet_seed0's
-#                                   detector (its step-3000 checkpoint)
+#                                   detector (its last detector-phase checkpoint)
 #   T01, T02, T04, T08              configs/track_length/*.json, from the same detector (T16 is full)
 #   heldout                         pnpnet_seed0 and its KF on a world of another seed no run saw
 # It resumes where it stopped: a run whose record (RESULTS/runs/NAME.json) holds this config's
