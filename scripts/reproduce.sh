@@ -79,6 +79,9 @@ train() {
   if [[ -f "$dir/derived_config_sha" && "$(cat "$dir/derived_config_sha")" != "$(config_hash "$config")" ]]; then
     echo "== $name: its folder was trained from another config; starting it again"
     rm -rf "$dir"
+  elif [[ -n "$(last_checkpoint "$dir")" && ! -f "$dir/derived_config_sha" ]]; then
+    echo "== $name: its folder does not say which config trained it; starting it again"
+    rm -rf "$dir"
   fi
   if [[ -n "$(last_checkpoint "$dir")" ]] && ! python3 scripts/make_report.py --check "$dir"; then
     echo "== $name: its folder was trained by other code (above); starting it again"
