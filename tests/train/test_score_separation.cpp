@@ -43,11 +43,15 @@ TEST(ScoreSeparation, PerBoxTrackMeanAndObservedAucs) {
   EXPECT_DOUBLE_EQ(s["auc"]["detection_track_mean"].get<double>(), 0.0);
   // Fused 1 - (1 - d)(1 - t): 0.98, 0.3 against 0.8.
   EXPECT_DOUBLE_EQ(s["auc"]["fused"].get<double>(), 0.5);
+  // Their track means: "a" 0.64 below "b"'s 0.8 (where the tracker's means give 1).
+  EXPECT_DOUBLE_EQ(s["auc"]["fused_track_mean"].get<double>(), 0.0);
   // Observed boxes only: "a"'s first (0.9, true) against "b" (0.5, false).
   EXPECT_EQ(s["observed"]["boxes"], 2);
   EXPECT_EQ(s["observed"]["true"], 1);
   EXPECT_DOUBLE_EQ(s["observed"]["auc"]["tracker"].get<double>(), 1.0);
   EXPECT_DOUBLE_EQ(s["observed"]["auc"]["detection"].get<double>(), 1.0);
+  // The means over the observed boxes alone: "a" 0.8 (its coasted 0.0 left out) against 0.6.
+  EXPECT_DOUBLE_EQ(s["observed"]["auc"]["detection_track_mean"].get<double>(), 1.0);
   // The pedestrian alone: one true box, no false one: undefined, written as null.
   EXPECT_TRUE(score_separation(boxes, 1)["auc"]["tracker"].is_null());
 }
