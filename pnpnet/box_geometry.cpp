@@ -21,6 +21,12 @@ std::array<Point, 4> box_corners(const BevBox& b) {
 
 double box_area(const BevBox& b) { return std::max(0.0, b.width) * std::max(0.0, b.length); }
 
+bool box_contains(const BevBox& b, double x, double y) {
+  // The point in the box's axes: along the heading, then across it.
+  const double dx = x - b.x, dy = y - b.y, c = std::cos(b.yaw), s = std::sin(b.yaw);
+  return std::abs(c * dx + s * dy) <= 0.5 * b.length && std::abs(-s * dx + c * dy) <= 0.5 * b.width;
+}
+
 namespace {
 
 double cross(const Point& o, const Point& a, const Point& b) { return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]); }

@@ -20,6 +20,8 @@ struct BevBox {
 std::array<std::array<double, 2>, 4> box_corners(const BevBox& box);
 
 double box_area(const BevBox& box);
+// Whether the point (x, y) lies inside the box or on its edge.
+bool box_contains(const BevBox& box, double x, double y);
 // Exact area of the intersection of two rotated rectangles.
 double intersection_area(const BevBox& a, const BevBox& b);
 // Intersection over union; 0 when both areas are 0.

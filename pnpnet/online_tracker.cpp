@@ -13,6 +13,7 @@
 #include "autograd/ops/shape_ops.h"
 #include "autograd/profiler.h"
 #include "pnpnet/assignment.h"
+#include "pnpnet/box_geometry.h"
 #include "pnpnet/online_tracker_detail.h"
 #include "pnpnet/tracks.h"
 
@@ -35,7 +36,7 @@ void TrackingLossConfig::validate() const {
 void TrackerCounters::add(const TrackerCounters& o) {
   frames += o.frames, births += o.births, matches += o.matches, sot_steps += o.sot_steps;
   births_beside_unmatched_track += o.births_beside_unmatched_track, newborns_merged += o.newborns_merged;
-  ended_sot_limit += o.ended_sot_limit, ended_no_candidate += o.ended_no_candidate;
+  ended_sot_limit += o.ended_sot_limit, ended_sot_lost += o.ended_sot_lost, ended_no_candidate += o.ended_no_candidate;
   ended_nms_by_younger += o.ended_nms_by_younger, ended_nms_by_older += o.ended_nms_by_older, ended_top_m += o.ended_top_m;
 }
 
@@ -47,6 +48,7 @@ std::vector<std::pair<std::string, int64_t>> TrackerCounters::items() const {
           {"births_beside_unmatched_track", births_beside_unmatched_track},
           {"newborns_merged", newborns_merged},
           {"ended_sot_limit", ended_sot_limit},
+          {"ended_sot_lost", ended_sot_lost},
           {"ended_no_candidate", ended_no_candidate},
           {"ended_nms_by_younger", ended_nms_by_younger},
           {"ended_nms_by_older", ended_nms_by_older},
@@ -108,7 +110,7 @@ std::vector<TrackReport> OnlineTracker<T>::step(const DetectorOutput<T>& out, co
   const std::vector<Row> ids = frame.labels ? identities(dets, log) : std::vector<Row>(dets.size(), kNone);  // also in memory frames
   Association a = associate(dets, det_xy, f_det, h, last_xy, origin_xy, log);
   if (training_) losses_.emplace_back("affinity", affinity_loss(dets, ids, a, log));
-  single_object_tracking(out.header, h, last_xy, origin_xy, a, log);
+  single_object_tracking(out.header, h, dets, last_xy, origin_xy, a, log);
   update_tracks(dets, det_xy, det_logit, ids, a, log);
   return refine_and_forecast(log);
 }
@@ -172,7 +174,11 @@ Var<T> OnlineTracker<T>::last_positions(const std::vector<OnlineTrack<T>>& track
 
 template <class T>
 Var<T> OnlineTracker<T>::pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
-  if (config_.pair_displacement == "last") return last_positions(tracks, world_to_ego);
+  return config_.pair_displacement == "last" ? last_positions(tracks, world_to_ego) : predicted_positions(tracks, world_to_ego);
+}
+
+template <class T>
+Var<T> OnlineTracker<T>::predicted_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const {
   // Note [Pair displacement]: the last position moved on at the fitted velocity for this frame's step.
   const Var<T> velocity = velocities(tracks, std::max<int64_t>(2, config_.forecast_velocity_frames));  // [M, 2] world, m/s
   Tensor<T> dt = Tensor<T>::zeros({int64_t(tracks.size()), 1});                                        // [M, 1] s since each last position
@@ -266,9 +272,11 @@ typename OnlineTracker<T>::Association OnlineTracker<T>::associate(const std::ve
   if (N == 0) return a;
   // The pairs: same class, and (tracking.gate_pairs) within the distance the maximum speed allows
   // in this time step plus a cell's diagonal, the bound single-object tracking searches within.
+  // tracking.gate_m > 0 replaces that bound by a fixed distance (Note [SOT switches]).
   std::vector<double> gate;  // [M] metres, over each track's time since its last position
   for (const OnlineTrack<T>& t : tracks_)
-    gate.push_back(config_.max_speed_kmh / 3.6 * seconds_since_last(t) + std::hypot(grid_.cell_x, grid_.cell_y));
+    gate.push_back(config_.gate_m > 0 ? config_.gate_m
+                                      : config_.max_speed_kmh / 3.6 * seconds_since_last(t) + std::hypot(grid_.cell_x, grid_.cell_y));
   const std::vector<int64_t> flat = log.decide(frame_, "pairs", [&] {
     std::vector<int64_t> chosen;
     for (int64_t i = 0; i < N; ++i)
@@ -338,11 +346,12 @@ Var<T> OnlineTracker<T>::affinity_loss(const std::vector<Detection>& dets, const
 }
 
 template <class T>
-void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, const Var<T>& origin_xy,
-                                              Association& a, DecisionLog& log) {
+void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>& h, const std::vector<Detection>& dets,
+                                              const Var<T>& last_xy, const Var<T>& origin_xy, Association& a, DecisionLog& log) {
   const TrackerFrame& info = memory_.back().info;
   a.sot_continued.assign(tracks_.size(), Var<T>());
   a.sot_logit.assign(tracks_.size(), Var<T>());
+  a.sot_lost.assign(tracks_.size(), 0);
   if (!config_.single_object_tracking) {  // Note [Ablation switches]
     if (training_) losses_.emplace_back("sot", zero_loss<T>());
     return;
@@ -354,11 +363,15 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
   for (size_t j = 0; j < tracks_.size(); ++j)
     if (a.track_matched[j] < 0) unmatched.push_back(int64_t(j));
   // The candidate cells of each unmatched track (flat: count, then row, column pairs), a decision
-  // of the weights through the track's last position.
+  // of the weights through the track's last (or predicted) position; Note [SOT switches].
+  const bool predicted = config_.sot_search == "predicted" && !unmatched.empty();
+  const Var<T> centre = predicted ? predicted_positions(tracks_, info.to_world.inverse()) : last_xy;  // [M, 2] ego
   const std::vector<int64_t> flat = log.decide(frame_, "sot_candidates", [&] {
     std::vector<int64_t> out;
     for (int64_t j : unmatched) {
-      const auto around = detail::cells_within(grid_, double(last_xy.value().at({j, 0})), double(last_xy.value().at({j, 1})), radius);
+      std::vector<std::pair<int64_t, int64_t>> around;
+      for (const auto& cell : detail::cells_within(grid_, double(centre.value().at({j, 0})), double(centre.value().at({j, 1})), radius))
+        if (!config_.sot_avoids_matches || !held_by_a_match(dets, a, tracks_[size_t(j)].class_index, cell)) around.push_back(cell);
       out.push_back(int64_t(around.size()));
       for (const auto& [row, col] : around) out.insert(out.end(), {row, col});
     }
@@ -385,24 +398,44 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
     const Var<T> f = observation_features(memory_.back().map, cand_xy, info);
     scores = model_.heads().pair_scores(f, h, IndexTensor::arange(K), oi, cand_xy - index_select(origin_xy, 0, oi));  // [K]
   }
+  // The best candidate of each track, or -1: none, or (tracking.sot_min_score) the best cell's
+  // header score below the threshold: the track is lost.
+  const int64_t pixels = grid_.rows * grid_.columns;
+  auto header_score = [&](const Detection& c) {
+    const T logit =
+        header.value().data()[(int64_t(c.class_index) * (kBoxParams + 1) + kBoxParams) * pixels + c.row * grid_.columns + c.column];
+    return 1 / (1 + std::exp(-double(logit)));
+  };
   const std::vector<int64_t> choice = log.decide(frame_, "sot", [&] {
     std::vector<int64_t> best;
     for (const auto& c : candidates) {
       int64_t b = -1;
       for (size_t k = 0; k < c.size(); ++k)
         if (b < 0 || scores.value().data()[c[k]] > scores.value().data()[c[size_t(b)]]) b = int64_t(k);
+      if (b >= 0 && config_.sot_min_score > 0 && header_score(cells[size_t(c[size_t(b)])]) < config_.sot_min_score) b = -1;
       best.push_back(b);
     }
     return best;
   });
   const Var<T> cand_logit = cell_logits(header, cells);  // [K]
-  for (size_t u = 0; u < unmatched.size(); ++u)
+  for (size_t u = 0; u < unmatched.size(); ++u) {
+    if (choice[u] < 0 && !candidates[u].empty()) a.sot_lost[size_t(unmatched[u])] = 1;
     if (choice[u] >= 0) {
       const IndexTensor chosen = IndexTensor::from_data({1}, {candidates[u][size_t(choice[u])]});
       a.sot_continued[size_t(unmatched[u])] = index_select(cand_xy, 0, chosen);
       a.sot_logit[size_t(unmatched[u])] = index_select(cand_logit, 0, chosen);
     }
+  }
   if (training_) losses_.emplace_back("sot", sot_loss(unmatched, candidates, cells, scores, log));
+}
+
+template <class T>
+bool OnlineTracker<T>::held_by_a_match(const std::vector<Detection>& dets, const Association& a, int32_t class_index,
+                                       std::pair<int64_t, int64_t> cell) const {
+  const double x = grid_.centre_x(cell.second), y = grid_.centre_y(cell.first);
+  for (size_t i = 0; i < dets.size(); ++i)
+    if (a.det_to_track[i] >= 0 && dets[i].class_index == class_index && box_contains(dets[i].box, x, y)) return true;
+  return false;
 }
 
 template <class T>
@@ -488,8 +521,11 @@ void OnlineTracker<T>::update_tracks(const std::vector<Detection>& dets, const V
       if (++t.sot_run <= config_.max_sot_frames && t.waypoints.back().frame > frame_ - config_.feature_memory)
         held_.push_back(std::move(t));
       continue;
+    } else if (a.sot_lost[j]) {
+      ++counters_.ended_sot_lost;  // its best SOT cell below tracking.sot_min_score
+      continue;
     } else {
-      ++counters_.ended_no_candidate;  // no candidate cell left on the grid
+      ++counters_.ended_no_candidate;  // no candidate cell left (off the grid, or every one held by a match)
       continue;
     }
     ++t.length;

@@ -14,7 +14,8 @@
 //               the header's offset; size and heading from the track).
 //   refinement  h over the updated tracks -> new score and offsets of the last T0 waypoints
 //               (frame t's axes), applied; the new score logit is MLP_refine's (with
-//               tracking.residual_score, plus the header's at the track's observation); rotated NMS on the new scores, top M per class; a
+//               tracking.residual_score, plus the header's at the track's observation, off the tape at SOT cells with
+//               tracking.sot_score_detached); rotated NMS on the new scores, top M per class; a
 //               track also ends after more than max_sot_frames consecutive SOT frames.
 //   forecast    MLP_predict(h) -> the next W positions relative to the current one moved on at the
 //               track's velocity (Note [Forecast on velocity]), frame t.
@@ -78,6 +79,24 @@
 //     every newborn (the reported score is unchanged), so a newborn never removes an older track.
 //   A third, a survivor of the NMS taking the id of an older track it removed, was measured
 //   too (a switch not kept) and lost: more false positives and swaps.
+// Note [SOT switches]
+//   Issue 25's hypothesis 4: single-object tracking searches around the last position (no
+//   motion), always continues, may land on an object a matched detection holds, and a track is
+//   re-matched within the speed bound (3.9 m at 10 Hz) where the KF gates at 2 m around its
+//   prediction. Four switches, each off by default, evaluation- and training-time alike (their
+//   choices are part of the recorded "pairs", "sot_candidates" and "sot" decisions):
+//   * tracking.sot_search "predicted": the SOT disc is centred on the track's constant-velocity
+//     prediction (Note [Pair displacement]'s fit over forecast_velocity_frames positions), not on
+//     its last position; the radius stays max speed x dt;
+//   * tracking.sot_avoids_matches: no candidate cell whose centre lies inside the box of a
+//     detection of the track's class matched to another track at this frame (a track with no
+//     candidate left ends, counted as ended_no_candidate);
+//   * tracking.sot_min_score s > 0: when the best candidate's header score (the sigmoid of the
+//     class logit at that cell) is below s the track is lost and ends (ended_sot_lost);
+//   * tracking.gate_m g > 0: a detection pairs with a track within g of its last position, in
+//     place of the speed bound (with gate_pairs).
+//   A fifth, on the score (hypothesis 7), is tracking.sot_score_detached (pnpnet.h). Measured:
+//   README, "What costs PnPNet AMOTA against the KF".
 // Note [Ablation switches]
 //   The paper's Table 4 removes one module at a time; each tracking.* switch below removes only
 //   its own (tests/train/test_ablations.cpp), and a removed module's loss term is logged as 0:
@@ -191,7 +210,8 @@ struct TrackerCounters {
   int64_t births_beside_unmatched_track = 0;  // a newborn within identity_gate_m of a track of its class left unmatched this frame
   int64_t newborns_merged = 0;                // taken as an SOT-continued track's observation (tracking.merge_newborns)
   int64_t ended_sot_limit = 0;                // more than max_sot_frames consecutive SOT frames
-  int64_t ended_no_candidate = 0;             // no SOT cell left on the grid
+  int64_t ended_sot_lost = 0;                 // its best SOT cell's header score below tracking.sot_min_score
+  int64_t ended_no_candidate = 0;             // no SOT cell left (off the grid, or tracking.sot_avoids_matches)
   int64_t ended_nms_by_younger = 0;           // removed by the NMS for a younger track overlapping it
   int64_t ended_nms_by_older = 0;             // removed by the NMS for an older (or as old) track overlapping it
   int64_t ended_top_m = 0;                    // past the top M of its class without an overlap
@@ -223,6 +243,7 @@ class OnlineTracker {
     Var<T> scores;                              // [P + N] pair affinities, then the newborn column
     std::vector<Var<T>> sot_continued;          // [M] the SOT position [1, 2] ego, undefined when none
     std::vector<Var<T>> sot_logit;              // [M] the header's logit [1] at the SOT cell
+    std::vector<uint8_t> sot_lost;              // [M] SOT gave the track up (tracking.sot_min_score)
   };
   Var<T> cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const;  // [K, 2] ego
   Var<T> cell_logits(const Var<T>& header, const std::vector<Detection>& cells) const;     // [K] the class's score logit
@@ -230,6 +251,7 @@ class OnlineTracker {
   Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
   Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
   Var<T> pair_origins(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;    // [M, 2] Note [Pair displacement]
+  Var<T> predicted_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2] moved on for this step
   double seconds_since_last(const OnlineTrack<T>& track) const;  // from its last waypoint to this frame (the frame's dt when continued)
   // [M, 2] world axes, m/s: the least-squares velocity of each track's last `frames` positions (Note [Forecast on velocity]).
   Var<T> velocities(const std::vector<OnlineTrack<T>>& tracks, int64_t frames) const;
@@ -238,8 +260,12 @@ class OnlineTracker {
   Association associate(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& f_det, const Var<T>& h,
                         const Var<T>& last_xy, const Var<T>& origin_xy, DecisionLog& log);
   Var<T> affinity_loss(const std::vector<Detection>& dets, const std::vector<Row>& ids, const Association& a, DecisionLog& log) const;
-  void single_object_tracking(const Var<T>& header, const Var<T>& h, const Var<T>& last_xy, const Var<T>& origin_xy, Association& a,
-                              DecisionLog& log);
+  void single_object_tracking(const Var<T>& header, const Var<T>& h, const std::vector<Detection>& dets, const Var<T>& last_xy,
+                              const Var<T>& origin_xy, Association& a, DecisionLog& log);
+  // tracking.sot_avoids_matches: whether the cell (row, column)'s centre lies inside the box of a
+  // detection of this class matched to a track at this frame.
+  bool held_by_a_match(const std::vector<Detection>& dets, const Association& a, int32_t class_index,
+                       std::pair<int64_t, int64_t> cell) const;
   Var<T> sot_loss(const std::vector<int64_t>& unmatched, const std::vector<std::vector<int64_t>>& candidates,
                   const std::vector<Detection>& cells, const Var<T>& scores, DecisionLog& log) const;
   void update_tracks(const std::vector<Detection>& dets, const Var<T>& det_xy, const Var<T>& det_logit, const std::vector<Row>& ids,

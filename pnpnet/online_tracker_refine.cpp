@@ -55,8 +55,12 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
       for (const char* name : {"refine_score", "refine_reg", "predict"}) losses_.emplace_back(name, zero_loss<T>());
     return {};
   }
-  const Var<T> h = trajectory_features(tracks_);                    // [M, H], frame t included
-  const Var<T> score = apply_refinement(model_.heads().refine(h));  // [M]
+  const Var<T> h = trajectory_features(tracks_);  // [M, H], frame t included
+  Refinement<T> refinement = model_.heads().refine(h);
+  // tracking.score_feature_detached: the score from MLP_refine over h off the tape, so the score
+  // loss trains MLP_refine alone (hypotheses 2 and 3); the offsets keep h's gradient.
+  if (config_.score_feature_detached) refinement.score = model_.heads().refine(h.detach()).score;
+  const Var<T> score = apply_refinement(refinement);  // [M]
   if (training_) refinement_losses(score, log);
   const std::vector<int64_t> kept = keep_tracks(log);
   const int64_t K = int64_t(kept.size());
@@ -117,8 +121,12 @@ template <class T>
 Var<T> OnlineTracker<T>::apply_refinement(const Refinement<T>& refinement) {
   const TrackerFrame& info = memory_.back().info;
   const int64_t M = int64_t(tracks_.size()), T0 = config_.heads.refine_waypoints;
-  std::vector<Var<T>> base;  // per track: [1] the header's logit at its observation
-  for (const OnlineTrack<T>& t : tracks_) base.push_back(t.waypoints.back().logit);
+  std::vector<Var<T>>
+      base;  // per track: [1] the header's logit at its observation (tracking.sot_score_detached: off the tape at SOT cells)
+  for (const OnlineTrack<T>& t : tracks_) {
+    const Waypoint<T>& w = t.waypoints.back();
+    base.push_back(config_.sot_score_detached && w.from_sot ? w.logit.detach() : w.logit);
+  }
   Var<T> score = refinement.score;  // [M] the tracks' new logits
   if (!config_.rescore)             // Note [Ablation switches]: the observation's score
     score = concat(base, 0);

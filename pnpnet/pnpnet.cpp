@@ -26,6 +26,10 @@ void TrackerConfig::validate() const {
   PNP_CHECK(identity_gate_m > 0, "'tracking.identity_gate_m' must be > 0, got ", identity_gate_m);
   PNP_CHECK(pair_displacement == "predicted" || pair_displacement == "last",
             "'tracking.pair_displacement' must be \"predicted\" or \"last\", got \"", pair_displacement, "\"");
+  PNP_CHECK(sot_search == "predicted" || sot_search == "last", "'tracking.sot_search' must be \"predicted\" or \"last\", got \"",
+            sot_search, "\"");
+  PNP_CHECK(sot_min_score >= 0 && sot_min_score < 1, "'tracking.sot_min_score' must be in [0, 1), got ", sot_min_score);
+  PNP_CHECK(gate_m >= 0, "'tracking.gate_m' must be >= 0 (0: the speed bound), got ", gate_m);
 }
 
 Pose2 Pose2::from_rigid(const RigidTransform& m) {

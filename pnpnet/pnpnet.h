@@ -56,6 +56,14 @@ struct TrackerConfig {
   // A track's new score logit is MLP_refine's score plus the header's logit at its observation
   // (decision: re-scoring as a residual on the detector's calibrated score); false: MLP_refine's alone.
   bool residual_score = true;
+  // With residual_score: an SOT step's header logit enters the track's score off the tape, so the
+  // score loss does not train the header at SOT cells (issue 25's hypothesis 7: there it pushed up
+  // the header's score on occluded cars, against the detection loss); off by default (measured: README).
+  bool sot_score_detached = false;
+  // MLP_refine's score reads the trajectory feature h off the tape: the score loss trains MLP_refine
+  // alone, not the LSTM, the features or the positions h is read from, which then serve the
+  // association, SOT and the forecast (issue 25's hypotheses 2 and 3); off by default (measured: README).
+  bool score_feature_detached = false;
   // Forecasts start from constant velocity (decision, measured; Note [Forecast on velocity] in
   // online_tracker.h): MLP_predict's waypoints are added to the track's motion at the
   // least-squares velocity of its last `forecast_velocity_frames` positions (values above T + 1 use
@@ -67,6 +75,12 @@ struct TrackerConfig {
   // decision, measured; Note [Forecast on velocity]).
   bool forecast_detached_origin = true;
   double identity_gate_m = 2.0;  // training: a detection stands for the ground-truth object within this centre distance
+  // Issue 25's single-object-tracking switches (hypothesis 4; Note [SOT switches] in
+  // online_tracker.h), off by default (measured: README, "What costs PnPNet AMOTA against the KF"):
+  std::string sot_search = "last";  // the SOT disc's centre: the "last" position or the "predicted" one (Note [Pair displacement]'s fit)
+  bool sot_avoids_matches = false;  // no SOT cell inside the box of a detection matched to a track at this frame
+  double sot_min_score = 0;         // an SOT step whose cell's header score is below this ends the track (0: never)
+  double gate_m = 0;                // with gate_pairs: pairs within this distance of the track's last position (0: the speed bound)
   // The Table 4 ablations (Note [Ablation switches] in online_tracker.h), each removing one module; all on by default.
   bool motion_feature = true;          // object and ego velocity enter MLP_merge
   bool single_object_tracking = true;  // an unmatched track is continued by SOT (false: it waits for a later match)

@@ -45,6 +45,7 @@ pnp_add_test(NAME test_tracker_eval SOURCES ${T}/test_tracker_eval.cpp LIBS pnp_
 pnp_add_test(NAME test_clear_mot SOURCES ${T}/test_clear_mot.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_hota SOURCES ${T}/test_hota.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_score_separation SOURCES ${T}/test_score_separation.cpp LIBS pnp_train LABELS unit)
+pnp_add_test(NAME test_sot_switches SOURCES ${T}/test_sot_switches.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_whole_loop SOURCES ${T}/test_whole_loop.cpp LIBS pnp_train LABELS gradcheck)
 pnp_add_test(NAME test_ablations SOURCES ${T}/test_ablations.cpp LIBS pnp_train LABELS unit)
 pnp_add_test(NAME test_forecast_targets SOURCES ${T}/test_forecast_targets.cpp LIBS pnp_train LABELS unit gradcheck)

@@ -1,4 +1,4 @@
-// Rotated-box BEV geometry against overlaps computed by hand, and rotated NMS.
+// Rotated-box BEV geometry against overlaps computed by hand, point containment, and rotated NMS.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -78,4 +78,16 @@ TEST(BoxGeometry, RotatedNms) {
   EXPECT_EQ(rotated_nms(boxes, {0.9, 0.95, 0.5, 0.4}, 0.1, 2), (std::vector<int64_t>{1, 2}));
   EXPECT_EQ(rotated_nms(boxes, {0.5, 0.5, 0.5, 0.5}, 0.1), (std::vector<int64_t>{0, 2, 3}));  // ties: lower index first
   EXPECT_TRUE(rotated_nms({}, {}, 0.1).empty());
+}
+
+// A 4 m x 2 m box heading 90 degrees: its length runs along y.
+TEST(BoxGeometry, ContainsAPointInItsOwnAxes) {
+  const BevBox b{1, 2, 2, 4, M_PI / 2};
+  EXPECT_TRUE(box_contains(b, 1, 2));
+  EXPECT_TRUE(box_contains(b, 1.9, 3.9));
+  EXPECT_TRUE(box_contains(b, 0, 0));  // a corner, on the edge
+  EXPECT_FALSE(box_contains(b, 2.1, 2));
+  EXPECT_FALSE(box_contains(b, 1, 4.1));
+  EXPECT_FALSE(box_contains(b, 2.5, 2.5));  // inside were the box heading along x
+  EXPECT_TRUE(box_contains(BevBox{1, 2, 2, 4, 0}, 2.5, 2.5));
 }

@@ -14,7 +14,8 @@
 // the older track; a forecast from a detached origin moves no position; and the whole loop
 // gradient-checked once more with the default switches (the true_track score target with a false track);
 // a false detection's affinity term (tracking_loss.false_detections "newborn"), gradient-checked;
-// the refined score by binary cross-entropy (tracking_loss.score_loss "bce"), gradient-checked.
+// the refined score by binary cross-entropy (tracking_loss.score_loss "bce"), gradient-checked;
+// the score off the trajectory feature (tracking.score_feature_detached).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -447,6 +448,32 @@ TEST(OnlineTracker, ADetachedForecastOriginLeavesThePositionsAlone) {
   };
   EXPECT_GT(refine_gradient(false), 0.0);
   EXPECT_EQ(refine_gradient(true), 0.0);
+}
+
+// tracking.score_feature_detached: the score loss trains MLP_refine but reaches neither the
+// LSTM nor MLP_merge before it (and without the switch it reaches the LSTM).
+TEST(OnlineTracker, ADetachedScoreFeatureLeavesTheTrajectoryFeatureAlone) {
+  auto gradient = [](bool detached, const std::string& group) {
+    Scenario s = scenario();
+    s.tracker.score_feature_detached = detached;
+    TrackingLossConfig loss = iou_ranking();
+    loss.score_loss = "bce";  // a term with a gradient at every track
+    FirstFrame first(s, loss, 8);
+    for (const auto& [name, term] : first.tracker.losses())
+      if (name == "refine_score") {
+        EXPECT_GT(term.item(), 0.0);
+        term.backward();
+      }
+    double sum = 0;
+    for (auto& [name, p] : first.model.named_parameters())
+      if (name.rfind(group, 0) == 0 && p->has_grad())
+        for (int64_t i = 0; i < p->grad().numel(); ++i) sum += std::abs(p->grad().data()[i]);
+    return sum;
+  };
+  EXPECT_GT(gradient(false, "tracking.lstm"), 0.0);
+  EXPECT_EQ(gradient(true, "tracking.lstm"), 0.0);
+  EXPECT_EQ(gradient(true, "tracking.merge"), 0.0);  // the header still gets the residual logit's gradient
+  EXPECT_GT(gradient(true, "tracking.refine"), 0.0);
 }
 
 // The loop's defaults, the "true_track" score target included (B's object moved 6 m off its SOT
