@@ -72,6 +72,8 @@ def main():
         variants = [("as trained", {})]
         for v in a.variant:
             name, _, text = v.partition("=")
+            if name in (n for n, _ in variants):
+                sys.exit("eval_switches: --variant %s: that name is taken (the 'as trained' row always runs first); name it otherwise" % name)
             try:
                 variants.append((name, json.loads(text)))
             except json.JSONDecodeError as e:

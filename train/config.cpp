@@ -31,9 +31,9 @@ PNP_CONFIG_KEYS(ModelConfig, kind, classes, backbone, header, forecast_header)
 PNP_CONFIG_KEYS(TrackHeadsConfig, object_feature, merge_hidden, trajectory_feature, pair_hidden, unary_hidden, refine_hidden,
                 predict_hidden, refine_waypoints, zero_init_outputs)
 PNP_CONFIG_KEYS(TrackerConfig, heads, track_length, feature_memory, max_speed_kmh, nms_iou, max_tracks, max_sot_frames, merge_newborns,
-                nms_prefers_older, gate_pairs, pair_displacement, residual_score, sot_score_detached, score_feature_detached, forecast_velocity_frames, forecast_detached_origin,
-                identity_gate_m, sot_search, sot_avoids_matches, sot_min_score, gate_m, motion_feature, single_object_tracking, rescore,
-                refine_offsets)
+                nms_prefers_older, gate_pairs, pair_displacement, residual_score, sot_score_detached, score_feature_detached,
+                forecast_velocity_frames, forecast_detached_origin, identity_gate_m, sot_search, sot_avoids_matches, sot_min_score, gate_m,
+                motion_feature, single_object_tracking, rescore, refine_offsets)
 PNP_CONFIG_KEYS(TrackingLossConfig, margin, detect, affinity, sot, refine_score, refine_reg, predict, score_target, score_loss,
                 false_detections)
 PNP_CONFIG_KEYS(TargetConfig, positive_iou, negative_iou, best_cell_positive)

@@ -29,15 +29,15 @@
 
 namespace pnp {
 
-namespace {
-
-namespace fs = std::filesystem;
-
 std::string checkpoint_name(int64_t step) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "step_%08lld.h5", (long long)step);
   return buf;
 }
+
+namespace {
+
+namespace fs = std::filesystem;
 
 // The newest checkpoint of a run folder, "" when there is none.
 std::string newest_checkpoint(const fs::path& dir) {

@@ -45,4 +45,7 @@ struct TrainResult {
 
 TrainResult run_training(const TrainOptions& options);
 
+// A run's checkpoint file name at `step`: step_%08d.h5 (RUN_DIR/checkpoints/).
+std::string checkpoint_name(int64_t step);
+
 }  // namespace pnp

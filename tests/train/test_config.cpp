@@ -12,6 +12,7 @@
 #include "layers/checkpoint.h"
 #include "train/config.h"
 #include "train/detector_eval.h"
+#include "train/trainer.h"
 
 using namespace pnp;
 using pnp::testing::error_of;
@@ -104,10 +105,9 @@ TEST(Config, EachAblationDiffersFromTheFullModelInItsSwitchAlone) {
     return j;
   };
   Json base = read(dir + "synthetic_pnpnet.json");
-  char checkpoint[64];  // the last checkpoint of the detector phase
-  std::snprintf(checkpoint, sizeof checkpoint, "step_%08lld.h5", static_cast<long long>(base["train"]["detector_steps"].get<int64_t>()));
+  const std::string checkpoint = checkpoint_name(base["train"]["detector_steps"].get<int64_t>());  // the detector phase's last
   base["train"]["detector_steps"] = 0;
-  base["train"]["init_from"] = std::string("runs/reproduce/pnpnet_seed0/checkpoints/") + checkpoint;
+  base["train"]["init_from"] = "runs/reproduce/pnpnet_seed0/checkpoints/" + checkpoint;
   base["train"]["init_modules"] = {"backbone", "header"};  // the detector alone: the tracking heads start from the seed
   const Json full = read(dir + "ablations/full.json");
   EXPECT_EQ(full, base);
