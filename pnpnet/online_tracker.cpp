@@ -356,27 +356,17 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
     if (training_) losses_.emplace_back("sot", zero_loss<T>());
     return;
   }
-  const double radius = config_.max_speed_kmh / 3.6 * info.dt_s;
   std::vector<Detection> cells;
   std::vector<int64_t> owner, unmatched;
   std::vector<std::vector<int64_t>> candidates;  // per unmatched track: indices into cells
   for (size_t j = 0; j < tracks_.size(); ++j)
     if (a.track_matched[j] < 0) unmatched.push_back(int64_t(j));
-  // The candidate cells of each unmatched track (flat: count, then row, column pairs), a decision
-  // of the weights through the track's last (or predicted) position; Note [SOT switches].
-  const bool predicted = config_.sot_search == "predicted" && !unmatched.empty();
-  const Var<T> centre = predicted ? predicted_positions(tracks_, info.to_world.inverse()) : last_xy;  // [M, 2] ego
-  const std::vector<int64_t> flat = log.decide(frame_, "sot_candidates", [&] {
-    std::vector<int64_t> out;
-    for (int64_t j : unmatched) {
-      std::vector<std::pair<int64_t, int64_t>> around;
-      for (const auto& cell : detail::cells_within(grid_, double(centre.value().at({j, 0})), double(centre.value().at({j, 1})), radius))
-        if (!config_.sot_avoids_matches || !held_by_a_match(dets, a, tracks_[size_t(j)].class_index, cell)) around.push_back(cell);
-      out.push_back(int64_t(around.size()));
-      for (const auto& [row, col] : around) out.insert(out.end(), {row, col});
-    }
-    return out;
-  });
+  // Note [SOT switches]: the disc around the last position, or around the predicted one (the pair
+  // origin when that is the prediction too).
+  Var<T> centre = last_xy;  // [M, 2] ego
+  if (config_.sot_search == "predicted" && !unmatched.empty())
+    centre = config_.pair_displacement == "predicted" ? origin_xy : predicted_positions(tracks_, info.to_world.inverse());
+  const std::vector<int64_t> flat = log.decide(frame_, "sot_candidates", [&] { return sot_candidate_cells(unmatched, centre, dets, a); });
   size_t at = 0;
   for (int64_t j : unmatched) {
     candidates.emplace_back();
@@ -427,6 +417,21 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
     }
   }
   if (training_) losses_.emplace_back("sot", sot_loss(unmatched, candidates, cells, scores, log));
+}
+
+template <class T>
+std::vector<int64_t> OnlineTracker<T>::sot_candidate_cells(const std::vector<int64_t>& unmatched, const Var<T>& centre,
+                                                           const std::vector<Detection>& dets, const Association& a) const {
+  const double radius = config_.max_speed_kmh / 3.6 * memory_.back().info.dt_s;
+  std::vector<int64_t> flat;
+  for (int64_t j : unmatched) {
+    std::vector<std::pair<int64_t, int64_t>> around;
+    for (const auto& cell : detail::cells_within(grid_, double(centre.value().at({j, 0})), double(centre.value().at({j, 1})), radius))
+      if (!config_.sot_avoids_matches || !held_by_a_match(dets, a, tracks_[size_t(j)].class_index, cell)) around.push_back(cell);
+    flat.push_back(int64_t(around.size()));
+    for (const auto& [row, col] : around) flat.insert(flat.end(), {row, col});
+  }
+  return flat;
 }
 
 template <class T>

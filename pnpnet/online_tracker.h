@@ -262,6 +262,10 @@ class OnlineTracker {
   Var<T> affinity_loss(const std::vector<Detection>& dets, const std::vector<Row>& ids, const Association& a, DecisionLog& log) const;
   void single_object_tracking(const Var<T>& header, const Var<T>& h, const std::vector<Detection>& dets, const Var<T>& last_xy,
                               const Var<T>& origin_xy, Association& a, DecisionLog& log);
+  // The SOT decision "sot_candidates": for each unmatched track its cells within max speed x dt of
+  // its centre [M, 2] (Note [SOT switches]), flat: a count, then (row, column) pairs.
+  std::vector<int64_t> sot_candidate_cells(const std::vector<int64_t>& unmatched, const Var<T>& centre, const std::vector<Detection>& dets,
+                                           const Association& a) const;
   // tracking.sot_avoids_matches: whether the cell (row, column)'s centre lies inside the box of a
   // detection of this class matched to a track at this frame.
   bool held_by_a_match(const std::vector<Detection>& dets, const Association& a, int32_t class_index,

@@ -58,7 +58,8 @@ std::vector<TrackReport> OnlineTracker<T>::refine_and_forecast(DecisionLog& log)
   const Var<T> h = trajectory_features(tracks_);  // [M, H], frame t included
   Refinement<T> refinement = model_.heads().refine(h);
   // tracking.score_feature_detached: the score from MLP_refine over h off the tape, so the score
-  // loss trains MLP_refine alone (hypotheses 2 and 3); the offsets keep h's gradient.
+  // loss reaches MLP_refine (and the residual's header logit) but not h (hypotheses 2 and 3); the
+  // offsets keep h's gradient.
   if (config_.score_feature_detached) refinement.score = model_.heads().refine(h.detach()).score;
   const Var<T> score = apply_refinement(refinement);  // [M]
   if (training_) refinement_losses(score, log);

@@ -57,12 +57,15 @@ struct TrackerConfig {
   // (decision: re-scoring as a residual on the detector's calibrated score); false: MLP_refine's alone.
   bool residual_score = true;
   // With residual_score: an SOT step's header logit enters the track's score off the tape, so the
-  // score loss does not train the header at SOT cells (issue 25's hypothesis 7: there it pushed up
-  // the header's score on occluded cars, against the detection loss); off by default (measured: README).
+  // score loss does not reach the header's score channel at SOT cells (issue 25's hypothesis 7:
+  // there it pushed up the header's score on occluded cars, against the detection loss; the SOT
+  // position, from the header's offsets, still reaches the score through h); off by default
+  // (measured: README).
   bool sot_score_detached = false;
   // MLP_refine's score reads the trajectory feature h off the tape: the score loss trains MLP_refine
-  // alone, not the LSTM, the features or the positions h is read from, which then serve the
-  // association, SOT and the forecast (issue 25's hypotheses 2 and 3); off by default (measured: README).
+  // (and, with residual_score, the header's logit at each observation), not the LSTM, MLP_merge, the
+  // features or the positions h is read from, which then serve the association, SOT and the
+  // forecast (issue 25's hypotheses 2 and 3); off by default (measured: README).
   bool score_feature_detached = false;
   // Forecasts start from constant velocity (decision, measured; Note [Forecast on velocity] in
   // online_tracker.h): MLP_predict's waypoints are added to the track's motion at the
