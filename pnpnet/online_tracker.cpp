@@ -146,12 +146,17 @@ Var<T> OnlineTracker<T>::cell_positions(const Var<T>& header, const std::vector<
 }
 
 template <class T>
+int64_t OnlineTracker<T>::logit_index(const Detection& cell) const {
+  const int64_t pixels = grid_.rows * grid_.columns;
+  return (int64_t(cell.class_index) * (kBoxParams + 1) + kBoxParams) * pixels + cell.row * grid_.columns + cell.column;
+}
+
+template <class T>
 Var<T> OnlineTracker<T>::cell_logits(const Var<T>& header, const std::vector<Detection>& cells) const {
-  const int64_t K = int64_t(cells.size()), pixels = grid_.rows * grid_.columns;
+  const int64_t K = int64_t(cells.size());
   if (K == 0) return Var<T>();
   std::vector<int64_t> index;
-  for (const Detection& d : cells)
-    index.push_back((int64_t(d.class_index) * (kBoxParams + 1) + kBoxParams) * pixels + d.row * grid_.columns + d.column);
+  for (const Detection& d : cells) index.push_back(logit_index(d));
   return index_select(reshape(header, {header.value().numel()}), 0, IndexTensor::from_data({K}, index));  // [K]
 }
 
@@ -390,12 +395,7 @@ void OnlineTracker<T>::single_object_tracking(const Var<T>& header, const Var<T>
   }
   // The best candidate of each track, or -1: none, or (tracking.sot_min_score) the best cell's
   // header score below the threshold: the track is lost.
-  const int64_t pixels = grid_.rows * grid_.columns;
-  auto header_score = [&](const Detection& c) {
-    const T logit =
-        header.value().data()[(int64_t(c.class_index) * (kBoxParams + 1) + kBoxParams) * pixels + c.row * grid_.columns + c.column];
-    return 1 / (1 + std::exp(-double(logit)));
-  };
+  auto header_score = [&](const Detection& c) { return 1 / (1 + std::exp(-double(header.value().data()[logit_index(c)]))); };
   const std::vector<int64_t> choice = log.decide(frame_, "sot", [&] {
     std::vector<int64_t> best;
     for (const auto& c : candidates) {

@@ -247,6 +247,7 @@ class OnlineTracker {
   };
   Var<T> cell_positions(const Var<T>& header, const std::vector<Detection>& cells) const;  // [K, 2] ego
   Var<T> cell_logits(const Var<T>& header, const std::vector<Detection>& cells) const;     // [K] the class's score logit
+  int64_t logit_index(const Detection& cell) const;  // where the cell's class logit lies in the flat header [7 C H W]
   Var<T> observation_features(const Var<T>& map, const Var<T>& ego_xy, const TrackerFrame& info) const;
   Var<T> trajectory_features(const std::vector<OnlineTrack<T>>& tracks) const;                        // [M, H]
   Var<T> last_positions(const std::vector<OnlineTrack<T>>& tracks, const Pose2& world_to_ego) const;  // [M, 2]
