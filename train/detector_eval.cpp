@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <unordered_map>
 
 #include "autograd/atomic_file.h"
 #include "autograd/error.h"
@@ -114,9 +115,10 @@ std::vector<Detection> forecast_detections(WoTrackNet<float>& model, const ClipF
 struct SplitOutputs {
   DetectionResults detections;
   TrackingResults tracks;
-  std::vector<std::vector<ForecastBox>> predictions;  // [class] every frame's system boxes
-  std::vector<std::vector<FutureTruth>> truth;        // [class]
-  std::vector<ScoredTrackBox> scored;                 // every track's box at the keyframes, submitted or not
+  std::vector<std::vector<ForecastBox>> predictions;          // [class] every frame's system boxes
+  std::vector<std::vector<FutureTruth>> truth;                // [class]
+  std::vector<ScoredTrackBox> scored;                         // every track's box at the keyframes, submitted or not
+  std::unordered_map<std::string, int64_t> last_observed_us;  // a track's (scene-id) last frame with a detection
   int64_t frames = 0;
 };
 
@@ -125,6 +127,14 @@ double submitted_score(const TrackOutput& t, const std::string& policy) {
   if (policy == "detection") return t.detection_score;
   if (policy == "fused") return fused_score(t.detection_score, t.state.score);
   return t.state.score;
+}
+
+// Whether a frame without a detection lies within results.submit_coasted_s of its track's last
+// observed frame (submitted then).
+bool in_coasted_tail(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
+  if (results.submit_coasted_s <= 0) return false;
+  const auto last = out.last_observed_us.find(scene + "-" + std::to_string(t.track_id));
+  return last != out.last_observed_us.end() && double(t.state.timestamp_us - last->second) <= 1e6 * results.submit_coasted_s;
 }
 
 // Whether a track's box at a keyframe is a true one: a ground-truth box of its class with LiDAR
@@ -168,6 +178,9 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
           {{out.frames, d.box, d.score}, i < forecasts.size() ? forecasts[i] : ForecastBox{}.future});
     }
   }
+  if (tracks)
+    for (const TrackOutput& t : *tracks)
+      if (t.state.observed) out.last_observed_us[scene + "-" + std::to_string(t.track_id)] = t.state.timestamp_us;
   if (!frame.frame.is_keyframe) return;
   out.detections.sample_order.push_back(token);
   auto& det_boxes = out.detections.boxes[token];
@@ -189,7 +202,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     if (std::hypot(ego.x, ego.y) < class_range_m(name))
       out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
-    if (!t.state.observed && !rc.results.submit_coasted_tracks) continue;
+    if (!t.state.observed && !rc.results.submit_coasted_tracks && !in_coasted_tail(t, scene, rc.results, out)) continue;
     const double score = submitted_score(t, rc.results.track_score);
     if (score < rc.results.min_box_score) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
@@ -213,7 +226,7 @@ void pnpnet_frame(OnlinePnPNet<float>& pnpnet, const ClipFrame& frame, bool firs
     TrackOutput t;
     t.track_id = r.id, t.class_index = r.class_index, t.detection = int64_t(detections.size());
     t.state.timestamp_us = info.timestamp_us, t.state.box = r.box_world, t.state.score = r.score;
-    t.state.observed = !r.from_sot;  // SOT frames are submitted as the KF's coasted ones are (results.submit_coasted_tracks)
+    t.state.observed = !r.from_sot;  // SOT frames are submitted as the KF's coasted ones are (results.submit_coasted_*)
     t.detection_score = r.detection_score;
     const double c = info.to_world.cos_yaw, s = info.to_world.sin_yaw;  // ego axes -> global axes
     t.state.vx = c * r.vx_ego - s * r.vy_ego, t.state.vy = s * r.vx_ego + c * r.vy_ego;

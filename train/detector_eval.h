@@ -8,10 +8,11 @@
 //     results files] (train/nusc_eval.h): with a tracker, a detection's velocity is that of the
 //     track it updated or started, and its attribute follows that speed;
 //   * DIR/results_nusc_track.json (with a tracker): the confirmed tracks at the keyframes. Coasted
-//     boxes (frames without a detection) are left out unless results.submit_coasted_tracks: the
-//     devkit gives every box its track's mean score, so no threshold would remove a coasted tail
-//     after an object is really gone, and it interpolates a track's gaps between observed boxes
-//     anyway;
+//     boxes (frames without a detection; PnPNet's SOT frames) are left out unless
+//     results.submit_coasted_tracks (all) or results.submit_coasted_s (those at most that long after
+//     the track's last observed frame): the devkit gives every box its track's mean score, so no
+//     threshold would remove a coasted tail after an object is really gone, and it interpolates a
+//     track's gaps between observed boxes anyway;
 //   * DIR/metrics.json: nuScenes detection AP (nusc_eval.h), tracking metrics (nusc_tracking.h),
 //     and the system metrics over every 10 Hz frame on all objects (forecast_metrics.h: of the
 //     tracks, with their constant-velocity forecasts, or of the detections: with the w/o-track

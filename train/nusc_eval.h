@@ -75,6 +75,12 @@ struct ResultsConfig {
   double moving_speed_mps = 0.2;
   // Tracking submissions: also the boxes of frames a track coasted through (train/detector_eval.h).
   bool submit_coasted_tracks = false;
+  // Tracking submissions: the boxes of frames without a detection (the KF's coasted frames,
+  // PnPNet's SOT ones) at most this many seconds after their track's last observed frame are
+  // submitted too (0: none; submit_coasted_tracks: all). The strongest nuScenes trackers output a
+  // short coasted tail and let the devkit interpolate the gaps (issue 25's output policy, for both
+  // trackers; off by default, measured: README, "What costs PnPNet AMOTA against the KF").
+  double submit_coasted_s = 0;
   // Tracking submissions: a box whose own submitted score (results.track_score's, before the
   // devkit replaces it by its track's mean) is below this is left out; 0 keeps every box. The
   // devkit interpolates a track's gaps, so a box left out inside a track comes back interpolated

@@ -70,6 +70,19 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const int64_t observed = count(tracking_results_from_json(read_results_json(observed_path), observed_path));
   const int64_t with_coasted = count(tracking_results_from_json(read_results_json(coasted_path), coasted_path));
   EXPECT_GT(with_coasted, observed);
+  // results.submit_coasted_s: only the coasted boxes at most that long after their track's last
+  // detection, so more than the observed boxes and fewer than every coasted one.
+  config["results"]["submit_coasted_tracks"] = false;
+  config["results"]["submit_coasted_s"] = 0.5;
+  std::ofstream(config_path) << config.dump();
+  options.out_dir = root + "/eval_tail";
+  evaluate_detector(options);
+  const std::string tail_path = options.out_dir + "/results_nusc_track.json";
+  const int64_t with_tail = count(tracking_results_from_json(read_results_json(tail_path), tail_path));
+  EXPECT_GT(with_tail, observed);
+  EXPECT_LT(with_tail, with_coasted);
+  config["results"]["submit_coasted_s"] = 0;
+  config["results"]["submit_coasted_tracks"] = true;
   // results.min_box_score leaves out the boxes whose submitted score is below it: with the
   // detection's score submitted, a coasted box has none (0) and every oracle detection scores 1, so
   // exactly the observed boxes remain.
