@@ -48,8 +48,8 @@ PNP_CONFIG_KEYS(KfTrackerConfig, lifecycle, kalman, cost, gate_m, min_iou, coast
 PNP_CONFIG_KEYS(TrainConfig, steps, clip_length, lr, lr_milestones, lr_decay, warmup_steps, grad_clip, seed, log_every, checkpoint_every,
                 augment, init_from, init_modules, detector_steps, detector_lr_scale, batch_clips, memory_frames, tape_frames,
                 collective_timeout_s, exchange_bucket_floats)
-PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks, submit_coasted_s, min_box_score,
-                track_score)
+PNP_CONFIG_KEYS(ResultsConfig, box_height_m, velocity_prior_mps, moving_speed_mps, submit_coasted_tracks, submit_coasted_s,
+                coasted_score_decay, min_box_score, track_score)
 PNP_CONFIG_KEYS(RunConfig, data, voxels, model, targets, loss, decode, predict, tracking, tracking_loss, tracker, train, results)
 
 Json default_config() { return Json(RunConfig{}); }
@@ -186,6 +186,8 @@ void validate(const RunConfig& c, const std::string& where) {
   PNP_CHECK(c.results.track_score == "tracker" || c.results.track_score == "detection" || c.results.track_score == "fused", where,
             ": 'results.track_score' must be \"tracker\", \"detection\" or \"fused\", got \"", c.results.track_score, "\"");
   PNP_CHECK(c.results.submit_coasted_s >= 0, where, ": 'results.submit_coasted_s' must be >= 0 seconds, got ", c.results.submit_coasted_s);
+  PNP_CHECK(c.results.coasted_score_decay >= 0 && c.results.coasted_score_decay <= 1, where,
+            ": 'results.coasted_score_decay' must be in [0, 1], got ", c.results.coasted_score_decay);
   PNP_CHECK(c.results.min_box_score >= 0 && c.results.min_box_score < 1, where, ": 'results.min_box_score' must be in [0, 1), got ",
             c.results.min_box_score);
   try {

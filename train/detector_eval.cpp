@@ -115,10 +115,14 @@ std::vector<Detection> forecast_detections(WoTrackNet<float>& model, const ClipF
 struct SplitOutputs {
   DetectionResults detections;
   TrackingResults tracks;
-  std::vector<std::vector<ForecastBox>> predictions;          // [class] every frame's system boxes
-  std::vector<std::vector<FutureTruth>> truth;                // [class]
-  std::vector<ScoredTrackBox> scored;                         // every track's box at the keyframes, submitted or not
-  std::unordered_map<std::string, int64_t> last_observed_us;  // a track's (scene-id) last frame with a detection
+  std::vector<std::vector<ForecastBox>> predictions;  // [class] every frame's system boxes
+  std::vector<std::vector<FutureTruth>> truth;        // [class]
+  std::vector<ScoredTrackBox> scored;                 // every track's box at the keyframes, submitted or not
+  struct LastObservation {
+    int64_t timestamp_us = 0, frame = 0;  // a track's last frame with a detection
+    double score = 0;                     // the score submitted for it (Note [Submitted track score])
+  };
+  std::unordered_map<std::string, LastObservation> last_observed;  // by track (scene-id)
   int64_t frames = 0;
 };
 
@@ -133,8 +137,17 @@ double submitted_score(const TrackOutput& t, const std::string& policy) {
 // observed frame (submitted then).
 bool in_coasted_tail(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
   if (results.submit_coasted_s <= 0) return false;
-  const auto last = out.last_observed_us.find(scene + "-" + std::to_string(t.track_id));
-  return last != out.last_observed_us.end() && double(t.state.timestamp_us - last->second) <= 1e6 * results.submit_coasted_s;
+  const auto last = out.last_observed.find(scene + "-" + std::to_string(t.track_id));
+  return last != out.last_observed.end() && double(t.state.timestamp_us - last->second.timestamp_us) <= 1e6 * results.submit_coasted_s;
+}
+
+// The score a track's box is submitted with: Note [Submitted track score]'s, or for a frame without
+// a detection with results.coasted_score_decay set, its last observed box's times the decay a frame.
+double box_score(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
+  if (t.state.observed || results.coasted_score_decay <= 0) return submitted_score(t, results.track_score);
+  const auto last = out.last_observed.find(scene + "-" + std::to_string(t.track_id));
+  if (last == out.last_observed.end()) return submitted_score(t, results.track_score);
+  return last->second.score * std::pow(results.coasted_score_decay, double(out.frames - last->second.frame));
 }
 
 // Whether a track's box at a keyframe is a true one: a ground-truth box of its class with LiDAR
@@ -180,7 +193,9 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
   }
   if (tracks)
     for (const TrackOutput& t : *tracks)
-      if (t.state.observed) out.last_observed_us[scene + "-" + std::to_string(t.track_id)] = t.state.timestamp_us;
+      if (t.state.observed)
+        out.last_observed[scene + "-" + std::to_string(t.track_id)] = {t.state.timestamp_us, out.frames,
+                                                                       submitted_score(t, rc.results.track_score)};
   if (!frame.frame.is_keyframe) return;
   out.detections.sample_order.push_back(token);
   auto& det_boxes = out.detections.boxes[token];
@@ -203,7 +218,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
       out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
     if (!t.state.observed && !rc.results.submit_coasted_tracks && !in_coasted_tail(t, scene, rc.results, out)) continue;
-    const double score = submitted_score(t, rc.results.track_score);
+    const double score = box_score(t, scene, rc.results, out);
     if (score < rc.results.min_box_score) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);

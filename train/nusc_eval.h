@@ -81,6 +81,10 @@ struct ResultsConfig {
   // short coasted tail and let the devkit interpolate the gaps (issue 25's output policy, for both
   // trackers; off by default, measured: README, "What costs PnPNet AMOTA against the KF").
   double submit_coasted_s = 0;
+  // Tracking submissions: a box of a frame without a detection is submitted with its track's last
+  // observed box's score times this for each frame since (the KF's own coasting rule, 0.8, for
+  // PnPNet's SOT frames too); 0: with its tracker's own score (PnPNet's re-score at the SOT cell).
+  double coasted_score_decay = 0;
   // Tracking submissions: a box whose own submitted score (results.track_score's, before the
   // devkit replaces it by its track's mean) is below this is left out; 0 keeps every box. The
   // devkit interpolates a track's gaps, so a box left out inside a track comes back interpolated

@@ -180,6 +180,9 @@ TEST(Config, TheIssue25DecisionsAreKeys) {
   EXPECT_EQ(d.results.min_box_score, 0.0);
   EXPECT_NE(load_error("bad_min_score", R"({"results": {"min_box_score": 1.0}})").find("'results.min_box_score'"), std::string::npos);
   EXPECT_EQ(d.results.submit_coasted_s, 0.0);
+  EXPECT_EQ(d.results.coasted_score_decay, 0.0);
+  EXPECT_NE(load_error("bad_decay", R"({"results": {"coasted_score_decay": 1.5}})").find("'results.coasted_score_decay'"),
+            std::string::npos);
   EXPECT_NE(load_error("bad_coasted_s", R"({"results": {"submit_coasted_s": -1}})").find("'results.submit_coasted_s'"), std::string::npos);
   EXPECT_NE(
       load_error("bad_false_detections", R"({"tracking_loss": {"false_detections": "drop"}})").find("'tracking_loss.false_detections'"),

@@ -81,6 +81,22 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   const int64_t with_tail = count(tracking_results_from_json(read_results_json(tail_path), tail_path));
   EXPECT_GT(with_tail, observed);
   EXPECT_LT(with_tail, with_coasted);
+  // results.coasted_score_decay at the KF's own coast_score_decay gives the KF's own coasted scores:
+  // the same boxes with the same scores.
+  config["results"]["coasted_score_decay"] = 0.8;
+  std::ofstream(config_path) << config.dump();
+  options.out_dir = root + "/eval_tail_decayed";
+  evaluate_detector(options);
+  const std::string decayed_path = options.out_dir + "/results_nusc_track.json";
+  const TrackingResults own = tracking_results_from_json(read_results_json(tail_path), tail_path);
+  const TrackingResults decayed = tracking_results_from_json(read_results_json(decayed_path), decayed_path);
+  ASSERT_EQ(own.sample_order, decayed.sample_order);
+  for (const auto& [token, boxes] : own.boxes) {
+    const auto& other = decayed.boxes.at(token);
+    ASSERT_EQ(boxes.size(), other.size()) << token;
+    for (size_t i = 0; i < boxes.size(); ++i) EXPECT_NEAR(boxes[i].tracking_score, other[i].tracking_score, 1e-12) << token;
+  }
+  config["results"]["coasted_score_decay"] = 0;
   config["results"]["submit_coasted_s"] = 0;
   config["results"]["submit_coasted_tracks"] = true;
   // results.min_box_score leaves out the boxes whose submitted score is below it: with the
