@@ -123,7 +123,7 @@ struct SplitOutputs {
     double score = 0;                     // the score submitted for it (Note [Submitted track score])
   };
   std::unordered_map<std::string, LastObservation> last_observed;  // by track (scene-id)
-  int64_t frames = 0;
+  int64_t frames = 0;  // 10 Hz frames of the split so far (the index of the frame being collected)
 };
 
 // Note [Submitted track score]: the score a tracking submission's box carries.
@@ -133,11 +133,14 @@ double submitted_score(const TrackOutput& t, const std::string& policy) {
   return t.state.score;
 }
 
+// A track's name in a submission and in SplitOutputs: unique over the split's scenes.
+std::string track_key(const std::string& scene, int64_t track_id) { return scene + "-" + std::to_string(track_id); }
+
 // Whether a frame without a detection lies within results.submit_coasted_s of its track's last
 // observed frame (submitted then).
 bool in_coasted_tail(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
   if (results.submit_coasted_s <= 0) return false;
-  const auto last = out.last_observed.find(scene + "-" + std::to_string(t.track_id));
+  const auto last = out.last_observed.find(track_key(scene, t.track_id));
   return last != out.last_observed.end() && double(t.state.timestamp_us - last->second.timestamp_us) <= 1e6 * results.submit_coasted_s;
 }
 
@@ -145,7 +148,7 @@ bool in_coasted_tail(const TrackOutput& t, const std::string& scene, const Resul
 // a detection with results.coasted_score_decay set, its last observed box's times the decay a frame.
 double box_score(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
   if (t.state.observed || results.coasted_score_decay <= 0) return submitted_score(t, results.track_score);
-  const auto last = out.last_observed.find(scene + "-" + std::to_string(t.track_id));
+  const auto last = out.last_observed.find(track_key(scene, t.track_id));
   if (last == out.last_observed.end()) return submitted_score(t, results.track_score);
   return last->second.score * std::pow(results.coasted_score_decay, double(out.frames - last->second.frame));
 }
@@ -194,8 +197,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
   if (tracks)
     for (const TrackOutput& t : *tracks)
       if (t.state.observed)
-        out.last_observed[scene + "-" + std::to_string(t.track_id)] = {t.state.timestamp_us, out.frames,
-                                                                       submitted_score(t, rc.results.track_score)};
+        out.last_observed[track_key(scene, t.track_id)] = {t.state.timestamp_us, out.frames, submitted_score(t, rc.results.track_score)};
   if (!frame.frame.is_keyframe) return;
   out.detections.sample_order.push_back(token);
   auto& det_boxes = out.detections.boxes[token];
@@ -215,7 +217,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     if (!is_tracking_name(name)) continue;
     const BevBox ego = to_ego(t.state.box, global_to_ego);
     if (std::hypot(ego.x, ego.y) < class_range_m(name))
-      out.scored.push_back({t.class_index, scene + "-" + std::to_string(t.track_id), t.state.score, t.detection_score, t.state.observed,
+      out.scored.push_back({t.class_index, track_key(scene, t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
     if (!t.state.observed && !rc.results.submit_coasted_tracks && !in_coasted_tail(t, scene, rc.results, out)) continue;
     const double score = box_score(t, scene, rc.results, out);
@@ -224,7 +226,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
     TrackingBox b;
     b.translation = r.translation, b.size = r.size, b.rotation = r.rotation, b.velocity = r.velocity;
-    b.tracking_id = scene + "-" + std::to_string(t.track_id), b.tracking_name = name;
+    b.tracking_id = track_key(scene, t.track_id), b.tracking_name = name;
     b.tracking_score = score;
     track_boxes.push_back(b);
   }

@@ -30,7 +30,9 @@
 //   (1 - s_tracker), CBMOT's rule). The devkit ranks tracks by their mean score, so this decides
 //   AMOTA, FP and IDS; metrics.json's score_separation measures how well each separates true from
 //   false boxes. "tracker" is the default (the README's issue-25 section has the runs).
-//   results.min_box_score leaves out the boxes whose submitted score is below it (train/nusc_eval.h).
+//   results.min_box_score leaves out the boxes whose submitted score is below it, and
+//   results.coasted_score_decay gives a coasted box its track's last observed score decayed a frame
+//   (train/nusc_eval.h).
 #pragma once
 
 #include <string>

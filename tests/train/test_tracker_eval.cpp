@@ -10,6 +10,7 @@
 
 #include "autograd/error.h"
 #include "data/synth/dataset_writer.h"
+#include "pnpnet/kf_tracker.h"
 #include "train/detector_eval.h"
 #include "train/nusc_eval.h"
 #include "train/nusc_tracking.h"
@@ -83,7 +84,7 @@ TEST(TrackerEval, OracleDetectionsThroughTheKalmanTracker) {
   EXPECT_LT(with_tail, with_coasted);
   // results.coasted_score_decay at the KF's own coast_score_decay gives the KF's own coasted scores:
   // the same boxes with the same scores.
-  config["results"]["coasted_score_decay"] = 0.8;
+  config["results"]["coasted_score_decay"] = KfTrackerConfig{}.coast_score_decay;
   std::ofstream(config_path) << config.dump();
   options.out_dir = root + "/eval_tail_decayed";
   evaluate_detector(options);
