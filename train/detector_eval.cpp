@@ -122,8 +122,8 @@ struct SplitOutputs {
     int64_t timestamp_us = 0, frame = 0;  // a track's last frame with a detection
     double score = 0;                     // the score submitted for it (Note [Submitted track score])
   };
-  std::unordered_map<std::string, LastObservation> last_observed;  // by track (scene-id)
-  int64_t frames = 0;  // 10 Hz frames of the split so far (the index of the frame being collected)
+  std::unordered_map<int64_t, LastObservation> last_observed;  // the current scene's tracks, by id (cleared at each scene)
+  int64_t frames = 0;                                          // 10 Hz frames of the split so far (the index of the frame being collected)
 };
 
 // Note [Submitted track score]: the score a tracking submission's box carries.
@@ -137,20 +137,17 @@ double submitted_score(const TrackOutput& t, const std::string& policy) {
 std::string track_key(const std::string& scene, int64_t track_id) { return scene + "-" + std::to_string(track_id); }
 
 // Whether a frame without a detection lies within results.submit_coasted_s of its track's last
-// observed frame (submitted then).
-bool in_coasted_tail(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
-  if (results.submit_coasted_s <= 0) return false;
-  const auto last = out.last_observed.find(track_key(scene, t.track_id));
-  return last != out.last_observed.end() && double(t.state.timestamp_us - last->second.timestamp_us) <= 1e6 * results.submit_coasted_s;
+// observed frame `last` (null: none), so that it is submitted.
+bool in_coasted_tail(const TrackOutput& t, const SplitOutputs::LastObservation* last, const ResultsConfig& results) {
+  return results.submit_coasted_s > 0 && last && double(t.state.timestamp_us - last->timestamp_us) <= 1e6 * results.submit_coasted_s;
 }
 
-// The score a track's box is submitted with: Note [Submitted track score]'s, or for a frame without
-// a detection with results.coasted_score_decay set, its last observed box's times the decay a frame.
-double box_score(const TrackOutput& t, const std::string& scene, const ResultsConfig& results, const SplitOutputs& out) {
-  if (t.state.observed || results.coasted_score_decay <= 0) return submitted_score(t, results.track_score);
-  const auto last = out.last_observed.find(track_key(scene, t.track_id));
-  if (last == out.last_observed.end()) return submitted_score(t, results.track_score);
-  return last->second.score * std::pow(results.coasted_score_decay, double(out.frames - last->second.frame));
+// The score a track's box at frame `frame` is submitted with: Note [Submitted track score]'s, or for
+// a frame without a detection with results.coasted_score_decay set, its last observed box's times
+// the decay a frame.
+double box_score(const TrackOutput& t, const SplitOutputs::LastObservation* last, const ResultsConfig& results, int64_t frame) {
+  if (t.state.observed || results.coasted_score_decay <= 0 || !last) return submitted_score(t, results.track_score);
+  return last->score * std::pow(results.coasted_score_decay, double(frame - last->frame));
 }
 
 // Whether a track's box at a keyframe is a true one: a ground-truth box of its class with LiDAR
@@ -196,8 +193,7 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
   }
   if (tracks)
     for (const TrackOutput& t : *tracks)
-      if (t.state.observed)
-        out.last_observed[track_key(scene, t.track_id)] = {t.state.timestamp_us, out.frames, submitted_score(t, rc.results.track_score)};
+      if (t.state.observed) out.last_observed[t.track_id] = {t.state.timestamp_us, out.frames, submitted_score(t, rc.results.track_score)};
   if (!frame.frame.is_keyframe) return;
   out.detections.sample_order.push_back(token);
   auto& det_boxes = out.detections.boxes[token];
@@ -219,8 +215,10 @@ void collect_frame(const ClipFrame& frame, const std::string& token, const std::
     if (std::hypot(ego.x, ego.y) < class_range_m(name))
       out.scored.push_back({t.class_index, track_key(scene, t.track_id), t.state.score, t.detection_score, t.state.observed,
                             on_visible_object(ego, t.class_index, frame.labels, TrackingEvalConfig{}.match_distance_m)});
-    if (!t.state.observed && !rc.results.submit_coasted_tracks && !in_coasted_tail(t, scene, rc.results, out)) continue;
-    const double score = box_score(t, scene, rc.results, out);
+    const auto found = out.last_observed.find(t.track_id);
+    const SplitOutputs::LastObservation* last = found == out.last_observed.end() ? nullptr : &found->second;
+    if (!t.state.observed && !rc.results.submit_coasted_tracks && !in_coasted_tail(t, last, rc.results)) continue;
+    const double score = box_score(t, last, rc.results, out.frames);
     if (score < rc.results.min_box_score) continue;
     const std::array<double, 2> velocity{t.state.vx, t.state.vy};
     const ResultBox r = result_box(t.state.box, ego_z, name, t.state.score, t.velocity_estimated ? &velocity : nullptr, rc.results);
@@ -312,6 +310,7 @@ Json evaluate_detector(const DetectorEvalOptions& options) {
   double model_seconds = 0;  // the model's share: detector forward + decoding (+ the KF), or PnPNet's whole online step
   TrackerCounters counters;  // PnPNet's, summed over the scenes
   for (int32_t s = 0; s < int32_t(index.scenes.size()); ++s) {
+    out.last_observed.clear();  // each scene's tracker numbers its tracks afresh
     KalmanTracker tracker(rc.tracker);
     std::unique_ptr<OnlinePnPNet<float>> online;
     if (tracker_name == "pnpnet")
